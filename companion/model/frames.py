@@ -1,0 +1,85 @@
+"""Every frame conversion of the project, in one place.
+
+Inertial frame NED, body frame FRD (origin at the UAV centroid o). Attitude as Z-Y-X Euler
+angles (roll phi, pitch theta, yaw psi) or a scalar-first unit quaternion (w, x, y, z) rotating
+body vectors into NED, as MAVLink's ATTITUDE_QUATERNION / SET_ATTITUDE_TARGET use it.
+
+``R_frd2ned(rpy)`` is the paper's ``^I R_B``; the paper prints entry (1, 2) as
+``-s(psi)c(phi) + c(psi)s(theta)s(psi)``: the last factor must be ``s(phi)`` (design note 1).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+
+def skew(v: np.ndarray) -> np.ndarray:
+    """(3,) -> (3, 3) with ``skew(a) @ b == cross(a, b)``."""
+    return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
+
+
+def R_frd2ned(rpy_rad: np.ndarray) -> np.ndarray:
+    """Rotation body FRD -> NED from Z-Y-X Euler angles ``(phi, theta, psi)`` in rad, (3, 3)."""
+    phi, theta, psi = float(rpy_rad[0]), float(rpy_rad[1]), float(rpy_rad[2])
+    cf, sf = math.cos(phi), math.sin(phi)
+    ct, st = math.cos(theta), math.sin(theta)
+    cp, sp = math.cos(psi), math.sin(psi)
+    return np.array(
+        [
+            [cp * ct, -sp * cf + cp * st * sf, sp * sf + cp * st * cf],
+            [sp * ct, cp * cf + sp * st * sf, -cp * sf + sp * st * cf],
+            [-st, ct * sf, ct * cf],
+        ]
+    )
+
+
+def R_ned2frd(rpy_rad: np.ndarray) -> np.ndarray:
+    """Inverse of :func:`R_frd2ned` (its transpose), (3, 3)."""
+    return R_frd2ned(rpy_rad).T
+
+
+def quat_wxyz_from_rpy(rpy_rad: np.ndarray) -> np.ndarray:
+    """Z-Y-X Euler (rad) -> unit quaternion (w, x, y, z), body -> NED."""
+    hf, ht, hp = 0.5 * rpy_rad[0], 0.5 * rpy_rad[1], 0.5 * rpy_rad[2]
+    cf, sf = math.cos(hf), math.sin(hf)
+    ct, st = math.cos(ht), math.sin(ht)
+    cp, sp = math.cos(hp), math.sin(hp)
+    return np.array(
+        [
+            cf * ct * cp + sf * st * sp,
+            sf * ct * cp - cf * st * sp,
+            cf * st * cp + sf * ct * sp,
+            cf * ct * sp - sf * st * cp,
+        ]
+    )
+
+
+def R_from_quat_wxyz(q_wxyz: np.ndarray) -> np.ndarray:
+    """Unit quaternion (w, x, y, z) -> rotation matrix (3, 3). The quaternion is normalised."""
+    q = np.asarray(q_wxyz, dtype=float)
+    n = float(np.linalg.norm(q))
+    if not n > 0.0:
+        raise ValueError("quaternion has zero norm")
+    w, x, y, z = q / n
+    return np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+        ]
+    )
+
+
+def rpy_from_R(R: np.ndarray) -> np.ndarray:
+    """Rotation (3, 3) body -> NED -> Z-Y-X Euler (phi, theta, psi) in rad."""
+    theta = -math.asin(max(-1.0, min(1.0, float(R[2, 0]))))
+    phi = math.atan2(float(R[2, 1]), float(R[2, 2]))
+    psi = math.atan2(float(R[1, 0]), float(R[0, 0]))
+    return np.array([phi, theta, psi])
+
+
+def quat_xyzw_from_wxyz(q_wxyz: np.ndarray) -> np.ndarray:
+    """MAVLink order (w, x, y, z) -> Eigen / Pinocchio order (x, y, z, w)."""
+    return np.array([q_wxyz[1], q_wxyz[2], q_wxyz[3], q_wxyz[0]])

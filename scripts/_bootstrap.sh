@@ -1,0 +1,21 @@
+# Sourced by the README commands: create .venv if missing and install the project into it.
+# Re-installs only when pyproject.toml changed since the last install (stamp file), so a
+# second run starts at once.
+set -euo pipefail
+ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+cd "$ROOT"
+PY="${PYTHON:-python3}"
+if [ ! -x .venv/bin/python ]; then
+    echo "[bootstrap] creating .venv with $($PY --version)"
+    "$PY" -m venv .venv
+fi
+STAMP=.venv/.installed-stamp
+if [ ! -f "$STAMP" ] || [ pyproject.toml -nt "$STAMP" ]; then
+    echo "[bootstrap] installing project and dev extra into .venv"
+    .venv/bin/python -m pip install -q --upgrade pip >/dev/null 2>&1 || true
+    .venv/bin/python -m pip install -q -e ".[dev]" 2>&1 | grep -v "^WARNING: Location" || true
+    .venv/bin/python -c "import companion, arm_driver, sim_bridge, pinocchio" \
+        || { echo "[bootstrap] install failed" >&2; exit 1; }
+    touch "$STAMP"
+fi
+export PATH="$ROOT/.venv/bin:$PATH"
