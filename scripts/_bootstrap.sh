@@ -13,9 +13,13 @@ STAMP=.venv/.installed-stamp
 if [ ! -f "$STAMP" ] || [ pyproject.toml -nt "$STAMP" ]; then
     echo "[bootstrap] installing project and dev extra into .venv"
     .venv/bin/python -m pip install -q --upgrade pip >/dev/null 2>&1 || true
-    .venv/bin/python -m pip install -q -e ".[dev]" 2>&1 | grep -v "^WARNING: Location" || true
+    if ! .venv/bin/python -m pip install -q -e ".[dev]" >.venv/install.log 2>&1; then
+        cat .venv/install.log >&2
+        echo "[bootstrap] pip install failed (log above, also in .venv/install.log)" >&2
+        exit 1
+    fi
     .venv/bin/python -c "import companion, arm_driver, sim_bridge, pinocchio" \
-        || { echo "[bootstrap] install failed" >&2; exit 1; }
+        || { echo "[bootstrap] installed, but the packages do not import" >&2; exit 1; }
     touch "$STAMP"
 fi
 export PATH="$ROOT/.venv/bin:$PATH"

@@ -37,6 +37,7 @@ import pinocchio as pin
 from companion.model.arm import VehicleModel, check_joint_state
 from companion.model.frames import R_frd2ned, quat_wxyz_from_rpy
 from companion.model.inertia import variable_inertia_parameters
+from companion.model.linalg import cross3
 from companion.model.types import (
     ArmJointState,
     CouplingWrench,
@@ -55,7 +56,7 @@ def coupling_wrench_paper_from_vip(
     r, dr, ddr = vip.r_omc_frd_m, vip.r_omc_dot_frd_m_s, vip.r_omc_ddot_frd_m_s2
     r_oc = vip.r_oc_frd_m
     I, dI = vip.inertia_man_o_frd_kgm2, vip.inertia_man_o_dot_frd_kgm2_s
-    cross = np.cross
+    cross = cross3
 
     f_body = -m_man * (cross(w, cross(w, r)) + cross(dw, r) + 2.0 * cross(w, dr) + ddr)
     g_body = model.gravity_m_s2 * R[2, :]  # R^T g e3
@@ -78,12 +79,12 @@ def coupling_wrench_paper(model: VehicleModel, uav: UavMotion, arm: ArmJointStat
 def coupling_wrench_exact(model: VehicleModel, uav: UavMotion, arm: ArmJointState) -> CouplingWrench:
     """Coupling wrench from RNEA on the floating-base model of UAV + arm."""
     check_joint_state(model, arm)
-    q_wxyz = quat_wxyz_from_rpy(uav.rpy_rad)
+    qw, qx, qy, qz = quat_wxyz_from_rpy(uav.rpy_rad).tolist()
     w, v = uav.rates_frd_rad_s, uav.vel_frd_m_s
-    q = np.concatenate(([0.0, 0.0, 0.0, q_wxyz[1], q_wxyz[2], q_wxyz[3], q_wxyz[0]], arm.q_rad))
+    q = np.array([0.0, 0.0, 0.0, qx, qy, qz, qw, *arm.q_rad.tolist()])
     nu = np.concatenate((v, w, arm.dq_rad_s))
     # Free-flyer acceleration is d/dt of the body-axis velocity: a_b - w x v_b.
-    dnu = np.concatenate((uav.acc_frd_m_s2 - np.cross(w, v), uav.ang_acc_frd_rad_s2, arm.ddq_rad_s2))
+    dnu = np.concatenate((uav.acc_frd_m_s2 - cross3(w, v), uav.ang_acc_frd_rad_s2, arm.ddq_rad_s2))
     tau = pin.rnea(model.ff_model, model.ff_data, q, nu, dnu)
     f_prop_body, tau_prop = tau[:3], tau[3:6]
     R = R_frd2ned(uav.rpy_rad)
@@ -91,5 +92,5 @@ def coupling_wrench_exact(model: VehicleModel, uav: UavMotion, arm: ArmJointStat
     F_dis = R @ (m_s * uav.acc_frd_m_s2 - f_prop_body)
     F_dis[2] -= m_s * model.gravity_m_s2
     J = model.J_b_kgm2
-    tau_dis = J @ uav.ang_acc_frd_rad_s2 + np.cross(w, J @ w) - tau_prop
+    tau_dis = J @ uav.ang_acc_frd_rad_s2 + cross3(w, J @ w) - tau_prop
     return CouplingWrench(force_ned_n=F_dis, torque_frd_nm=tau_dis)

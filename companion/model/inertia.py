@@ -7,8 +7,9 @@ derivatives are taken in the body frame (the derivative of the body-axis compone
 from __future__ import annotations
 
 import numpy as np
+import pinocchio as pin
 
-from companion.model.arm import VehicleModel, link_kinematics
+from companion.model.arm import VehicleModel, check_joint_state, link_kinematics
 from companion.model.types import ArmJointState, LinkKinematics, VariableInertiaParameters
 
 _EYE3 = np.eye(3)
@@ -43,8 +44,8 @@ def variable_inertia_parameters_from_links(
     SI = np.einsum("nij,njk->ik", S, I_body)
     pv = np.einsum("n,ni,ni->", m, p, v)
     vpT = np.einsum("n,ni,nj->ij", m, v, p)
-    I_man_dot = SI - SI.T + 2.0 * pv * _EYE3 - vpT - vpT.T
-    # S(w) R I R^T - R I R^T S(w) = S I_B + (S I_B)^T since S^T = -S and I_B is symmetric.
+    I_man_dot = SI + SI.T + 2.0 * pv * _EYE3 - vpT - vpT.T
+    # d/dt(R I R^T) = S(w) I_B - I_B S(w) = S I_B + (S I_B)^T, as S^T = -S and I_B = I_B^T.
 
     dp = p - r_omc
     dv = v - r_omc_d
@@ -63,6 +64,47 @@ def variable_inertia_parameters_from_links(
     )
 
 
-def variable_inertia_parameters(model: VehicleModel, arm: ArmJointState) -> VariableInertiaParameters:
-    """r_oc, r_omc and their first and second derivatives, I_man^o and its derivative."""
+def variable_inertia_parameters_reference(
+    model: VehicleModel, arm: ArmJointState
+) -> VariableInertiaParameters:
+    """The paper's sums written out over the links (numpy). Slower than
+    :func:`variable_inertia_parameters`; kept as the readable statement of the equations."""
     return variable_inertia_parameters_from_links(model, link_kinematics(model, arm))
+
+
+def variable_inertia_parameters(model: VehicleModel, arm: ArmJointState) -> VariableInertiaParameters:
+    """r_oc, r_omc and their first and second derivatives, I_man^o and its derivative.
+
+    The same sums as :func:`variable_inertia_parameters_reference`, done by Pinocchio's C++:
+    the centre-of-mass pass gives r_omc and its derivatives; each link's spatial inertia
+    moved to the body frame, summed, gives I_man^o (lower-right block of the 6x6 at o); and
+    its ``variation`` (d/dt of a spatial inertia moving with the link's twist) summed gives
+    dI_man^o, the paper's ``S(w_i) R_i I_i R_i^T - R_i I_i R_i^T S(w_i) + m_i(...)``.
+    """
+    check_joint_state(model, arm)
+    M, d = model.arm_model, model.arm_data
+    # centerOfMass with (q, v, a) also runs the forward kinematics that fill oMi and v.
+    r_omc = pin.centerOfMass(M, d, arm.q_rad, arm.dq_rad_s, arm.ddq_rad_s2)
+    r_omc_d = d.vcom[0].copy()
+    r_omc_dd = d.acom[0].copy()
+    Y = None
+    dY = np.zeros((6, 6))
+    for j in model.arm_joint_ids:
+        oMi = d.oMi[j]
+        oI = oMi.act(M.inertias[j])
+        dY += oI.variation(oMi.act(d.v[j]))
+        Y = oI if Y is None else Y + oI
+    I_man = Y.matrix()[3:, 3:]
+    hg = pin.computeCentroidalMomentum(M, d)  # uses the kinematics computed above
+    k = model.mass_arm_kg / model.mass_total_kg
+    return VariableInertiaParameters(
+        r_oc_frd_m=k * r_omc,
+        r_oc_dot_frd_m_s=k * r_omc_d,
+        r_oc_ddot_frd_m_s2=k * r_omc_dd,
+        r_omc_frd_m=r_omc,
+        r_omc_dot_frd_m_s=r_omc_d,
+        r_omc_ddot_frd_m_s2=r_omc_dd,
+        inertia_man_o_frd_kgm2=I_man,
+        inertia_man_o_dot_frd_kgm2_s=dY[3:, 3:].copy(),
+        spread_momentum_frd_nms=hg.angular.copy(),
+    )

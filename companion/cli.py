@@ -1,0 +1,36 @@
+"""``companion`` command line."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from companion.config.yamlio import ConfigError
+
+
+def build_parser() -> argparse.ArgumentParser:
+    from companion.model_cli import add_model_parser
+
+    parser = argparse.ArgumentParser(
+        prog="companion",
+        description="Offboard companion for a multirotor carrying an OpenMANIPULATOR-X arm.",
+    )
+    sub = parser.add_subparsers(dest="cmd", required=True)
+    add_model_parser(sub)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        return int(args.func(args))
+    except ConfigError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    except BrokenPipeError:  # output piped into `head` and closed: not an error
+        sys.stderr.close()
+        return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

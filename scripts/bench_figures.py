@@ -1,0 +1,66 @@
+"""Benchmark figures, printed as one JSON object. Run through ``./scripts/bench``."""
+
+from __future__ import annotations
+
+import json
+import platform
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def median_us(fn, n: int = 2000, repeats: int = 7) -> float:
+    for _ in range(200):
+        fn()
+    per = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        for _ in range(n):
+            fn()
+        per.append((time.perf_counter() - t0) / n * 1e6)
+    return float(np.median(per))
+
+
+def model_figures() -> dict:
+    from companion.config.vehicle import load_vehicle
+    from companion.model import (
+        ArmJointState,
+        UavMotion,
+        build_vehicle_model,
+        coupling_wrench_exact,
+        coupling_wrench_paper,
+        variable_inertia_parameters,
+    )
+
+    model = build_vehicle_model(load_vehicle(ROOT / "configs/vehicles/paper_hexa.yaml"))
+    rng = np.random.default_rng(0)
+    uav = UavMotion(rng.normal(size=3) * 0.2, rng.normal(size=3), rng.normal(size=3),
+                    rng.normal(size=3), rng.normal(size=3))
+    arm = ArmJointState(rng.normal(size=4), rng.normal(size=4), rng.normal(size=4))
+    return {
+        "coupling_wrench_paper_us": {
+            "median": median_us(lambda: coupling_wrench_paper(model, uav, arm)), "target_max": 60},
+        "coupling_wrench_exact_us": {
+            "median": median_us(lambda: coupling_wrench_exact(model, uav, arm)), "target_max": 40},
+        "variable_inertia_parameters_us": {
+            "median": median_us(lambda: variable_inertia_parameters(model, arm))},
+    }
+
+
+def main() -> int:
+    figures = {
+        "machine": {"python": sys.version.split()[0], "platform": platform.platform(),
+                    "processor": platform.machine()},
+        "model": model_figures(),
+    }
+    json.dump(figures, sys.stdout, indent=2)
+    sys.stdout.write("\n")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

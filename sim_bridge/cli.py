@@ -1,0 +1,27 @@
+"""``sim-bridge`` command line."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="sim-bridge", description="Software-in-the-loop bridge.")
+    sub = parser.add_subparsers(dest="cmd", required=True)
+    try:
+        from sim_bridge.dxl.cli import add_dxl_parser
+    except ImportError:  # the virtual servos are not built yet
+        add_dxl_parser = None
+    if add_dxl_parser is not None:
+        add_dxl_parser(sub)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    return int(args.func(args))
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,50 @@
+import math
+
+import numpy as np
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from numpy.testing import assert_allclose
+from scipy.spatial.transform import Rotation
+
+from companion.model.frames import (
+    R_frd2ned,
+    R_from_quat_wxyz,
+    quat_wxyz_from_rpy,
+    rpy_from_R,
+    skew,
+)
+
+angle = st.floats(-math.pi, math.pi, allow_nan=False)
+
+
+@settings(max_examples=300, deadline=None)
+@given(angle, angle, angle)
+def test_rotation_is_orthonormal_with_unit_determinant(phi, theta, psi):
+    R = R_frd2ned(np.array([phi, theta, psi]))
+    assert_allclose(R @ R.T, np.eye(3), atol=1e-12)
+    assert math.isclose(np.linalg.det(R), 1.0, abs_tol=1e-12)
+
+
+@settings(max_examples=200, deadline=None)
+@given(angle, st.floats(-1.5, 1.5), angle)
+def test_rotation_matches_scipy_zyx(phi, theta, psi):
+    # Intrinsic Z-Y-X (yaw, pitch, roll) as scipy defines it, an independent implementation.
+    expected = Rotation.from_euler("ZYX", [psi, theta, phi]).as_matrix()
+    assert_allclose(R_frd2ned(np.array([phi, theta, psi])), expected, atol=1e-12)
+    q = quat_wxyz_from_rpy(np.array([phi, theta, psi]))
+    assert_allclose(R_from_quat_wxyz(q), expected, atol=1e-12)
+    assert_allclose(rpy_from_R(expected), [phi, theta, psi], atol=1e-9)
+
+
+def test_paper_printed_entry_would_not_be_orthonormal():
+    # Design note 1: the printed (1, 2) entry uses s(psi) where s(phi) belongs.
+    phi, theta, psi = 0.3, 0.2, 1.0
+    R = R_frd2ned(np.array([phi, theta, psi]))
+    bad = R.copy()
+    bad[0, 1] = -math.sin(psi) * math.cos(phi) + math.cos(psi) * math.sin(theta) * math.sin(psi)
+    assert np.abs(bad @ bad.T - np.eye(3)).max() > 1e-2
+
+
+def test_skew():
+    a, b = np.array([1.0, -2.0, 0.5]), np.array([0.3, 0.7, -1.1])
+    assert_allclose(skew(a) @ b, np.cross(a, b))
