@@ -1,0 +1,217 @@
+"""Dynamixel bus: one transaction at a time, per-request timeout, bounded retries, statistics.
+
+Failures are typed exceptions naming the servo ID; a reply is never replaced by a default.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import time
+from collections import deque
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from arm_driver import protocol as P
+from arm_driver.transport import Transport
+
+
+class DxlError(Exception):
+    """Base of the bus errors."""
+
+
+class DxlTimeout(DxlError):
+    def __init__(self, what: str, missing_ids: Sequence[int], attempts: int):
+        self.missing_ids = tuple(missing_ids)
+        self.attempts = attempts
+        ids = ", ".join(str(i) for i in missing_ids)
+        super().__init__(f"{what}: no reply from ID {ids} after {attempts} attempt(s)")
+
+
+class DxlStatusError(DxlError):
+    """A servo answered with a non-zero error code."""
+
+    def __init__(self, what: str, dxl_id: int, error: P.ErrorByte):
+        self.dxl_id = dxl_id
+        self.error = error
+        super().__init__(f"{what}: ID {dxl_id} answered {error.code.name}")
+
+
+@dataclass(frozen=True)
+class BusStats:
+    transactions: int
+    retries: int
+    timeouts: int
+    crc_errors: int
+    truncated: int
+    bad_length: int
+    garbage_bytes: int
+    unexpected_packets: int
+    rtt_p50_ms: float | None
+    rtt_p99_ms: float | None
+    rtt_max_ms: float | None
+
+
+class DynamixelBus:
+    """Owns the parser and the transaction lock over a :class:`Transport`."""
+
+    def __init__(
+        self,
+        transport: Transport,
+        *,
+        timeout_s: float = 0.02,
+        retries: int = 2,
+        clock: Callable[[], float] = time.perf_counter,
+        rtt_window: int = 4096,
+    ):
+        self.transport = transport
+        self.timeout_s = timeout_s
+        self.retries = retries
+        self._clock = clock
+        self._lock = asyncio.Lock()
+        self._parser = P.StreamParser()
+        self._rtt = deque(maxlen=rtt_window)
+        self._n = {"transactions": 0, "retries": 0, "timeouts": 0, "unexpected": 0}
+        #: Set when any status carried the alert bit, per ID (cleared by reboot).
+        self.alerts: set[int] = set()
+
+    # --- core ------------------------------------------------------------------------------
+
+    async def _transact(self, what: str, packet: bytes, expect_ids: Sequence[int],
+                        *, fast: bool = False) -> dict[int, P.Packet]:
+        """Send ``packet`` and collect one status per expected ID (or one fast-sync status).
+        Retries the whole transaction on timeout; raises DxlTimeout after the last try."""
+        async with self._lock:
+            self._n["transactions"] += 1
+            attempts = self.retries + 1
+            got: dict[int, P.Packet] = {}
+            for attempt in range(attempts):
+                if attempt:
+                    self._n["retries"] += 1
+                self._parser.flush()
+                self.transport.discard_input()
+                got = {}
+                t0 = self._clock()
+                self.transport.write(packet)
+                if not expect_ids:
+                    return {}
+                deadline = t0 + self.timeout_s
+                while True:
+                    remaining = deadline - self._clock()
+                    if remaining <= 0:
+                        break
+                    data = await self.transport.read_some(remaining)
+                    if not data:
+                        continue
+                    for pkt in self._parser.feed(data):
+                        self._accept(pkt, expect_ids, got, fast)
+                    if fast and P.BROADCAST_ID in got:
+                        break
+                    if not fast and all(i in got for i in expect_ids):
+                        break
+                if (fast and P.BROADCAST_ID in got) or (not fast and all(i in got for i in expect_ids)):
+                    self._rtt.append(self._clock() - t0)
+                    return got
+                self._n["timeouts"] += 1
+            missing = [i for i in expect_ids if i not in got] if not fast else list(expect_ids)
+            raise DxlTimeout(what, missing, attempts)
+
+    def _accept(self, pkt: P.Packet, expect_ids, got, fast) -> None:
+        if not pkt.is_status:
+            self._n["unexpected"] += 1  # our own echo on a half-duplex adapter, or another master
+            return
+        key = pkt.dxl_id
+        if (fast and key != P.BROADCAST_ID) or (not fast and key not in expect_ids) or key in got:
+            self._n["unexpected"] += 1
+            return
+        got[key] = pkt
+        if pkt.error is not None and pkt.error.alert and not fast:
+            self.alerts.add(key)
+
+    @staticmethod
+    def _check(what: str, pkt: P.Packet) -> P.Packet:
+        if pkt.error is not None and pkt.error.code != P.StatusError.NONE:
+            raise DxlStatusError(what, pkt.dxl_id, pkt.error)
+        return pkt
+
+    # --- instructions ------------------------------------------------------------------------
+
+    async def ping(self, dxl_id: int) -> tuple[int, int]:
+        """-> (model number, firmware version)."""
+        what = f"ping ID {dxl_id}"
+        pkt = self._check(what, (await self._transact(what, P.ping(dxl_id), [dxl_id]))[dxl_id])
+        if len(pkt.params) != 3:
+            raise DxlError(f"{what}: reply has {len(pkt.params)} parameter bytes, expected 3")
+        return P.from_le(pkt.params[:2]), pkt.params[2]
+
+    async def read(self, dxl_id: int, address: int, length: int) -> bytes:
+        what = f"read ID {dxl_id} addr {address} len {length}"
+        pkt = self._check(what, (await self._transact(what, P.read(dxl_id, address, length),
+                                                      [dxl_id]))[dxl_id])
+        if len(pkt.params) != length:
+            raise DxlError(f"{what}: reply has {len(pkt.params)} bytes")
+        return pkt.params
+
+    async def write(self, dxl_id: int, address: int, data: bytes) -> None:
+        what = f"write ID {dxl_id} addr {address}"
+        self._check(what, (await self._transact(what, P.write(dxl_id, address, data),
+                                                [dxl_id]))[dxl_id])
+
+    async def reboot(self, dxl_id: int) -> None:
+        what = f"reboot ID {dxl_id}"
+        self._check(what, (await self._transact(what, P.reboot(dxl_id), [dxl_id]))[dxl_id])
+        self.alerts.discard(dxl_id)
+
+    async def sync_read(self, address: int, length: int, ids: Sequence[int]) -> dict[int, bytes]:
+        what = f"sync read addr {address} len {length}"
+        got = await self._transact(what, P.sync_read(address, length, ids), list(ids))
+        out = {}
+        for i in ids:
+            pkt = self._check(what, got[i])
+            if len(pkt.params) != length:
+                raise DxlError(f"{what}: ID {i} replied {len(pkt.params)} bytes")
+            out[i] = pkt.params
+        return out
+
+    async def fast_sync_read(self, address: int, length: int, ids: Sequence[int]) -> dict[int, bytes]:
+        what = f"fast sync read addr {address} len {length}"
+        got = await self._transact(what, P.sync_read(address, length, ids, fast=True), list(ids),
+                                   fast=True)
+        try:
+            entries = P.decode_fast_sync_status(got[P.BROADCAST_ID], length)
+        except ValueError as exc:
+            raise DxlError(f"{what}: {exc}") from None
+        out = {}
+        for e in entries:
+            if e.error.alert:
+                self.alerts.add(e.dxl_id)
+            if e.error.code != P.StatusError.NONE:
+                raise DxlStatusError(what, e.dxl_id, e.error)
+            out[e.dxl_id] = e.data
+        missing = [i for i in ids if i not in out]
+        if missing:
+            raise DxlTimeout(what, missing, 1)
+        return out
+
+    async def sync_write(self, address: int, length: int, data_by_id: Mapping[int, bytes]) -> None:
+        await self._transact(f"sync write addr {address}", P.sync_write(address, length, data_by_id), [])
+
+    # --- statistics --------------------------------------------------------------------------
+
+    def stats(self) -> BusStats:
+        r = self._parser.rejects
+        rtt = np.array(self._rtt) * 1e3 if self._rtt else None
+        return BusStats(
+            transactions=self._n["transactions"],
+            retries=self._n["retries"],
+            timeouts=self._n["timeouts"],
+            crc_errors=r[P.Reject.BAD_CRC],
+            truncated=r[P.Reject.TRUNCATED],
+            bad_length=r[P.Reject.BAD_LENGTH],
+            garbage_bytes=r[P.Reject.GARBAGE],
+            unexpected_packets=self._n["unexpected"],
+            rtt_p50_ms=None if rtt is None else float(np.percentile(rtt, 50)),
+            rtt_p99_ms=None if rtt is None else float(np.percentile(rtt, 99)),
+            rtt_max_ms=None if rtt is None else float(rtt.max()),
+        )

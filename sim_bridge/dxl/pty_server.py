@@ -1,0 +1,96 @@
+"""Serve a :class:`VirtualDxlBus` on a pseudo-terminal, with a stable symlink path.
+
+Clients open the symlink as a serial port (pyserial, the ROBOTIS SDK, ...). The slave end is
+set raw so bytes pass unchanged. Time: by default the servos advance on the injected clock
+(monotonic wall time) before each instruction; in lockstep the plant calls
+``bus.advance_to`` itself and passes ``clock=None``.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import logging
+import os
+import time
+import tty
+from collections.abc import Callable
+from pathlib import Path
+
+from arm_driver.protocol import StreamParser
+from sim_bridge.dxl.bus import VirtualDxlBus
+
+log = logging.getLogger(__name__)
+
+
+class PtyDxlServer:
+    def __init__(self, bus: VirtualDxlBus, link_path: str | Path,
+                 clock: Callable[[], float] | None = time.monotonic):
+        self.bus = bus
+        self.link_path = Path(link_path)
+        self.clock = clock
+        self.parser = StreamParser()
+        self._master: int | None = None
+        self._slave: int | None = None
+        self._loop: asyncio.AbstractEventLoop | None = None
+        self._t0: float | None = None
+        self._pending: set[asyncio.TimerHandle] = set()
+
+    async def __aenter__(self) -> PtyDxlServer:
+        self._master, self._slave = os.openpty()
+        tty.setraw(self._slave)
+        os.set_blocking(self._master, False)
+        if self.link_path.is_symlink() or self.link_path.exists():
+            if not self.link_path.is_symlink():
+                raise FileExistsError(f"{self.link_path} exists and is not a symlink; refusing to replace it")
+            self.link_path.unlink()
+        self.link_path.parent.mkdir(parents=True, exist_ok=True)
+        self.link_path.symlink_to(os.ttyname(self._slave))
+        self._loop = asyncio.get_running_loop()
+        self._loop.add_reader(self._master, self._on_readable)
+        if self.clock is not None:
+            self._t0 = self.clock()
+        return self
+
+    async def __aexit__(self, *exc) -> None:
+        for h in self._pending:
+            h.cancel()
+        if self._master is not None:
+            self._loop.remove_reader(self._master)
+            os.close(self._master)
+            os.close(self._slave)
+            self._master = self._slave = None
+        if self.link_path.is_symlink():
+            self.link_path.unlink()
+
+    @property
+    def device(self) -> str:
+        return os.ttyname(self._slave)
+
+    def _on_readable(self) -> None:
+        try:
+            data = os.read(self._master, 4096)
+        except (BlockingIOError, InterruptedError):
+            return
+        except OSError:  # EIO: no client has the slave open
+            return
+        if self.clock is not None:
+            self.bus.advance_to(self.clock() - self._t0)
+        for pkt in self.parser.feed(data):
+            replies = self.bus.handle(pkt)
+            if not replies:
+                continue
+            delay = self.bus.return_delay_s(pkt.dxl_id if pkt.dxl_id != 0xFE else min(self.bus.servos))
+            payload = b"".join(replies)
+            if delay <= 0:
+                self._send(payload)
+            else:
+                h = self._loop.call_later(delay, self._send, payload)
+                self._pending.add(h)
+
+    def _send(self, payload: bytes) -> None:
+        if self._master is None:
+            return
+        try:
+            os.write(self._master, payload)
+        except OSError as exc:
+            log.warning("virtual dxl: write failed: %s", exc)

@@ -1,0 +1,168 @@
+"""A virtual XM430-W350-T: control-table semantics and a position loop with profiles.
+
+Pure state machine: ``handle_*`` methods return (error byte, data); ``advance(dt)`` moves the
+horn. No I/O, no clock: the bus server (or the plant, in lockstep) advances time.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+from arm_driver import control_table as CT
+from arm_driver.protocol import ALERT_BIT, HardwareError, StatusError, from_le, le
+
+TABLE_SIZE = 662  # up to indirect data 56
+F = CT.XM430
+
+
+@dataclass
+class VirtualServo:
+    dxl_id: int
+    table: bytearray = field(default_factory=lambda: bytearray(TABLE_SIZE))
+    position_ticks: float = float(CT.TICK_CENTER)
+    velocity_ticks_s: float = 0.0
+    #: External load current (A) the plant may set (gravity, inertia); added to present current.
+    load_current_a: float = 0.0
+    time_s: float = 0.0
+    pending_reg_write: tuple[int, bytes] | None = None
+
+    def __post_init__(self):
+        for name, value in CT.DEFAULTS.items():
+            self._put(name, value)
+        self._put("id", self.dxl_id)
+        self._put("present_position", int(round(self.position_ticks)))
+        self._put("goal_position", int(round(self.position_ticks)))
+
+    # --- table access --------------------------------------------------------------------
+
+    def _put(self, name: str, value: int) -> None:
+        f = F[name]
+        self.table[f.address : f.address + f.size] = le(int(value), f.size)
+
+    def get(self, name: str) -> int:
+        f = F[name]
+        return from_le(bytes(self.table[f.address : f.address + f.size]), f.signed)
+
+    @property
+    def torque_on(self) -> bool:
+        return self.get("torque_enable") == 1
+
+    @property
+    def error_flags(self) -> int:
+        return ALERT_BIT if self.get("hardware_error_status") else 0
+
+    def read(self, address: int, length: int) -> tuple[int, bytes]:
+        if address < 0 or length < 0 or address + length > TABLE_SIZE:
+            return StatusError.DATA_RANGE | self.error_flags, b""
+        return self.error_flags, bytes(self.table[address : address + length])
+
+    def write(self, address: int, data: bytes) -> int:
+        """Apply a write; returns the status error byte (alert bit included)."""
+        err = self._check_write(address, data)
+        if err:
+            return err | self.error_flags
+        a = address
+        while a < address + len(data):
+            f = CT.XM430_BY_ADDRESS.get(a)
+            if f is None:  # indirect data etc: raw bytes
+                self.table[a] = data[a - address]
+                a += 1
+                continue
+            chunk = bytes(data[a - address : a - address + f.size])
+            self.table[a : a + f.size] = chunk
+            if f.name == "id":
+                self.dxl_id = chunk[0]
+            if f.name == "operating_mode":  # e-manual: mode change resets profiles
+                self._put("profile_velocity", 0)
+                self._put("profile_acceleration", 0)
+            a += f.size
+        return self.error_flags
+
+    def _check_write(self, address: int, data: bytes) -> int:
+        end = address + len(data)
+        if address < 0 or end > TABLE_SIZE or not data:
+            return StatusError.DATA_LENGTH
+        a = address
+        while a < end:
+            f = CT.XM430_BY_ADDRESS.get(a)
+            if f is None:
+                if 224 <= a < 252 or 634 <= a < 662:  # indirect data
+                    a += 1
+                    continue
+                return StatusError.ACCESS  # undefined or mid-field address
+            if f.access != "RW":
+                return StatusError.ACCESS
+            if f.eeprom and self.torque_on:
+                return StatusError.ACCESS
+            if a + f.size > end:
+                return StatusError.DATA_LENGTH
+            v = from_le(bytes(data[a - address : a - address + f.size]), f.signed)
+            if (f.minimum is not None and v < f.minimum) or (f.maximum is not None and v > f.maximum):
+                return StatusError.DATA_RANGE
+            if f.name == "goal_position" and self.get("operating_mode") == 3:
+                if not self.get("min_position_limit") <= v <= self.get("max_position_limit"):
+                    return StatusError.DATA_LIMIT
+            if f.name == "torque_enable" and v == 1 and self.get("hardware_error_status"):
+                return StatusError.RESULT_FAIL  # only a reboot re-enables torque after a fault
+            a += f.size
+        return 0
+
+    # --- faults and reboot -----------------------------------------------------------------
+
+    def inject_hardware_error(self, bits: HardwareError) -> None:
+        self._put("hardware_error_status", self.get("hardware_error_status") | int(bits))
+        if int(bits) & self.get("shutdown"):
+            self._put("torque_enable", 0)
+
+    def reboot(self) -> None:
+        self._put("hardware_error_status", 0)
+        self._put("torque_enable", 0)
+        self.velocity_ticks_s = 0.0
+
+    # --- dynamics ---------------------------------------------------------------------------
+
+    def advance(self, dt_s: float) -> None:
+        """Move the horn for ``dt_s``: trapezoidal profile toward Goal Position (mode 3)."""
+        if dt_s <= 0:
+            return
+        self.time_s += dt_s
+        v = self.velocity_ticks_s
+        if self.torque_on and self.get("operating_mode") in (3, 4, 5):
+            goal = float(self.get("goal_position"))
+            vlim = self.get("velocity_limit") * 0.229 / 60.0 * 4096.0
+            pv = self.get("profile_velocity") * 0.229 / 60.0 * 4096.0
+            vmax = min(pv, vlim) if pv > 0 else vlim
+            pa = self.get("profile_acceleration") * 214.577 / 3600.0 * 4096.0
+            amax = pa if pa > 0 else math.inf
+            e = goal - self.position_ticks
+            # fastest speed from which we can still stop at the goal
+            v_stop = math.sqrt(2.0 * amax * abs(e)) if math.isfinite(amax) else math.inf
+            v_des = math.copysign(min(vmax, v_stop, abs(e) / dt_s), e)
+            dv = v_des - v
+            if math.isfinite(amax):
+                dv = max(-amax * dt_s, min(amax * dt_s, dv))
+            v_new = v + dv
+            self.position_ticks += 0.5 * (v + v_new) * dt_s
+            if abs(goal - self.position_ticks) < 0.5 and abs(v_new) < amax * dt_s + 1e-9:
+                self.position_ticks, v_new = goal, 0.0
+            accel = (v_new - v) / dt_s
+            self.velocity_ticks_s = v_new
+        else:
+            accel = 0.0
+            self.velocity_ticks_s = 0.0
+        self._put("present_position", int(round(self.position_ticks)))
+        self._put("present_velocity", int(round(self.velocity_ticks_s * 60.0 / 4096.0 / 0.229)))
+        # current: the plant's load plus a term for accelerating the geared rotor (chosen)
+        amps = self.load_current_a + 2.0e-5 * accel if self.torque_on else 0.0
+        self._put("present_current", max(-1193, min(1193, CT.a_to_current_units(amps))))
+        self._put("moving", 1 if abs(self.velocity_ticks_s) > 1.0 else 0)
+        self._put("realtime_tick", int(self.time_s * 1000.0) % 32768)
+
+    @property
+    def position_rad(self) -> float:
+        return CT.ticks_to_rad(self.position_ticks)
+
+    @property
+    def velocity_rad_s(self) -> float:
+        return self.velocity_ticks_s * CT.RAD_PER_TICK
