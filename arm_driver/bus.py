@@ -48,9 +48,15 @@ class BusStats:
     bad_length: int
     garbage_bytes: int
     unexpected_packets: int
+    malformed_replies: int  # CRC fine, but wrong length for the request
     rtt_p50_ms: float | None
     rtt_p99_ms: float | None
     rtt_max_ms: float | None
+
+
+def _length_is(n: int) -> Callable[[P.Packet], bool]:
+    # An error status carries no data; let it through so the error is reported.
+    return lambda p: len(p.params) == n or (p.error is not None and p.error.code != P.StatusError.NONE)
 
 
 class DynamixelBus:
@@ -72,14 +78,16 @@ class DynamixelBus:
         self._lock = asyncio.Lock()
         self._parser = P.StreamParser()
         self._rtt = deque(maxlen=rtt_window)
-        self._n = {"transactions": 0, "retries": 0, "timeouts": 0, "unexpected": 0}
+        self._n = {"transactions": 0, "retries": 0, "timeouts": 0, "unexpected": 0,
+                   "malformed": 0}
         #: Set when any status carried the alert bit, per ID (cleared by reboot).
         self.alerts: set[int] = set()
 
     # --- core ------------------------------------------------------------------------------
 
     async def _transact(self, what: str, packet: bytes, expect_ids: Sequence[int],
-                        *, fast: bool = False) -> dict[int, P.Packet]:
+                        *, fast: bool = False,
+                        valid: Callable[[P.Packet], bool] | None = None) -> dict[int, P.Packet]:
         """Send ``packet`` and collect one status per expected ID (or one fast-sync status).
         Retries the whole transaction on timeout; raises DxlTimeout after the last try."""
         async with self._lock:
@@ -105,6 +113,9 @@ class DynamixelBus:
                     if not data:
                         continue
                     for pkt in self._parser.feed(data):
+                        if valid is not None and pkt.is_status and not valid(pkt):
+                            self._n["malformed"] += 1  # right CRC, wrong shape: wait, retry
+                            continue
                         self._accept(pkt, expect_ids, got, fast)
                     if fast and P.BROADCAST_ID in got:
                         break
@@ -140,18 +151,15 @@ class DynamixelBus:
     async def ping(self, dxl_id: int) -> tuple[int, int]:
         """-> (model number, firmware version)."""
         what = f"ping ID {dxl_id}"
-        pkt = self._check(what, (await self._transact(what, P.ping(dxl_id), [dxl_id]))[dxl_id])
-        if len(pkt.params) != 3:
-            raise DxlError(f"{what}: reply has {len(pkt.params)} parameter bytes, expected 3")
+        got = await self._transact(what, P.ping(dxl_id), [dxl_id], valid=_length_is(3))
+        pkt = self._check(what, got[dxl_id])
         return P.from_le(pkt.params[:2]), pkt.params[2]
 
     async def read(self, dxl_id: int, address: int, length: int) -> bytes:
         what = f"read ID {dxl_id} addr {address} len {length}"
-        pkt = self._check(what, (await self._transact(what, P.read(dxl_id, address, length),
-                                                      [dxl_id]))[dxl_id])
-        if len(pkt.params) != length:
-            raise DxlError(f"{what}: reply has {len(pkt.params)} bytes")
-        return pkt.params
+        got = await self._transact(what, P.read(dxl_id, address, length), [dxl_id],
+                                   valid=_length_is(length))
+        return self._check(what, got[dxl_id]).params
 
     async def write(self, dxl_id: int, address: int, data: bytes) -> None:
         what = f"write ID {dxl_id} addr {address}"
@@ -165,19 +173,16 @@ class DynamixelBus:
 
     async def sync_read(self, address: int, length: int, ids: Sequence[int]) -> dict[int, bytes]:
         what = f"sync read addr {address} len {length}"
-        got = await self._transact(what, P.sync_read(address, length, ids), list(ids))
-        out = {}
-        for i in ids:
-            pkt = self._check(what, got[i])
-            if len(pkt.params) != length:
-                raise DxlError(f"{what}: ID {i} replied {len(pkt.params)} bytes")
-            out[i] = pkt.params
-        return out
+        got = await self._transact(what, P.sync_read(address, length, ids), list(ids),
+                                   valid=_length_is(length))
+        return {i: self._check(what, got[i]).params for i in ids}
 
     async def fast_sync_read(self, address: int, length: int, ids: Sequence[int]) -> dict[int, bytes]:
         what = f"fast sync read addr {address} len {length}"
-        got = await self._transact(what, P.sync_read(address, length, ids, fast=True), list(ids),
-                                   fast=True)
+        n_expected = len(ids)
+        got = await self._transact(
+            what, P.sync_read(address, length, ids, fast=True), list(ids), fast=True,
+            valid=lambda p: p.dxl_id != P.BROADCAST_ID or len(p.raw) == 8 + n_expected * (length + 4))
         try:
             entries = P.decode_fast_sync_status(got[P.BROADCAST_ID], length)
         except ValueError as exc:
@@ -211,6 +216,7 @@ class DynamixelBus:
             bad_length=r[P.Reject.BAD_LENGTH],
             garbage_bytes=r[P.Reject.GARBAGE],
             unexpected_packets=self._n["unexpected"],
+            malformed_replies=self._n["malformed"],
             rtt_p50_ms=None if rtt is None else float(np.percentile(rtt, 50)),
             rtt_p99_ms=None if rtt is None else float(np.percentile(rtt, 99)),
             rtt_max_ms=None if rtt is None else float(rtt.max()),

@@ -122,10 +122,16 @@ class VirtualServo:
 
     # --- dynamics ---------------------------------------------------------------------------
 
-    def advance(self, dt_s: float) -> None:
-        """Move the horn for ``dt_s``: trapezoidal profile toward Goal Position (mode 3)."""
+    def advance(self, dt_s: float, max_step_s: float = 1e-3) -> None:
+        """Move the horn for ``dt_s`` in steps of at most ``max_step_s`` (the XM430's own
+        position loop runs at ~1 kHz): trapezoidal profile toward Goal Position."""
         if dt_s <= 0:
             return
+        n = max(1, math.ceil(dt_s / max_step_s - 1e-9))
+        for _ in range(n):
+            self._step(dt_s / n)
+
+    def _step(self, dt_s: float) -> None:
         self.time_s += dt_s
         v = self.velocity_ticks_s
         if self.torque_on and self.get("operating_mode") in (3, 4, 5):
