@@ -16,6 +16,7 @@ from typing import Any
 import numpy as np
 
 from companion.config.vehicle import load_vehicle
+from companion.mission.trajectories import paper_experiment_trajectory, paper_sim_trajectory
 from companion.model import (
     ArmJointState,
     UavMotion,
@@ -23,7 +24,6 @@ from companion.model import (
     coupling_wrench_exact,
     coupling_wrench_paper,
 )
-from companion.mission.trajectories import paper_experiment_trajectory, paper_sim_trajectory
 
 STATE_KEYS_3 = ("rpy", "v_b", "w_b", "a_b", "dw_b")
 STATE_KEYS_ARM = ("q", "dq", "ddq")

@@ -51,11 +51,50 @@ def model_figures() -> dict:
     }
 
 
+def arm_bus_figures(cycles: int = 500) -> dict:
+    """One arm cycle = sync write of 4 goals + fast sync read of current/velocity/position,
+    through a real pty to the virtual servos (return delay 0). A pty has no UART or USB
+    latency: this measures the Python stack, not the wire."""
+    import asyncio
+    import tempfile
+
+    from arm_driver.bus import DynamixelBus
+    from arm_driver.manipulator import OpenManipulatorX
+    from arm_driver.transport import SerialTransport
+    from sim_bridge.dxl.bus import VirtualDxlBus
+    from sim_bridge.dxl.pty_server import PtyDxlServer
+
+    async def run() -> dict:
+        vbus = VirtualDxlBus.open_manipulator_x()
+        for sv in vbus.servos.values():
+            sv._put("return_delay_time", 0)
+        with tempfile.TemporaryDirectory() as d:
+            async with PtyDxlServer(vbus, f"{d}/omx"), SerialTransport(f"{d}/omx") as tr:
+                bus = DynamixelBus(tr)
+                arm = OpenManipulatorX(bus)
+                await arm.set_torque(True)
+                per = []
+                for k in range(cycles):
+                    t0 = time.perf_counter()
+                    await arm.command([0.1 * np.sin(k / 50.0)] * 4)
+                    await arm.read_state()
+                    per.append((time.perf_counter() - t0) * 1e3)
+                st = bus.stats()
+        per = np.array(per)
+        return {"cycle_ms_p50": float(np.percentile(per, 50)),
+                "cycle_ms_p99": float(np.percentile(per, 99)),
+                "fast_sync_read_rtt_ms_p50": st.rtt_p50_ms, "fast_sync_read_rtt_ms_p99": st.rtt_p99_ms,
+                "timeouts": st.timeouts, "cycles": cycles}
+
+    return asyncio.run(run())
+
+
 def main() -> int:
     figures = {
         "machine": {"python": sys.version.split()[0], "platform": platform.platform(),
                     "processor": platform.machine()},
         "model": model_figures(),
+        "arm_bus_pty": arm_bus_figures(),
     }
     json.dump(figures, sys.stdout, indent=2)
     sys.stdout.write("\n")

@@ -41,14 +41,15 @@ def dh_transforms(vehicle, q):
     return out
 
 
-def links(vehicle, q, dq, ddq, w0, dw0, a0, v0_rel=np.zeros(3)):
+def links(vehicle, q, dq, ddq, w0, dw0, a0, v0_rel=None):
     """Outward recursion. w0, dw0, a0 are the body frame's absolute angular velocity,
     angular acceleration and the inertial acceleration of o (minus gravity, if wanted), body
     axes. Returns a list of dicts per link, quantities in body axes."""
     z = np.array([0.0, 0.0, 1.0])
     R_b = np.eye(3)
     o_b = np.zeros(3)
-    w, dw, a, v = w0.copy(), dw0.copy(), a0.copy(), v0_rel.copy()  # link i-1 axes
+    v = np.zeros(3) if v0_rel is None else np.asarray(v0_rel, float).copy()
+    w, dw, a = w0.copy(), dw0.copy(), a0.copy()  # link i-1 axes
     res = []
     for (R, P), link, dqi, ddqi in zip(dh_transforms(vehicle, q), vehicle.arm.links, dq, ddq):
         Rt = R.T
