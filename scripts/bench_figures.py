@@ -80,13 +80,52 @@ def arm_bus_figures(cycles: int = 500) -> dict:
                     await arm.read_state()
                     per.append((time.perf_counter() - t0) * 1e3)
                 st = bus.stats()
+                # state reads alone, back to back
+                t0 = time.perf_counter()
+                n_reads = 1000
+                for _ in range(n_reads):
+                    await arm.read_state()
+                reads_per_s = n_reads / (time.perf_counter() - t0)
+                # driver overhead: the same read with the server's work excluded is not
+                # separable over a pty; time the host-side encode + parse + decode instead
+                from arm_driver import control_table as CT
+                from arm_driver import protocol as P
+
+                reply = P.encode_fast_sync_status([(i, 0, bytes(10)) for i in (11, 12, 13, 14)])
+                parser = P.StreamParser()
+
+                def host_side():
+                    P.sync_read(126, 10, [11, 12, 13, 14], fast=True)
+                    (pkt,) = parser.feed(reply)
+                    for e in P.decode_fast_sync_status(pkt, 10):
+                        CT.decode_state_block(e.data)
+
+                host_us = median_us(host_side, n=2000, repeats=5)
         per = np.array(per)
-        return {"cycle_ms_p50": float(np.percentile(per, 50)),
+        n_req, n_rep = 18, 8 + 4 * (10 + 4)
+        wire = {f"{b // 1000}_kbps_ms": (n_req + n_rep) * 10 / b * 1e3 for b in (1_000_000, 4_000_000)}
+        return {"state_reads_per_s": reads_per_s, "target_reads_per_s_min": 500,
+                "host_codec_us_per_transaction": host_us, "target_overhead_us_max": 200,
+                "fast_sync_read_wire_time": {"bytes": n_req + n_rep, **wire},
+                "cycle_ms_p50": float(np.percentile(per, 50)),
                 "cycle_ms_p99": float(np.percentile(per, 99)),
                 "fast_sync_read_rtt_ms_p50": st.rtt_p50_ms, "fast_sync_read_rtt_ms_p99": st.rtt_p99_ms,
                 "timeouts": st.timeouts, "cycles": cycles}
 
     return asyncio.run(run())
+
+
+def codec_figures() -> dict:
+    from arm_driver import protocol as P
+
+    stream = b"".join(P.encode_status(11 + (k % 4), 0, bytes(10)) for k in range(1000))
+    t0 = time.perf_counter()
+    reps = 20
+    for _ in range(reps):
+        n = len(P.StreamParser().feed(stream))
+    parse_s = (time.perf_counter() - t0) / reps
+    enc_us = median_us(lambda: P.encode_status(11, 0, bytes(10)), n=5000, repeats=5)
+    return {"parse_packets_per_s": n / parse_s, "encode_status_us": enc_us}
 
 
 def main() -> int:
@@ -95,6 +134,7 @@ def main() -> int:
                     "processor": platform.machine()},
         "model": model_figures(),
         "arm_bus_pty": arm_bus_figures(),
+        "codec": codec_figures(),
     }
     json.dump(figures, sys.stdout, indent=2)
     sys.stdout.write("\n")

@@ -176,11 +176,15 @@ async def test_open_missing_port_is_a_clear_error(tmp_path):
 
 
 def test_official_robotis_sdk_against_virtual_servos(tmp_path):
-    """The ROBOTIS DynamixelSDK (third-party client) talks to the virtual servos."""
+    """The ROBOTIS DynamixelSDK, a second client: it reads the present position that our
+    driver commanded as a goal and the servo reached."""
     import threading
+    import time
 
     dxl = pytest.importorskip("dynamixel_sdk")
     vbus = VirtualDxlBus.open_manipulator_x()
+    for s in vbus.servos.values():
+        s._put("return_delay_time", 0)
     path = tmp_path / "omx_sdk"
     ready, stop = threading.Event(), threading.Event()
 
@@ -195,30 +199,38 @@ def test_official_robotis_sdk_against_virtual_servos(tmp_path):
     th = threading.Thread(target=serve, daemon=True)
     th.start()
     assert ready.wait(5)
+    q_goal = [0.25, -0.5, -1.0, 0.75]
     try:
+        async def drive():
+            async with SerialTransport(str(path)) as tr:
+                arm = OpenManipulatorX(DynamixelBus(tr, timeout_s=0.05))
+                await arm.set_torque(True)
+                await arm.command(q_goal)
+                for _ in range(200):
+                    st = await arm.read_state()
+                    if np.allclose(st.q_rad, q_goal, atol=0.5 * CT.RAD_PER_TICK) and not st.dq_rad_s.any():
+                        return st
+                    await asyncio.sleep(0.01)
+                raise AssertionError(f"servos did not reach the goal: {st}")
+
+        asyncio.run(drive())
         port = dxl.PortHandler(str(path))
         assert port.openPort()
         assert port.setBaudRate(1_000_000)
         ph = dxl.PacketHandler(2.0)
         model, res, err = ph.ping(port, 11)
         assert (res, err, model) == (dxl.COMM_SUCCESS, 0, 1020)
-        res, err = ph.write1ByteTxRx(port, 11, 64, 1)
-        assert (res, err) == (dxl.COMM_SUCCESS, 0)
-        res, err = ph.write4ByteTxRx(port, 11, 116, 2500)
-        assert (res, err) == (dxl.COMM_SUCCESS, 0)
         gsr = dxl.GroupSyncRead(port, ph, 132, 4)
         for i in (11, 12, 13, 14):
             assert gsr.addParam(i)
-        import time
-
-        deadline = time.monotonic() + 2.0
-        while time.monotonic() < deadline:
-            assert gsr.txRxPacket() == dxl.COMM_SUCCESS
-            if gsr.getData(11, 132, 4) == 2500:
-                break
-            time.sleep(0.01)
-        assert gsr.getData(11, 132, 4) == 2500 and gsr.getData(12, 132, 4) == 2048
+        assert gsr.txRxPacket() == dxl.COMM_SUCCESS
+        got = [gsr.getData(i, 132, 4) for i in (11, 12, 13, 14)]
+        assert got == [CT.rad_to_ticks(q) for q in q_goal]
+        # and a single read of a goal the driver wrote
+        goal, res, err = ph.read4ByteTxRx(port, 12, 116)
+        assert (res, err, goal) == (dxl.COMM_SUCCESS, 0, CT.rad_to_ticks(q_goal[1]))
         port.closePort()
+        time.sleep(0.01)
     finally:
         stop.set()
         th.join(5)
