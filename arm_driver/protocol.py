@@ -112,7 +112,8 @@ def unstuff(body: bytes) -> bytes:
     return body.replace(b"\xff\xff\xfd\xfd", b"\xff\xff\xfd")
 
 
-def _frame(dxl_id: int, body: bytes, *, do_stuff: bool = True) -> bytes:
+def frame(dxl_id: int, body: bytes, *, do_stuff: bool = True) -> bytes:
+    """Header, ID, LEN and CRC around ``body`` (instruction + params); stuffed by default."""
     if not 0 <= dxl_id <= 0xFE:
         raise ValueError(f"Dynamixel ID must be 0..254, got {dxl_id}")
     sb = stuff(body) if do_stuff else body
@@ -123,11 +124,11 @@ def _frame(dxl_id: int, body: bytes, *, do_stuff: bool = True) -> bytes:
 
 
 def encode_instruction(dxl_id: int, instruction: int, params: bytes = b"") -> bytes:
-    return _frame(dxl_id, bytes((instruction,)) + bytes(params))
+    return frame(dxl_id, bytes((instruction,)) + bytes(params))
 
 
 def encode_status(dxl_id: int, error: int, params: bytes = b"") -> bytes:
-    return _frame(dxl_id, bytes((STATUS, error & 0xFF)) + bytes(params))
+    return frame(dxl_id, bytes((STATUS, error & 0xFF)) + bytes(params))
 
 
 def le(value: int, size: int) -> bytes:

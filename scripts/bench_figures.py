@@ -67,7 +67,7 @@ def arm_bus_figures(cycles: int = 500) -> dict:
     async def run() -> dict:
         vbus = VirtualDxlBus.open_manipulator_x()
         for sv in vbus.servos.values():
-            sv._put("return_delay_time", 0)
+            sv.preset("return_delay_time", 0)
         with tempfile.TemporaryDirectory() as d:
             async with PtyDxlServer(vbus, f"{d}/omx"), SerialTransport(f"{d}/omx") as tr:
                 bus = DynamixelBus(tr)

@@ -43,9 +43,9 @@ class VirtualDxlBus:
     def open_manipulator_x(ids=(11, 12, 13, 14, 15)) -> VirtualDxlBus:
         bus = VirtualDxlBus(VirtualServo(i) for i in ids)
         for i in ids:
-            bus.servos[i]._put("baud_rate", 3)  # OpenMANIPULATOR-X runs at 1 Mbps
+            bus.servos[i].preset("baud_rate", 3)  # OpenMANIPULATOR-X runs at 1 Mbps
         if 15 in bus.servos:
-            bus.servos[15]._put("operating_mode", 5)  # gripper: current-based position
+            bus.servos[15].preset("operating_mode", 5)  # gripper: current-based position
         return bus
 
     def advance_to(self, t_s: float) -> None:
@@ -81,7 +81,7 @@ class VirtualDxlBus:
             if self.faults.oversize_next_replies > 0:
                 self.faults.oversize_next_replies -= 1
                 body = r[7:-2] + bytes(300)
-                r = P._frame(r[4], body, do_stuff=False)
+                r = P.frame(r[4], body, do_stuff=False)
             if self.faults.corrupt_next_replies > 0:
                 self.faults.corrupt_next_replies -= 1
                 self.counters.corrupted += 1

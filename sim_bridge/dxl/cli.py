@@ -37,9 +37,9 @@ def run_dxl(args) -> int:
         return 2
     bus = VirtualDxlBus.open_manipulator_x(ids)
     for s in bus.servos.values():
-        s._put("baud_rate", by_rate[args.baud])
+        s.preset("baud_rate", by_rate[args.baud])
         if args.return_delay_us is not None:
-            s._put("return_delay_time", max(0, min(254, args.return_delay_us // 2)))
+            s.preset("return_delay_time", max(0, min(254, args.return_delay_us // 2)))
 
     async def main() -> None:
         stop = asyncio.Event()

@@ -40,6 +40,13 @@ class VirtualServo:
         f = F[name]
         self.table[f.address : f.address + f.size] = le(int(value), f.size)
 
+    def preset(self, name: str, value: int) -> None:
+        """Set a control-table field directly, bypassing access rules: bench setup (IDs,
+        return delay, operating mode) as if configured beforehand with the ROBOTIS Wizard."""
+        if name not in F:
+            raise KeyError(f"unknown XM430 control-table field '{name}'")
+        self._put(name, value)
+
     def get(self, name: str) -> int:
         f = F[name]
         return from_le(bytes(self.table[f.address : f.address + f.size]), f.signed)

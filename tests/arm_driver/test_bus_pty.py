@@ -22,7 +22,7 @@ class Rig:
     def __init__(self, tmp_path):
         self.vbus = VirtualDxlBus.open_manipulator_x()
         for s in self.vbus.servos.values():
-            s._put("return_delay_time", 0)
+            s.preset("return_delay_time", 0)
         self.path = tmp_path / "omx"
 
     async def __aenter__(self):
@@ -184,7 +184,7 @@ def test_official_robotis_sdk_against_virtual_servos(tmp_path):
     dxl = pytest.importorskip("dynamixel_sdk")
     vbus = VirtualDxlBus.open_manipulator_x()
     for s in vbus.servos.values():
-        s._put("return_delay_time", 0)
+        s.preset("return_delay_time", 0)
     path = tmp_path / "omx_sdk"
     ready, stop = threading.Event(), threading.Event()
 
