@@ -24,17 +24,34 @@ def _skew_stack(w: np.ndarray) -> np.ndarray:
     return S
 
 
+def _assemble(model: VehicleModel, r_omc, r_omc_d, r_omc_dd, I_man, I_man_dot, spread
+              ) -> VariableInertiaParameters:
+    """r_oc and its derivatives are derived: r_oc = (m_man / m_s) r_omc, the UAV's own
+    centroid sitting at o."""
+    k = model.mass_arm_kg / model.mass_total_kg
+    return VariableInertiaParameters(
+        r_oc_frd_m=k * r_omc,
+        r_oc_dot_frd_m_s=k * r_omc_d,
+        r_oc_ddot_frd_m_s2=k * r_omc_dd,
+        r_omc_frd_m=r_omc,
+        r_omc_dot_frd_m_s=r_omc_d,
+        r_omc_ddot_frd_m_s2=r_omc_dd,
+        inertia_man_o_frd_kgm2=I_man,
+        inertia_man_o_dot_frd_kgm2_s=I_man_dot,
+        spread_momentum_frd_nms=spread,
+    )
+
+
 def variable_inertia_parameters_from_links(
     model: VehicleModel, kin: LinkKinematics
 ) -> VariableInertiaParameters:
     m = model.link_mass_kg
-    m_man, m_s = model.mass_arm_kg, model.mass_total_kg
+    m_man = model.mass_arm_kg
     p, v, a, w, R = (kin.pos_frd_m, kin.vel_frd_m_s, kin.acc_frd_m_s2, kin.rates_frd_rad_s,
                      kin.R_frd_link)
     r_omc = m @ p / m_man
     r_omc_d = m @ v / m_man
     r_omc_dd = m @ a / m_man
-    k = m_man / m_s  # r_oc = (m_man / m_s) r_omc: the UAV's own centroid sits at o
 
     I_body = np.einsum("nij,njk,nlk->nil", R, model.link_inertia_kgm2, R)  # R I R^T
     pp = np.einsum("n,ni,ni->", m, p, p)
@@ -51,17 +68,7 @@ def variable_inertia_parameters_from_links(
     dv = v - r_omc_d
     spread = np.einsum("nij,nj->i", I_body, w) + m @ np.cross(dp, dv)
 
-    return VariableInertiaParameters(
-        r_oc_frd_m=k * r_omc,
-        r_oc_dot_frd_m_s=k * r_omc_d,
-        r_oc_ddot_frd_m_s2=k * r_omc_dd,
-        r_omc_frd_m=r_omc,
-        r_omc_dot_frd_m_s=r_omc_d,
-        r_omc_ddot_frd_m_s2=r_omc_dd,
-        inertia_man_o_frd_kgm2=I_man,
-        inertia_man_o_dot_frd_kgm2_s=I_man_dot,
-        spread_momentum_frd_nms=spread,
-    )
+    return _assemble(model, r_omc, r_omc_d, r_omc_dd, I_man, I_man_dot, spread)
 
 
 def variable_inertia_parameters_reference(
@@ -96,15 +103,4 @@ def variable_inertia_parameters(model: VehicleModel, arm: ArmJointState) -> Vari
         Y = oI if Y is None else Y + oI
     I_man = Y.matrix()[3:, 3:]
     hg = pin.computeCentroidalMomentum(M, d)  # uses the kinematics computed above
-    k = model.mass_arm_kg / model.mass_total_kg
-    return VariableInertiaParameters(
-        r_oc_frd_m=k * r_omc,
-        r_oc_dot_frd_m_s=k * r_omc_d,
-        r_oc_ddot_frd_m_s2=k * r_omc_dd,
-        r_omc_frd_m=r_omc,
-        r_omc_dot_frd_m_s=r_omc_d,
-        r_omc_ddot_frd_m_s2=r_omc_dd,
-        inertia_man_o_frd_kgm2=I_man,
-        inertia_man_o_dot_frd_kgm2_s=dY[3:, 3:].copy(),
-        spread_momentum_frd_nms=hg.angular.copy(),
-    )
+    return _assemble(model, r_omc, r_omc_d, r_omc_dd, I_man, dY[3:, 3:].copy(), hg.angular.copy())
