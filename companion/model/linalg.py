@@ -19,3 +19,18 @@ def cross_rows(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
     b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
     return np.stack((a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0), axis=-1)
+
+
+def solve3(A: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Solve a non-singular 3x3 system by the adjugate (``numpy.linalg.solve`` costs ~20 us
+    on a 3x3 here, argument handling again)."""
+    (a, b_, c), (d, e, f), (g, h, i) = A.tolist()
+    x, y, z = b.tolist()
+    A00, A01, A02 = e * i - f * h, c * h - b_ * i, b_ * f - c * e
+    A10, A11, A12 = f * g - d * i, a * i - c * g, c * d - a * f
+    A20, A21, A22 = d * h - e * g, b_ * g - a * h, a * e - b_ * d
+    det = a * A00 + b_ * A10 + c * A20
+    if det == 0.0:
+        raise ZeroDivisionError("solve3: singular matrix")
+    return np.array((A00 * x + A01 * y + A02 * z, A10 * x + A11 * y + A12 * z,
+                     A20 * x + A21 * y + A22 * z)) / det

@@ -1,0 +1,43 @@
+"""One interface over the controllers: ``Controller.step(state, ref, memory, dt)``.
+
+A :class:`Controller` is frozen: it holds the parameters and the controller's *own* vehicle
+model (never the plant's), and every call returns a new memory. The same object runs in the
+in-process simulation, against the SITL bridge and in flight.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from companion.control.annb import AnnbMemory, AnnbParams, annb_initial_memory, annb_step
+from companion.control.pid import PidMemory, PidParams, pid_initial_memory, pid_step
+from companion.control.types import ControlOutput, Reference, VehicleState
+from companion.model.arm import VehicleModel
+
+Memory = AnnbMemory | PidMemory
+
+
+@dataclass(frozen=True, eq=False)
+class Controller:
+    name: str
+    params: AnnbParams | PidParams
+    model: VehicleModel
+
+    @property
+    def kind(self) -> str:
+        return "annb" if isinstance(self.params, AnnbParams) else "pid"
+
+    @property
+    def coupling_model(self) -> str:
+        return self.params.coupling_model
+
+    def initial_memory(self) -> Memory:
+        if isinstance(self.params, AnnbParams):
+            return annb_initial_memory(self.params)
+        return pid_initial_memory(self.params)
+
+    def step(self, state: VehicleState, ref: Reference, memory: Memory,
+             dt_s: float) -> tuple[ControlOutput, Memory]:
+        if isinstance(self.params, AnnbParams):
+            return annb_step(state, ref, self.params, self.model, memory, dt_s)
+        return pid_step(state, ref, self.params, self.model, memory, dt_s)

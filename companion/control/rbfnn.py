@@ -1,0 +1,82 @@
+"""Radial-basis-function networks with online gradient descent, pure functions.
+
+Paper section III: ``s_j(X) = exp(-|X - C_j|^2 / b_j^2)``, output ``W^T S(X)``, update
+``dW/dt = eta E S(X)`` (the attitude-loop law is printed without the derivative; design note 3).
+Gradient descent on ``E^2 / 2`` with ``E = f - W^T S`` gives exactly that sign.
+
+The paper gives no size, centres or widths (design note 6). Ours, all configuration:
+
+* the input of channel i is its two backstepping errors ``(z_{2i-1}, z_{2i})``, each divided by
+  a scale so that the expected range maps to [-1, 1];
+* centres on a regular grid of ``nodes_per_dim`` points per input over [-1, 1];
+* one common width ``b``. A wide kernel (b comparable to the grid's span) makes the network a
+  smooth function of the errors whose output adapts at a rate ``eta |S|^2``; with 7 x 7 nodes
+  and b = 2, ``|S|^2`` is about 33 at the origin, so the paper's eta = 0.04 (z) gives a 0.8 s
+  adaptation time constant.
+
+Projection: after each update a channel whose weight norm exceeds its bound is scaled back onto
+the ball, so the weights stay bounded whatever the error signal does (the sigma/e-modification
+alternatives change the paper's law; projection does not while inside the bound).
+
+Several channels are evaluated together: ``W`` has shape (channels, N).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True, eq=False)
+class RbfLayout:
+    """centres (N, d) in normalised input units; width b (> 0)."""
+
+    centres: np.ndarray
+    width: float
+
+    def __post_init__(self):
+        if self.centres.ndim != 2 or self.centres.shape[0] == 0:
+            raise ValueError(f"RbfLayout.centres must be (N, d), got {self.centres.shape}")
+        if not self.width > 0.0:
+            raise ValueError(f"RbfLayout.width must be > 0, got {self.width}")
+
+    @property
+    def nodes(self) -> int:
+        return self.centres.shape[0]
+
+    @property
+    def input_dim(self) -> int:
+        return self.centres.shape[1]
+
+    @staticmethod
+    def grid(nodes_per_dim: int, input_dim: int, width: float, span: float = 1.0) -> RbfLayout:
+        if nodes_per_dim < 1:
+            raise ValueError("nodes_per_dim must be >= 1")
+        axis = np.linspace(-span, span, nodes_per_dim) if nodes_per_dim > 1 else np.zeros(1)
+        mesh = np.meshgrid(*([axis] * input_dim), indexing="ij")
+        return RbfLayout(np.stack([m.ravel() for m in mesh], axis=1), float(width))
+
+
+def rbf_basis(layout: RbfLayout, X: np.ndarray) -> np.ndarray:
+    """Basis vectors for several channels: X (channels, d) -> S (channels, N)."""
+    diff = X[:, None, :] - layout.centres[None, :, :]
+    return np.exp(-np.einsum("cnd,cnd->cn", diff, diff) / (layout.width * layout.width))
+
+
+def rbf_output(W: np.ndarray, S: np.ndarray) -> np.ndarray:
+    """W^T S per channel: (channels, N) x (channels, N) -> (channels,)."""
+    return np.einsum("cn,cn->c", W, S)
+
+
+def rbf_update(W: np.ndarray, S: np.ndarray, E: np.ndarray, eta: np.ndarray, dt_s: float,
+               w_max: np.ndarray) -> np.ndarray:
+    """One Euler step of ``dW/dt = eta E S`` per channel, then projection onto
+    ``|W_i| <= w_max_i``. Returns a new array; W is not modified."""
+    W_new = W + (dt_s * eta * E)[:, None] * S
+    norms = np.sqrt(np.einsum("cn,cn->c", W_new, W_new))
+    over = norms > w_max
+    if over.any():
+        scale = np.where(over, w_max / np.maximum(norms, 1e-300), 1.0)
+        W_new = W_new * scale[:, None]
+    return W_new

@@ -1,0 +1,131 @@
+"""Pieces shared by the controllers: force -> thrust and tilt, angle wrapping, first-order
+filters, the command filter, and the coupling feed-forward. All pure."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from companion.control.types import VehicleState
+from companion.model.arm import VehicleModel
+from companion.model.coupling import coupling_wrench_exact, coupling_wrench_paper_from_vip
+from companion.model.frames import R_frd2ned
+from companion.model.inertia import variable_inertia_parameters
+from companion.model.linalg import cross3
+from companion.model.types import CouplingWrench, UavMotion
+
+COUPLING_MODELS = ("paper", "exact", "none")
+
+
+def wrap_pi(a: np.ndarray) -> np.ndarray:
+    return (np.asarray(a) + math.pi) % (2.0 * math.pi) - math.pi
+
+
+def thrust_and_tilt(u_ned_n: np.ndarray, yaw_rad: float, max_tilt_rad: float) -> tuple[float, float, float]:
+    """Paper equation desired_thrust_pitch_roll: ``u_m = |u|``,
+    ``phi_d = asin((u_y cos psi - u_x sin psi) / u_m)``,
+    ``theta_d = atan((u_x cos psi + u_y sin psi) / u_z)`` (written with atan2 for u_z < 0,
+    which is the same angle and stays defined if a transient asks for u_z >= 0).
+    Both angles are clipped to ``max_tilt_rad``. Returns (thrust_n, phi_d, theta_d)."""
+    ux, uy, uz = u_ned_n.tolist()
+    um = math.sqrt(ux * ux + uy * uy + uz * uz)
+    if um < 1e-9:
+        return 0.0, 0.0, 0.0
+    c, s = math.cos(yaw_rad), math.sin(yaw_rad)
+    phi = math.asin(max(-1.0, min(1.0, (uy * c - ux * s) / um)))
+    theta = math.atan2(-(ux * c + uy * s), -uz)
+    phi = max(-max_tilt_rad, min(max_tilt_rad, phi))
+    theta = max(-max_tilt_rad, min(max_tilt_rad, theta))
+    return um, phi, theta
+
+
+def lpf_gain(cutoff_hz: float, dt_s: float) -> float:
+    """Discrete first-order low-pass gain ``1 - exp(-2 pi fc dt)``; cutoff 0 = no filter."""
+    if cutoff_hz <= 0.0:
+        return 1.0
+    return 1.0 - math.exp(-2.0 * math.pi * cutoff_hz * dt_s)
+
+
+@dataclass(frozen=True)
+class CommandFilterParams:
+    """Second-order command filter (Farrell et al., command-filtered backstepping):
+    ``x_c'' = wn^2 (x_d - x_c) - 2 zeta wn x_c'``. It supplies the derivatives of the virtual
+    controls phi_d, theta_d that the paper leaves out (design note 6). wn must sit well above
+    the attitude loop's bandwidth (the paper's k7, k8 give ~3.3 rad/s) and well below the
+    control rate."""
+
+    natural_freq_rad_s: float = 40.0
+    damping: float = 1.0
+
+    def __post_init__(self):
+        if not self.natural_freq_rad_s > 0.0 or not self.damping > 0.0:
+            raise ValueError("command filter: natural_freq_rad_s and damping must be > 0")
+
+
+def command_filter_step(p: CommandFilterParams, x: np.ndarray, dx: np.ndarray, x_d: np.ndarray,
+                        dt_s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Semi-implicit Euler step. Returns (x_c, dx_c, ddx_c) after the step; ddx_c is the
+    acceleration used over it."""
+    wn, z = p.natural_freq_rad_s, p.damping
+    ddx = wn * wn * (x_d - x) - 2.0 * z * wn * dx
+    dx_n = dx + ddx * dt_s
+    x_n = x + dx_n * dt_s
+    return x_n, dx_n, ddx
+
+
+@dataclass(frozen=True, eq=False)
+class FeedForward:
+    """Coupling wrench evaluated once per step at (acc0, dw = 0), with the coefficients of its
+    exactly affine dependence on the UAV's accelerations (both forms):
+    ``F(dw) = F0 - m_man R (dw x r_omc)`` and
+    ``tau(a, dw) = tau0 - m_man r_omc x R^T (a - a0) - I_man^o dw``."""
+
+    w0: CouplingWrench
+    acc0_ned_m_s2: np.ndarray  # (3,)
+    m_r_frd_kgm: np.ndarray  # (3,) m_man r_omc, body
+    inertia_o_frd_kgm2: np.ndarray  # (3, 3) I_man^o
+    R_frd2ned: np.ndarray  # (3, 3) attitude it was evaluated at
+
+    def at(self, acc_ned_m_s2: np.ndarray, ang_acc_frd: np.ndarray) -> CouplingWrench:
+        R = self.R_frd2ned
+        da = R.T @ (acc_ned_m_s2 - self.acc0_ned_m_s2)
+        return CouplingWrench(
+            force_ned_n=self.w0.force_ned_n - R @ cross3(ang_acc_frd, self.m_r_frd_kgm),
+            torque_frd_nm=self.w0.torque_frd_nm - cross3(self.m_r_frd_kgm, da)
+            - self.inertia_o_frd_kgm2 @ ang_acc_frd)
+
+
+def coupling_feedforward(model: VehicleModel, mode: str, state: VehicleState,
+                         acc0_ned_m_s2: np.ndarray) -> FeedForward | None:
+    """The feed-forward of ``mode`` ('paper', 'exact'; None for 'none') for the current
+    measured attitude, rates and joints. Which accelerations it is then evaluated at is the
+    controller's choice (design note 8): never measured ones, see :meth:`FeedForward.at`."""
+    if mode == "none":
+        return None
+    R = R_frd2ned(state.rpy_rad)
+    uav = UavMotion(state.rpy_rad, R.T @ state.vel_ned_m_s, state.rates_frd_rad_s,
+                    R.T @ acc0_ned_m_s2, np.zeros(3))
+    vip = variable_inertia_parameters(model, state.arm)
+    if mode == "paper":
+        w0 = coupling_wrench_paper_from_vip(model, uav, vip)
+    elif mode == "exact":
+        w0 = coupling_wrench_exact(model, uav, state.arm)
+    else:
+        raise ValueError(f"coupling model must be one of {COUPLING_MODELS}, got {mode!r}")
+    return FeedForward(w0, np.asarray(acc0_ned_m_s2, dtype=float),
+                       model.mass_arm_kg * vip.r_omc_frd_m, vip.inertia_man_o_frd_kgm2, R)
+
+
+def realised_acc_ned(thrust_n: float, R_frd2ned: np.ndarray, force_dis_ned_n: np.ndarray,
+                     mass_kg: float, g: float) -> np.ndarray:
+    """Translational acceleration the commanded thrust produces along the *current* body axis
+    (plus gravity and the modelled coupling force). Design note 8: the -m_s r_oc x a_o term
+    must use this, not the position loop's wish; with the wish, a tilt error makes a lateral
+    acceleration the feed-forward does not see, whose pendulum torque
+    (m_man |r_omc,z| g ~ 1.4 N m/rad) beats the paper gains' attitude stiffness
+    ((J_b + I_man^o)(1 + k7 k8) ~ 1.2 N m/rad): a loop that diverged in the paper scenario."""
+    a = (force_dis_ned_n - thrust_n * R_frd2ned[:, 2]) / mass_kg
+    a[2] += g
+    return a

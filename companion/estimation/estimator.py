@@ -1,0 +1,90 @@
+"""Vehicle-state assembly and the joint-state filter: measurements -> :class:`VehicleState`.
+
+``estimate(vm, jm, params, memory, dt) -> (VehicleState, memory)``, pure.
+
+* Inertial acceleration from the accelerometer: ``a_ned = R f + g e3`` (design note 5: the
+  NN error needs dz2/dt, which the IMU gives directly), then a first-order low-pass.
+* Angular acceleration: no sensor measures it. Ideal sensors pass the truth (the paper's
+  simulation); otherwise the gyro is low-passed and differentiated.
+* Joints: Present Position is quantised (0.088 deg) and Present Velocity coarse (0.024 rad/s);
+  a third-order kinematic observer (state q, dq, ddq; three poles at ``-joint_bandwidth``)
+  on the position gives dq and ddq. A type-3 observer follows a constant joint acceleration
+  with no steady-state error, so a slow sinusoid comes through with little lag.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from companion.control.shaping import lpf_gain
+from companion.control.types import VehicleState
+from companion.estimation.types import JointMeasurement, VehicleMeasurement
+from companion.model.frames import R_frd2ned
+from companion.model.types import ArmJointState
+
+
+@dataclass(frozen=True)
+class EstimatorParams:
+    """mode: 'ideal' passes ideal sensors' extra truth (angular and joint acceleration)
+    through; 'filtered' derives everything from real-sensor channels."""
+
+    mode: str = "ideal"
+    accel_cutoff_hz: float = 0.0  # 0 = unfiltered
+    gyro_diff_cutoff_hz: float = 20.0
+    joint_bandwidth_rad_s: float = 40.0
+    gravity_m_s2: float = 9.81
+
+    def __post_init__(self):
+        if self.mode not in ("ideal", "filtered"):
+            raise ValueError(f"estimator mode must be 'ideal' or 'filtered', got {self.mode!r}")
+        if self.joint_bandwidth_rad_s <= 0.0:
+            raise ValueError("joint_bandwidth_rad_s must be > 0")
+
+
+@dataclass(frozen=True, eq=False)
+class EstimatorMemory:
+    acc_f: np.ndarray  # (3,) filtered NED acceleration
+    gyro_f: np.ndarray  # (3,) filtered gyro
+    joint: np.ndarray  # (3, n) observer state: q, dq, ddq
+    started: bool = False
+
+
+def estimator_initial_memory(n_joints: int) -> EstimatorMemory:
+    return EstimatorMemory(np.zeros(3), np.zeros(3), np.zeros((3, n_joints)), False)
+
+
+def estimate(vm: VehicleMeasurement, jm: JointMeasurement, p: EstimatorParams,
+             mem: EstimatorMemory, dt_s: float) -> tuple[VehicleState, EstimatorMemory]:
+    R = R_frd2ned(vm.rpy_rad)
+    acc = R @ vm.specific_force_frd_m_s2
+    acc[2] += p.gravity_m_s2
+    if not mem.started:
+        mem = EstimatorMemory(acc, vm.rates_frd_rad_s.copy(),
+                              np.stack((jm.q_rad, jm.dq_rad_s, np.zeros_like(jm.q_rad))), True)
+    acc_f = mem.acc_f + lpf_gain(p.accel_cutoff_hz, dt_s) * (acc - mem.acc_f)
+
+    if p.mode == "ideal" and vm.ang_acc_frd_rad_s2 is not None:
+        ang_acc = vm.ang_acc_frd_rad_s2
+        gyro_f = vm.rates_frd_rad_s
+    else:
+        gyro_f = mem.gyro_f + lpf_gain(p.gyro_diff_cutoff_hz, dt_s) * (vm.rates_frd_rad_s - mem.gyro_f)
+        ang_acc = (gyro_f - mem.gyro_f) / dt_s
+
+    if p.mode == "ideal" and jm.ddq_rad_s2 is not None:
+        arm = ArmJointState(jm.q_rad, jm.dq_rad_s, jm.ddq_rad_s2)
+        joint = mem.joint
+    else:
+        w = p.joint_bandwidth_rad_s
+        q, dq, ddq = mem.joint
+        # predict, then correct with the position innovation (poles at -w, -w, -w)
+        q_p = q + dq * dt_s + 0.5 * ddq * dt_s * dt_s
+        dq_p = dq + ddq * dt_s
+        e = jm.q_rad - q_p
+        joint = np.stack((q_p + 3.0 * w * dt_s * e, dq_p + 3.0 * w * w * dt_s * e,
+                          ddq + w * w * w * dt_s * e))
+        arm = ArmJointState(joint[0], joint[1], joint[2])
+    vs = VehicleState(vm.t_s, vm.pos_ned_m, vm.vel_ned_m_s, vm.rpy_rad, vm.rates_frd_rad_s,
+                      acc_f, ang_acc, arm)
+    return vs, EstimatorMemory(acc_f, gyro_f, joint, True)

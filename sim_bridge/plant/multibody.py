@@ -1,0 +1,233 @@
+"""Truth multibody dynamics of UAV + arm on a floating base (Pinocchio).
+
+The truth plant builds its **own** Pinocchio model from a vehicle description: it shares no
+model object and no kinematics code with ``companion.model`` (the DH transform is written out
+again here on purpose, so an error in one is not silently cancelled by the same error in the
+other). A payload held by the gripper is a point mass on link 4 that only the plant knows of.
+
+Generalised coordinates (Pinocchio free-flyer convention):
+``q = [p_ned (3), quat_xyzw body->NED (4), q_arm (n)]``,
+``v = [v_frd (3), w_frd (3), dq_arm (n)]`` (base velocities in body axes).
+
+Integration: semi-implicit (symplectic) Euler at a fixed step, ``v+ = v + a(q, v) dt`` then
+``q+ = q (+) v+ dt`` on the SE(3) x R^n manifold (``pin.integrate``). Why not RK4: the
+dynamics are smooth at the 1 ms step (fastest mode: the 30 ms motor lag, handled exactly by
+its own discretisation in :mod:`sim_bridge.plant.rotors`), one dynamics evaluation per step
+keeps the simulation well above 20x real time, and symplectic Euler does not drain or pump
+energy from the undamped rigid-body modes the way explicit Euler does. The tests bound the
+integration error against closed-form free flight.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+
+from companion.config.vehicle import VehicleConfig
+from companion.model.linalg import cross3, solve3
+
+#: Tool-centre point on link 4 (ROBOTIS URDF: end-effector 0.126 m along link 4's x axis).
+TOOL_POINT_LINK4_M = np.array([0.126, 0.0, 0.0])
+
+
+def _dh_placement(alpha_prev: float, a_prev: float, d: float, offset: float) -> pin.SE3:
+    """``Rot_x(alpha_{i-1}) Trans_x(a_{i-1}) Rot_z(offset) Trans_z(d)`` as a 4x4 product."""
+    ca, sa = np.cos(alpha_prev), np.sin(alpha_prev)
+    co, so = np.cos(offset), np.sin(offset)
+    Rx = np.array([[1, 0, 0, 0], [0, ca, -sa, 0], [0, sa, ca, 0], [0, 0, 0, 1.0]])
+    Tx = np.eye(4)
+    Tx[0, 3] = a_prev
+    Rz = np.array([[co, -so, 0, 0], [so, co, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1.0]])
+    Tz = np.eye(4)
+    Tz[2, 3] = d
+    T = Rx @ Tx @ Rz @ Tz
+    return pin.SE3(T[:3, :3].copy(), T[:3, 3].copy())
+
+
+@dataclass(frozen=True, eq=False)
+class TruthModel:
+    """The plant's Pinocchio model (free flyer + arm) for one payload mass."""
+
+    model: pin.Model
+    data: pin.Data  # scratch buffer, no state between calls
+    n_joints: int
+    arm_joint_ids: tuple[int, ...]
+    payload_kg: float
+    mass_total_kg: float
+    uav_mass_kg: float
+    uav_inertia_kgm2: np.ndarray  # (3, 3)
+    gravity_m_s2: float
+
+
+def build_truth_model(
+    vehicle: VehicleConfig, payload_kg: float = 0.0, armature_kgm2: float = 0.0
+) -> TruthModel:
+    """Free-flyer UAV + arm; gravity +z (NED). ``armature_kgm2`` is the reflected rotor
+    inertia of each joint's gearmotor (0 when joints are prescribed: it does not matter then)."""
+    m = pin.Model()
+    m.name = f"{vehicle.name}_truth"
+    m.gravity = pin.Motion(np.array([0.0, 0.0, vehicle.gravity_m_s2]), np.zeros(3))
+    root = m.addJoint(0, pin.JointModelFreeFlyer(), pin.SE3.Identity(), "uav")
+    m.appendBodyToJoint(
+        root,
+        pin.Inertia(vehicle.uav.mass_kg, np.zeros(3), np.asarray(vehicle.uav.inertia_frd_kgm2)),
+        pin.SE3.Identity(),
+    )
+    parent = root
+    ids = []
+    for i, (row, link) in enumerate(zip(vehicle.arm.dh, vehicle.arm.links, strict=True)):
+        place = _dh_placement(row.alpha_prev_rad, row.a_prev_m, row.d_m, row.theta_offset_rad)
+        jid = m.addJoint(parent, pin.JointModelRZ(), place, f"arm_joint{i + 1}")
+        m.appendBodyToJoint(
+            jid,
+            pin.Inertia(link.mass_kg, np.asarray(link.com_link_m), np.asarray(link.inertia_com_link_kgm2)),
+            pin.SE3.Identity(),
+        )
+        ids.append(jid)
+        parent = jid
+    if payload_kg < 0.0:
+        raise ValueError(f"payload_kg must be >= 0, got {payload_kg}")
+    if payload_kg > 0.0:
+        m.appendBodyToJoint(
+            ids[-1], pin.Inertia(payload_kg, TOOL_POINT_LINK4_M, np.zeros((3, 3))), pin.SE3.Identity()
+        )
+    n = len(ids)
+    m.armature[6:] = armature_kgm2
+    total = vehicle.uav.mass_kg + sum(lk.mass_kg for lk in vehicle.arm.links) + payload_kg
+    return TruthModel(m, m.createData(), n, tuple(ids), float(payload_kg), float(total),
+                      float(vehicle.uav.mass_kg), np.array(vehicle.uav.inertia_frd_kgm2),
+                      float(vehicle.gravity_m_s2))
+
+
+@dataclass(frozen=True, eq=False)
+class RigidState:
+    """Floating-base state. Arrays are float64; shapes in brackets.
+
+    pos_ned_m [3]: position of o; quat_wxyz [4]: body FRD -> NED, scalar first;
+    vel_frd_m_s [3]: velocity of o in body axes; rates_frd_rad_s [3]: body angular velocity;
+    q_rad, dq_rad_s [n]: arm joints (DH theta_i).
+    """
+
+    pos_ned_m: np.ndarray
+    quat_wxyz: np.ndarray
+    vel_frd_m_s: np.ndarray
+    rates_frd_rad_s: np.ndarray
+    q_rad: np.ndarray
+    dq_rad_s: np.ndarray
+
+    def pin_q(self) -> np.ndarray:
+        w, x, y, z = self.quat_wxyz
+        return np.concatenate((self.pos_ned_m, (x, y, z, w), self.q_rad))
+
+    def pin_v(self) -> np.ndarray:
+        return np.concatenate((self.vel_frd_m_s, self.rates_frd_rad_s, self.dq_rad_s))
+
+    @staticmethod
+    def from_pin(q: np.ndarray, v: np.ndarray) -> RigidState:
+        x, y, z, w = q[3:7]
+        quat = np.array([w, x, y, z])
+        quat /= np.linalg.norm(quat)
+        return RigidState(q[:3].copy(), quat, v[:3].copy(), v[3:6].copy(), q[7:].copy(), v[6:].copy())
+
+
+@dataclass(frozen=True, eq=False)
+class Accelerations:
+    """Result of one dynamics evaluation.
+
+    acc_frd_m_s2 [3]: inertial acceleration of o, body axes (what an ideal accelerometer plus
+    gravity sees); ang_acc_frd_rad_s2 [3]; ddq_rad_s2 [n];
+    mount_force_frd_n, mount_torque_frd_nm [3]: the wrench the arm exerts on the UAV body at
+    the mount, reduced to o, body axes (the paper's force/torque sensor; equal to tau_dis of
+    shared/design.md for the torque).
+    """
+
+    acc_frd_m_s2: np.ndarray
+    ang_acc_frd_rad_s2: np.ndarray
+    ddq_rad_s2: np.ndarray
+    mount_force_frd_n: np.ndarray
+    mount_torque_frd_nm: np.ndarray
+    dv: np.ndarray  # Pinocchio acceleration vector (6 + n), kernel use
+
+
+def accelerations(
+    tm: TruthModel,
+    s: RigidState,
+    wrench_body: np.ndarray,
+    ddq_prescribed: np.ndarray | None = None,
+    tau_joints_nm: np.ndarray | None = None,
+) -> Accelerations:
+    """Forward dynamics of the base with the joints either prescribed (``ddq_prescribed``,
+    hybrid dynamics: the joints' motion is imposed, their torques are whatever it takes) or
+    torque-driven (``tau_joints_nm``, full ABA).
+
+    wrench_body [6]: external generalised force on the base at o in body axes,
+    ``[force_frd_n, torque_frd_nm]`` (propellers + disturbances).
+    """
+    model, data = tm.model, tm.data
+    q, v = s.pin_q(), s.pin_v()
+    n = tm.n_joints
+    if (ddq_prescribed is None) == (tau_joints_nm is None):
+        raise ValueError("give exactly one of ddq_prescribed and tau_joints_nm")
+    if ddq_prescribed is not None:
+        a0 = np.concatenate((np.zeros(6), ddq_prescribed))
+        bias = pin.rnea(model, data, q, v, a0)[:6]  # h_b + M_bj ddq
+        a_base = _solve_composite(pin.crba(model, data, q), wrench_body - bias)
+        dv = np.concatenate((a_base, ddq_prescribed))
+    else:
+        tau = np.concatenate((wrench_body, tau_joints_nm))
+        dv = np.array(pin.aba(model, data, q, v, tau))
+    w, vb = s.rates_frd_rad_s, s.vel_frd_m_s
+    acc_o = dv[:3] + cross3(w, vb)
+    dw = dv[3:6]
+    # Mount wrench from the UAV body alone (a single rigid body with its centroid at o):
+    # m_b (a_o - g) = F_ext + F_mount, J_b dw + w x J_b w = tau_ext + tau_mount.
+    g_body = tm.gravity_m_s2 * gravity_dir_frd(s.quat_wxyz)
+    f_mount = tm.uav_mass_kg * (acc_o - g_body) - wrench_body[:3]
+    J = tm.uav_inertia_kgm2
+    tau_mount = J @ dw + cross3(w, J @ w) - wrench_body[3:]
+    return Accelerations(
+        acc_frd_m_s2=acc_o,
+        ang_acc_frd_rad_s2=dw.copy(),
+        ddq_rad_s2=dv[6:6 + n].copy(),
+        mount_force_frd_n=f_mount,
+        mount_torque_frd_nm=tau_mount,
+        dv=dv,
+    )
+
+
+def gravity_dir_frd(quat_wxyz: np.ndarray) -> np.ndarray:
+    """NED down axis in body axes: third row of R(body -> NED)."""
+    w, x, y, z = quat_wxyz.tolist()
+    return np.array((2.0 * (x * z - w * y), 2.0 * (y * z + w * x), 1.0 - 2.0 * (x * x + y * y)))
+
+
+def _solve_composite(M: np.ndarray, f6: np.ndarray) -> np.ndarray:
+    """Solve ``Y a = f`` for the whole system's composite spatial inertia Y at the base (the
+    top-left 6x6 of the CRBA mass matrix, upper triangle filled). With total mass m, centroid
+    c and inertia I_c about it: ``alpha = I_c^-1 (tau - c x f)``, ``a = f/m + c x alpha``."""
+    rows = M[:6, :6].tolist()  # plain floats: numpy's per-call overhead dominates at 3x3
+    m = rows[0][0]
+    # Upper block is m [c]x^T: row 0 = m (0, c2, -c1), row 1 = m (-c2, 0, c0).
+    c0, c1, c2 = rows[1][5] / m, -rows[0][5] / m, rows[0][4] / m
+    c = np.array((c0, c1, c2))
+    cc = c0 * c0 + c1 * c1 + c2 * c2
+    i00, i01, i02, i11, i12, i22 = (rows[3][3], rows[3][4], rows[3][5], rows[4][4],
+                                    rows[4][5], rows[5][5])
+    # I_c = I_o - m (|c|^2 1 - c c^T)
+    Ic = np.array((
+        (i00 - m * (cc - c0 * c0), i01 + m * c0 * c1, i02 + m * c0 * c2),
+        (i01 + m * c0 * c1, i11 - m * (cc - c1 * c1), i12 + m * c1 * c2),
+        (i02 + m * c0 * c2, i12 + m * c1 * c2, i22 - m * (cc - c2 * c2)),
+    ))
+    f, tau = f6[:3], f6[3:]
+    alpha = solve3(Ic, tau - cross3(c, f))
+    return np.concatenate((f / m + cross3(c, alpha), alpha))
+
+
+def integrate(tm: TruthModel, s: RigidState, dv: np.ndarray, dt: float) -> RigidState:
+    """Semi-implicit Euler step on the configuration manifold."""
+    v_next = s.pin_v() + dv * dt
+    q_next = pin.integrate(tm.model, s.pin_q(), v_next * dt)
+    return RigidState.from_pin(np.asarray(q_next), v_next)

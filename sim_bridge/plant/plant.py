@@ -1,0 +1,172 @@
+"""The truth plant: ``plant_step(state, inputs, params, dt) -> state``, pure.
+
+Python-control's ``update(t, x, u, params)`` shape: the state is a frozen value, the inputs
+are frozen values, ``params`` holds the plant's own Pinocchio models (scratch buffers only) and
+its configuration. Nothing here opens a socket or reads a clock; the autopilot emulator and
+the scenario runner drive it.
+
+Actuators: ``ideal`` applies the commanded collective thrust and body torque directly (the
+paper's simulation); ``rotors`` runs the mixer's speed commands through the first-order motor
+lag and the thrust curve. Joints: ``prescribed`` (q, dq, ddq imposed exactly) or ``servo``
+(XM430 model of :mod:`sim_bridge.plant.servo` tracking goal positions).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from companion.config.vehicle import VehicleConfig
+from companion.model.frames import R_from_quat_wxyz
+from companion.model.types import ArmJointState
+from sim_bridge.plant.disturbances import Disturbances
+from sim_bridge.plant.multibody import (
+    Accelerations,
+    RigidState,
+    TruthModel,
+    accelerations,
+    build_truth_model,
+    integrate,
+)
+from sim_bridge.plant.rotors import RotorGeometry, motor_lag, rotor_geometry, rotor_wrench_frd
+from sim_bridge.plant.servo import ServoParams, servo_torque
+
+ACTUATOR_MODES = ("ideal", "rotors")
+JOINT_MODES = ("prescribed", "servo")
+
+
+@dataclass(frozen=True, eq=False)
+class WrenchCommand:
+    """Ideal actuators: collective thrust (N, along -z body) and body torque (N m, FRD)."""
+
+    thrust_n: float
+    torque_frd_nm: np.ndarray
+
+
+@dataclass(frozen=True, eq=False)
+class RotorCommand:
+    speed_cmd_rad_s: np.ndarray  # (k,)
+
+
+@dataclass(frozen=True, eq=False)
+class ServoGoals:
+    """Goal positions (and velocity feed-forward) for the servos, DH theta_i."""
+
+    q_goal_rad: np.ndarray
+    dq_goal_rad_s: np.ndarray
+
+
+@dataclass(frozen=True, eq=False)
+class PlantInputs:
+    actuator: WrenchCommand | RotorCommand
+    joints: ArmJointState | ServoGoals  # ArmJointState = prescribed motion sampled at t
+
+
+@dataclass(frozen=True, eq=False)
+class PlantState:
+    """Truth state at ``t_s`` plus the accelerations of the last step (for ideal sensors and
+    the force/torque 'sensor' at the arm mount)."""
+
+    t_s: float
+    rigid: RigidState
+    rotor_speed_rad_s: np.ndarray  # (k,)
+    last: Accelerations | None
+    payload_kg: float
+    ext_force_ned_n: np.ndarray = field(default_factory=lambda: np.zeros(3))
+
+    @property
+    def R_frd2ned(self) -> np.ndarray:
+        return R_from_quat_wxyz(self.rigid.quat_wxyz)
+
+    @property
+    def vel_ned_m_s(self) -> np.ndarray:
+        return self.R_frd2ned @ self.rigid.vel_frd_m_s
+
+
+@dataclass(eq=False)
+class PlantParams:
+    """Configuration and the plant's own models (one per payload mass, built on first use)."""
+
+    vehicle: VehicleConfig
+    actuator_mode: str = "ideal"
+    joint_mode: str = "prescribed"
+    disturbances: Disturbances = field(default_factory=Disturbances)
+    servo: ServoParams = field(default_factory=ServoParams)
+    _models: dict = field(default_factory=dict, repr=False)
+
+    def __post_init__(self):
+        if self.actuator_mode not in ACTUATOR_MODES:
+            raise ValueError(f"actuator_mode must be one of {ACTUATOR_MODES}, got {self.actuator_mode!r}")
+        if self.joint_mode not in JOINT_MODES:
+            raise ValueError(f"joint_mode must be one of {JOINT_MODES}, got {self.joint_mode!r}")
+        self.rotors: RotorGeometry = rotor_geometry(self.vehicle.rotors)
+
+    def model(self, payload_kg: float) -> TruthModel:
+        key = round(payload_kg, 9)
+        tm = self._models.get(key)
+        if tm is None:
+            arm = self.servo.armature_kgm2 if self.joint_mode == "servo" else 0.0
+            tm = build_truth_model(self.vehicle, payload_kg=key, armature_kgm2=arm)
+            self._models[key] = tm
+        return tm
+
+
+def initial_state(params: PlantParams, pos_ned_m, yaw_rad: float, q_rad, hover: bool = True) -> PlantState:
+    """At rest at ``pos_ned_m`` with the arm at ``q_rad``; rotors spinning at hover speed
+    (so the rotor-lag runs start in equilibrium, as the ideal ones do)."""
+    half = 0.5 * yaw_rad
+    quat = np.array([np.cos(half), 0.0, 0.0, np.sin(half)])
+    n = params.vehicle.arm.n_joints
+    q = np.asarray(q_rad, dtype=float)
+    if q.shape != (n,):
+        raise ValueError(f"initial q_rad has shape {q.shape}, the arm has {n} joints")
+    rigid = RigidState(np.asarray(pos_ned_m, dtype=float), quat, np.zeros(3), np.zeros(3), q, np.zeros(n))
+    tm = params.model(0.0)
+    k = params.rotors.count
+    w_hover = np.sqrt(tm.mass_total_kg * params.vehicle.gravity_m_s2 / k
+                      / params.vehicle.rotors.thrust_coeff_n_per_rad2_s2) if hover else 0.0
+    return PlantState(0.0, rigid, np.full(k, w_hover), None, 0.0)
+
+
+def plant_step(state: PlantState, inputs: PlantInputs, params: PlantParams, dt_s: float) -> PlantState:
+    """Advance the truth plant by ``dt_s`` (semi-implicit Euler, see :mod:`.multibody`)."""
+    t = state.t_s
+    payload = params.disturbances.payload_kg(t)
+    tm = params.model(payload)
+    s = state.rigid
+    R = R_from_quat_wxyz(s.quat_wxyz)
+
+    act = inputs.actuator
+    rotor_speed = state.rotor_speed_rad_s
+    if params.actuator_mode == "ideal":
+        if not isinstance(act, WrenchCommand):
+            raise TypeError("ideal actuators take a WrenchCommand")
+        wrench = np.array((0.0, 0.0, -act.thrust_n, *act.torque_frd_nm.tolist()))
+    else:
+        if not isinstance(act, RotorCommand):
+            raise TypeError("rotor actuators take a RotorCommand")
+        wrench = rotor_wrench_frd(params.rotors, rotor_speed)
+        rotor_speed = motor_lag(params.rotors, rotor_speed, act.speed_cmd_rad_s, dt_s)
+
+    vel_ned = R @ s.vel_frd_m_s
+    f_ext_ned = params.disturbances.force_ned_n(t, vel_ned)
+    if f_ext_ned.any():
+        wrench[:3] += R.T @ f_ext_ned
+
+    joints = inputs.joints
+    if params.joint_mode == "prescribed":
+        if not isinstance(joints, ArmJointState):
+            raise TypeError("prescribed joints take an ArmJointState")
+        # The trajectory's sample at t is imposed (q, dq) and its ddq drives the step; the
+        # joints integrate with the base and are re-imposed from the next sample.
+        s = replace(s, q_rad=joints.q_rad, dq_rad_s=joints.dq_rad_s)
+        acc = accelerations(tm, s, wrench, ddq_prescribed=joints.ddq_rad_s2)
+        nxt = integrate(tm, s, acc.dv, dt_s)
+    else:
+        if not isinstance(joints, ServoGoals):
+            raise TypeError("servo joints take ServoGoals")
+        tau_j = servo_torque(params.servo, joints.q_goal_rad, joints.dq_goal_rad_s, s.q_rad, s.dq_rad_s)
+        acc = accelerations(tm, s, wrench, tau_joints_nm=tau_j)
+        nxt = integrate(tm, s, acc.dv, dt_s)
+    return PlantState(t + dt_s, nxt, rotor_speed, acc, payload, f_ext_ned)

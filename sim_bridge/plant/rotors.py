@@ -1,0 +1,82 @@
+"""Rotor geometry, allocation (mixer), first-order motor lag and thrust saturation.
+
+Geometry (body FRD, z down, rotors in the x-y plane through o), rotor i at azimuth
+``az_i`` from the nose, clockwise seen from above (towards +y = right):
+
+* ``quad_x``: az = 45, 135, 225, 315 deg; spin directions +1, -1, +1, -1;
+* ``hexa_x``: az = 30, 90, 150, 210, 270, 330 deg; spin directions +1, -1, +1, -1, +1, -1.
+
+``spin = +1`` means the rotor's reaction torque on the body is +z FRD (nose right). This is the
+plant's own numbering; the autopilot emulators map their motor order onto it.
+
+Rotor i at ``r_i = L (cos az, sin az, 0)`` pushes ``(0, 0, -T_i)``, so its torque about o is
+``r_i x F_i = (-y_i T_i, x_i T_i, 0)`` plus the drag reaction ``spin_i (k_m / k_f) T_i`` about z.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from companion.config.vehicle import RotorParams
+
+_LAYOUTS = {
+    "quad_x": ((45.0, 135.0, 225.0, 315.0), (1, -1, 1, -1)),
+    "hexa_x": ((30.0, 90.0, 150.0, 210.0, 270.0, 330.0), (1, -1, 1, -1, 1, -1)),
+}
+
+
+@dataclass(frozen=True, eq=False)
+class RotorGeometry:
+    """Allocation matrix A (4, k): ``[thrust_n, tau_x, tau_y, tau_z] = A @ T_rotor_n``."""
+
+    params: RotorParams
+    positions_frd_m: np.ndarray  # (k, 3)
+    spin: np.ndarray  # (k,)
+    allocation: np.ndarray  # (4, k)
+    allocation_pinv: np.ndarray  # (k, 4)
+
+    @property
+    def count(self) -> int:
+        return self.params.count
+
+
+def rotor_geometry(params: RotorParams) -> RotorGeometry:
+    az_deg, spin = _LAYOUTS[params.frame]
+    L = params.arm_length_m
+    az = np.radians(az_deg)
+    pos = np.stack((L * np.cos(az), L * np.sin(az), np.zeros_like(az)), axis=1)
+    spin_a = np.array(spin, dtype=float)
+    km_kf = params.torque_coeff_nm_per_rad2_s2 / params.thrust_coeff_n_per_rad2_s2
+    A = np.vstack((np.ones_like(az), -pos[:, 1], pos[:, 0], spin_a * km_kf))
+    return RotorGeometry(params, pos, spin_a, A, np.linalg.pinv(A))
+
+
+def mix(geom: RotorGeometry, thrust_n: float, torque_frd_nm: np.ndarray) -> np.ndarray:
+    """Rotor speed commands (k,) rad/s for a wanted collective thrust and body torque.
+
+    Least-squares allocation, then each rotor clipped to [0, T_max] (the saturation a real
+    mixer has; no priority scheme: saturation is rare in the scenarios and shows in the log).
+    """
+    T = geom.allocation_pinv @ np.array((thrust_n, *torque_frd_nm.tolist()))
+    T = np.clip(T, 0.0, geom.params.max_thrust_per_rotor_n)
+    return np.sqrt(T / geom.params.thrust_coeff_n_per_rad2_s2)
+
+
+def motor_lag(geom: RotorGeometry, speed_rad_s: np.ndarray, cmd_rad_s: np.ndarray, dt_s: float) -> np.ndarray:
+    """Exact discretisation of ``d omega/dt = (omega_cmd - omega) / tau`` over dt (zero-order
+    hold on the command), saturated to [0, max_speed]."""
+    cmd = np.clip(cmd_rad_s, 0.0, geom.params.max_speed_rad_s)
+    tau = geom.params.time_constant_s
+    if tau <= 0.0:
+        return cmd
+    return speed_rad_s + (1.0 - math.exp(-dt_s / tau)) * (cmd - speed_rad_s)
+
+
+def rotor_wrench_frd(geom: RotorGeometry, speed_rad_s: np.ndarray) -> np.ndarray:
+    """Propeller wrench on the body at o, body axes: [force_frd_n (3), torque_frd_nm (3)]."""
+    T = geom.params.thrust_coeff_n_per_rad2_s2 * speed_rad_s * speed_rad_s
+    u = geom.allocation @ T
+    return np.array((0.0, 0.0, -u[0], u[1], u[2], u[3]))

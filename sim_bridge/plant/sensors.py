@@ -1,0 +1,142 @@
+"""Sensor models of the truth plant: ideal, or noisy / biased / delayed / rate-limited /
+quantised, per channel.
+
+The sensor suite is the one stateful piece at the plant's edge (it holds the delay lines, the
+sample-and-hold values and its own seeded random generator); it is stepped explicitly by
+whoever drives the plant and never touches the plant's state. Same seed, same noise.
+
+Channels: position (mocap-like, NED), velocity (NED, as an autopilot's EKF delivers it),
+attitude (Euler), gyro, accelerometer (specific force, body), joint position (Present Position:
+quantised to 4096 ticks/rev = 0.088 deg) and joint velocity (Present Velocity: 0.229 rpm LSB).
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from companion.estimation.types import JointMeasurement, VehicleMeasurement
+from companion.model.frames import rpy_from_R
+from sim_bridge.plant.multibody import gravity_dir_frd
+from sim_bridge.plant.plant import PlantState
+
+ENCODER_QUANTUM_RAD = 2.0 * math.pi / 4096.0  # 0.0879 deg
+VELOCITY_QUANTUM_RAD_S = 0.229 * 2.0 * math.pi / 60.0  # 0.02398 rad/s
+
+
+@dataclass(frozen=True)
+class Channel:
+    """One sensor channel. noise_std: white noise (unit of the channel); bias: constant
+    offset added to every axis; delay_s: transport delay; rate_hz: sample rate (0 = every
+    call); quantum: quantisation step (0 = none)."""
+
+    noise_std: float = 0.0
+    bias: float = 0.0
+    delay_s: float = 0.0
+    rate_hz: float = 0.0
+    quantum: float = 0.0
+
+    def __post_init__(self):
+        for name in ("noise_std", "delay_s", "rate_hz", "quantum"):
+            if not getattr(self, name) >= 0.0:
+                raise ValueError(f"sensor channel: {name} must be >= 0, got {getattr(self, name)}")
+
+    @property
+    def ideal(self) -> bool:
+        return not (self.noise_std or self.bias or self.delay_s or self.rate_hz or self.quantum)
+
+
+CHANNELS = ("position", "velocity", "attitude", "gyro", "accel", "joint_position", "joint_velocity")
+
+
+@dataclass(frozen=True)
+class SensorConfig:
+    position: Channel = Channel()
+    velocity: Channel = Channel()
+    attitude: Channel = Channel()
+    gyro: Channel = Channel()
+    accel: Channel = Channel()
+    joint_position: Channel = Channel()
+    joint_velocity: Channel = Channel()
+    seed: int = 0
+
+    @property
+    def ideal(self) -> bool:
+        return all(getattr(self, c).ideal for c in CHANNELS)
+
+
+@dataclass
+class _Line:
+    """Delay line + sample-and-hold of one channel."""
+
+    ch: Channel
+    history: deque = field(default_factory=deque)
+    held: np.ndarray | None = None
+    t_last: float = -math.inf
+
+    def sample(self, t: float, truth: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+        ch = self.ch
+        if ch.ideal:
+            return truth
+        if ch.rate_hz and self.held is not None and t - self.t_last < 1.0 / ch.rate_hz - 1e-9:
+            self.history.append((t, truth))
+            self._trim(t)
+            return self.held
+        self.history.append((t, truth))
+        self._trim(t)
+        value = self.history[0][1]
+        for ts, v in self.history:  # newest entry at least delay_s old
+            if ts <= t - ch.delay_s + 1e-12:
+                value = v
+        out = value + ch.bias
+        if ch.noise_std:
+            out = out + rng.normal(0.0, ch.noise_std, size=np.shape(value))
+        if ch.quantum:
+            out = np.round(out / ch.quantum) * ch.quantum
+        self.held, self.t_last = out, t
+        return out
+
+    def _trim(self, t: float) -> None:
+        # keep one entry older than the delay so there is always something to return
+        while len(self.history) > 1 and self.history[1][0] <= t - self.ch.delay_s:
+            self.history.popleft()
+
+
+class SensorSuite:
+    """Samples a :class:`PlantState` into the companion's measurement types."""
+
+    def __init__(self, cfg: SensorConfig, gravity_m_s2: float):
+        self.cfg = cfg
+        self.g = gravity_m_s2
+        self.rng = np.random.default_rng(cfg.seed)
+        self.lines = {c: _Line(getattr(cfg, c)) for c in CHANNELS}
+
+    def sample(self, st: PlantState) -> tuple[VehicleMeasurement, JointMeasurement]:
+        t, s, last = st.t_s, st.rigid, st.last
+        R = st.R_frd2ned
+        # At t = 0 there is no step yet: the vehicle starts at rest in equilibrium.
+        acc = last.acc_frd_m_s2 if last is not None else np.zeros(3)
+        f_true = acc - self.g * gravity_dir_frd(s.quat_wxyz)
+        L = self.lines
+        rng = self.rng
+        vm = VehicleMeasurement(
+            t_s=t,
+            pos_ned_m=L["position"].sample(t, s.pos_ned_m, rng),
+            vel_ned_m_s=L["velocity"].sample(t, R @ s.vel_frd_m_s, rng),
+            rpy_rad=L["attitude"].sample(t, rpy_from_R(R), rng),
+            rates_frd_rad_s=L["gyro"].sample(t, s.rates_frd_rad_s, rng),
+            specific_force_frd_m_s2=L["accel"].sample(t, f_true, rng),
+            ang_acc_frd_rad_s2=(last.ang_acc_frd_rad_s2 if last is not None else np.zeros(3))
+            if self.cfg.gyro.ideal else None,
+        )
+        jm = JointMeasurement(
+            t_s=t,
+            q_rad=L["joint_position"].sample(t, s.q_rad, rng),
+            dq_rad_s=L["joint_velocity"].sample(t, s.dq_rad_s, rng),
+            ddq_rad_s2=(last.ddq_rad_s2 if last is not None else np.zeros_like(s.q_rad))
+            if (self.cfg.joint_position.ideal and self.cfg.joint_velocity.ideal) else None,
+        )
+        return vm, jm

@@ -1,0 +1,65 @@
+"""Joint actuator model of an XM430-W350-T in position mode, as the truth plant sees it.
+
+Not the firmware's exact loop (ROBOTIS does not publish it), but its shape and its limits:
+
+* a PD position loop with velocity feed-forward on the goal (Dynamixel's FF1 term):
+  ``tau = Kp (q_goal - q) + Kd (dq_goal - dq)``;
+* the DC-motor torque-speed line through the stall torque and the no-load speed
+  (4.1 N m and 46 rpm at 12 V, ``shared/reference/dynamixel-protocol2.md`` sec. 2 specs):
+  the available torque falls linearly to zero at the no-load speed in the direction of motion;
+* the current limit (Current Limit 1193 x 2.69 mA = 3.2 A; above the 2.3 A stall current at
+  12 V, so at 12 V the stall torque binds);
+* the rotor's reflected inertia (gear 353.5:1) goes into the multibody model as armature.
+
+Gains are chosen, not measured: 15 Hz position bandwidth with the reflected inertia, damping
+0.8, which puts a few milliradians of droop under the arm's own weight (the real servo, with
+its integral term off by default, droops similarly).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+STALL_TORQUE_12V_NM = 4.1  # reference sec. 2 specs (dxl_x_info.yml)
+STALL_CURRENT_12V_A = 2.3
+NO_LOAD_SPEED_12V_RAD_S = 46.0 * 2.0 * math.pi / 60.0  # 46 rpm
+GEAR_RATIO = 353.5
+CURRENT_LIMIT_A = 1193 * 2.69e-3  # control-table default x LSB
+#: Motor rotor inertia is not in the datasheet; 1.0e-7 kg m^2 is typical of the coreless
+#: motors of this size (chosen). Reflected through 353.5:1 it is 0.0125 kg m^2 at the joint.
+ROTOR_INERTIA_KGM2 = 1.0e-7
+
+
+@dataclass(frozen=True)
+class ServoParams:
+    kp_nm_per_rad: float = 111.0  # = (2 pi 15)^2 * 0.0125
+    kd_nms_per_rad: float = 1.9  # = 2 * 0.8 * (2 pi 15) * 0.0125
+    stall_torque_nm: float = STALL_TORQUE_12V_NM
+    no_load_speed_rad_s: float = NO_LOAD_SPEED_12V_RAD_S
+    current_limit_a: float = CURRENT_LIMIT_A
+    stall_current_a: float = STALL_CURRENT_12V_A
+    armature_kgm2: float = ROTOR_INERTIA_KGM2 * GEAR_RATIO**2
+
+    def __post_init__(self):
+        for name in ("kp_nm_per_rad", "stall_torque_nm", "no_load_speed_rad_s", "current_limit_a",
+                     "stall_current_a"):
+            if not getattr(self, name) > 0.0:
+                raise ValueError(f"ServoParams.{name} must be > 0")
+        if self.kd_nms_per_rad < 0.0 or self.armature_kgm2 < 0.0:
+            raise ValueError("ServoParams: kd and armature must be >= 0")
+
+
+def servo_torque(p: ServoParams, q_goal: np.ndarray, dq_goal: np.ndarray, q: np.ndarray,
+                 dq: np.ndarray) -> np.ndarray:
+    """Joint torques (n,) N m the servos apply, after the torque-speed and current limits."""
+    tau = p.kp_nm_per_rad * (q_goal - q) + p.kd_nms_per_rad * (dq_goal - dq)
+    kt = p.stall_torque_nm / p.stall_current_a  # N m / A at the output shaft
+    tau_peak = min(p.stall_torque_nm, kt * p.current_limit_a)
+    # Torque-speed line: available torque in the direction of tau shrinks with speed along it.
+    along = np.sign(tau) * dq
+    avail = tau_peak * np.clip(1.0 - along / p.no_load_speed_rad_s, 0.0, 2.0)
+    avail = np.minimum(avail, tau_peak)
+    return np.clip(tau, -avail, avail)
