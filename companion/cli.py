@@ -11,6 +11,7 @@ from companion.config.yamlio import ConfigError
 def build_parser() -> argparse.ArgumentParser:
     from companion.arm_cli import add_arm_parser
     from companion.model_cli import add_model_parser
+    from companion.sim_cli import add_sim_parser
 
     parser = argparse.ArgumentParser(
         prog="companion",
@@ -19,6 +20,7 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="cmd", required=True)
     add_model_parser(sub)
     add_arm_parser(sub)
+    add_sim_parser(sub)
     return parser
 
 

@@ -111,6 +111,10 @@ def annb_step(state: VehicleState, ref: Reference, p: AnnbParams, model: Vehicle
     alpha_att0 = -p.k_att * z7 + att_rate_c0
     z8 = state.rates_frd_rad_s - alpha_att0
     X = np.stack((np.concatenate((z1, z7)), np.concatenate((z2, z8))), axis=1) / p.input_scale
+    # Saturate onto the centres' span: outside it every Gaussian dies and the network forgets
+    # the very disturbance that drove the error out (seen: the z channel let a 3.75 N step go
+    # once z_5 passed 0.2 m).
+    X = np.clip(X, -1.0, 1.0)
     S = rbf_basis(p.layout, X)
     nn = rbf_output(mem.W, S)
 
@@ -122,7 +126,9 @@ def annb_step(state: VehicleState, ref: Reference, p: AnnbParams, model: Vehicle
     F_hat = ff.w0.force_ned_n if ff else np.zeros(3)
     u = m * (a_des - g * E3) - F_hat
     thrust, phi_d, theta_d = thrust_and_tilt(u, ref.yaw_rad, p.max_tilt_rad)
-    acc_pred = realised_acc_ned(thrust, R_frd2ned(state.rpy_rad), F_hat, m, g)
+    # plus the NN's estimate of the additional acceleration (f_add of the paper's model):
+    # an unknown force on the body (the 3.75 N step) changes the arm's inertial reaction too.
+    acc_pred = realised_acc_ned(thrust, R_frd2ned(state.rpy_rad), F_hat, m, g) + nn[:3]
 
     # --- command filter on (phi_d, theta_d) -----------------------------------------------
     att_c, datt_c, ddatt_c = command_filter_step(p.command_filter, mem.att_c, mem.datt_c,

@@ -9,10 +9,12 @@ The paper gives no size, centres or widths (design note 6). Ours, all configurat
 * the input of channel i is its two backstepping errors ``(z_{2i-1}, z_{2i})``, each divided by
   a scale so that the expected range maps to [-1, 1];
 * centres on a regular grid of ``nodes_per_dim`` points per input over [-1, 1];
+* inputs saturated to [-1, 1] (the centres' span) before the kernels, so a large error
+  never switches the network off;
 * one common width ``b``. A wide kernel (b comparable to the grid's span) makes the network a
-  smooth function of the errors whose output adapts at a rate ``eta |S|^2``; with 7 x 7 nodes
-  and b = 2, ``|S|^2`` is about 33 at the origin, so the paper's eta = 0.04 (z) gives a 0.8 s
-  adaptation time constant.
+  smooth function of the errors whose output adapts at a rate ``eta |S|^2``; with 11 x 11 nodes
+  and b = 3, ``|S|^2`` is about 100 at the origin, so the paper's eta = 0.04 (z) gives a
+  0.25 s adaptation time constant and eta = 0.006 (x, y) 1.6 s.
 
 Projection: after each update a channel whose weight norm exceeds its bound is scaled back onto
 the ball, so the weights stay bounded whatever the error signal does (the sigma/e-modification

@@ -23,8 +23,8 @@ learning_rates:                  # eta_i, paper table (eta_{1,2}, eta_3, eta_{4,
   theta: 0.03
   psi: 0.03
 rbf:                             # design note 6: not in the paper, all chosen
-  nodes_per_dim: 7               # grid of 7 x 7 centres over the normalised (z_odd, z_even) input
-  width: 2.0                     # b, normalised units; |S|^2 ~ 33 at the origin
+  nodes_per_dim: 11              # grid of 11 x 11 centres over the normalised (z_odd, z_even) input
+  width: 3.0                     # b, normalised units; |S|^2 ~ 100 at the origin
   input_scale_position: [0.05, 0.1]    # m, m/s that map to 1 in the NN input; chosen
   input_scale_attitude: [0.05, 0.2]    # rad, rad/s that map to 1; chosen
   weight_norm_max: [3.0, 3.0, 3.0, 5.0, 5.0, 5.0]   # |W_i| bound per channel (projection); chosen

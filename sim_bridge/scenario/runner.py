@@ -45,7 +45,9 @@ LOG_FIELDS = {
     "thrust_n": 1, "torque_frd_nm": 3,
     "coupling_force_ned_n": 3, "coupling_torque_frd_nm": 3,
     "nn_output": 6, "nn_weight_norm": 6, "f_add_true": 6,
-    "q_rad": 4, "q_meas_rad": 4, "dq_est_rad_s": 4,
+    "q_rad": 4, "q_meas_rad": 4, "dq_est_rad_s": 4, "ddq_est_rad_s2": 4,
+    "est_rpy_rad": 3, "est_vel_ned_m_s": 3, "est_rates_frd_rad_s": 3, "est_acc_ned_m_s2": 3,
+    "est_ang_acc_frd_rad_s2": 3,
     "mount_torque_frd_nm": 3, "mount_force_frd_n": 3, "payload_kg": 1,
     "compute_us": 1,
 }
@@ -161,6 +163,12 @@ def _log_row(log, i, st, vs, ref, out, prev, compute_us, m_c, J_c, g) -> None:
     log["q_rad"][i] = s.q_rad
     log["q_meas_rad"][i] = vs.arm.q_rad
     log["dq_est_rad_s"][i] = vs.arm.dq_rad_s
+    log["ddq_est_rad_s2"][i] = vs.arm.ddq_rad_s2
+    log["est_rpy_rad"][i] = vs.rpy_rad
+    log["est_vel_ned_m_s"][i] = vs.vel_ned_m_s
+    log["est_rates_frd_rad_s"][i] = vs.rates_frd_rad_s
+    log["est_acc_ned_m_s2"][i] = vs.acc_ned_m_s2
+    log["est_ang_acc_frd_rad_s2"][i] = vs.ang_acc_frd_rad_s2
     log["payload_kg"][i] = st.payload_kg
     log["compute_us"][i] = compute_us
     if last is not None and prev is not None:

@@ -1,0 +1,122 @@
+"""Metrics and result files of a scenario run: results.json, table.md, timeseries CSV, PNGs.
+
+Errors: position error = truth position - reference; attitude error = truth attitude - the
+attitude the controller asked for (the "desired value" the paper's figures plot against).
+Mean, max and RMSE are of |error| over each metrics window.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+from pathlib import Path
+
+import numpy as np
+
+from sim_bridge.scenario.runner import RunResult
+
+AXES = ("x", "y", "z", "phi", "theta", "psi")
+
+#: Paper Table "Simulation Error Analysis": (mean, max, rmse) per controller and axis.
+PAPER_SIM_TABLE = {
+    "pid": {"x": (0.088891, 0.209327, 0.110359), "y": (0.072511, 0.195585, 0.094819),
+            "z": (0.015600, 1.002806, 0.077819), "phi": (0.053729, 0.140313, 0.069754),
+            "theta": (0.065027, 0.150169, 0.079837), "psi": (0.000561, 0.002377, 0.000800)},
+    "pid_ff": {"x": (0.000407, 0.002070, 0.000559), "y": (0.000547, 0.001267, 0.000670),
+               "z": (0.015247, 0.996862, 0.076178), "phi": (0.000069, 0.000682, 0.000099),
+               "theta": (0.000196, 0.041667, 0.001278), "psi": (0.000001, 0.000001, 0.000001)},
+    "annb": {"x": (0.000008, 0.000212, 0.000024), "y": (0.000004, 0.000032, 0.000006),
+             "z": (0.017936, 1.000000, 0.104279), "phi": (0.000004, 0.000130, 0.000009),
+             "theta": (0.000031, 0.008098, 0.000305), "psi": (0.000001, 0.000022, 0.000001)},
+}
+#: Paper Table "Experiment Error Analysis": MAPE of tau_dis per body axis, percent.
+PAPER_MAPE_PERCENT = {"x": 10.32, "y": 5.47, "z": 8.69}
+
+
+def errors(log: dict[str, np.ndarray]) -> np.ndarray:
+    """(rows, 6) errors x, y, z (m), phi, theta, psi (rad)."""
+    e_pos = log["pos_ned_m"] - log["ref_pos_ned_m"]
+    e_att = log["rpy_rad"] - log["rpy_desired_rad"]
+    e_att = (e_att + np.pi) % (2 * np.pi) - np.pi
+    return np.hstack((e_pos, e_att))
+
+
+def axis_metrics(err: np.ndarray) -> dict[str, dict[str, float]]:
+    a = np.abs(err)
+    return {ax: {"mean": float(a[:, i].mean()), "max": float(a[:, i].max()),
+                 "rmse": float(np.sqrt((err[:, i] ** 2).mean()))} for i, ax in enumerate(AXES)}
+
+
+def run_summary(r: RunResult, windows: dict[str, tuple[float, float]]) -> dict:
+    t = r.log["t_s"][:, 0]
+    err = errors(r.log)
+    metrics = {}
+    for name, (a, b) in windows.items():
+        m = (t >= a) & (t <= b)
+        if m.any():
+            metrics[name] = axis_metrics(err[m])
+    out = {
+        "metrics": metrics,
+        "sim_seconds": r.sim_seconds,
+        "physics_steps": r.physics_steps,
+        "control_steps": r.control_steps,
+        "wall_seconds": r.wall_seconds,
+        "control_compute_us_median": float(np.median(r.log["compute_us"])),
+        "nn_weight_norm_max": r.log["nn_weight_norm"].max(axis=0).tolist(),
+    }
+    if r.nn_bound is not None:
+        out["nn_weight_norm_bound"] = r.nn_bound.tolist()
+        out["nn_within_bound"] = bool((r.log["nn_weight_norm"].max(axis=0) <= r.nn_bound + 1e-12).all())
+    return out
+
+
+def payload_estimate_check(r: RunResult, grasp_s: float, mass_kg: float, m_model_kg: float,
+                           g: float, settle_s: float = 2.0) -> dict:
+    """NN z-channel estimate vs the payload's additional acceleration (its weight over the
+    controller's mass), averaged over [grasp + settle, grasp + settle + 1 s]."""
+    t = r.log["t_s"][:, 0]
+    m = (t >= grasp_s + settle_s) & (t < grasp_s + settle_s + 1.0)
+    true = mass_kg * g / m_model_kg
+    est = float(r.log["nn_output"][m, 2].mean())
+    f_true_mean = float(r.log["f_add_true"][m, 2].mean())
+    return {"grasp_s": grasp_s, "payload_kg": mass_kg, "true_add_acc_m_s2": true,
+            "true_add_acc_from_plant_m_s2": f_true_mean, "nn_estimate_m_s2": est,
+            "relative_error": abs(est - true) / true, "settle_s": settle_s}
+
+
+def write_table_md(path: Path, scenario: str, summaries: dict[str, dict], window: str,
+                   paper: dict | None) -> str:
+    lines = [f"# {scenario}: |error| per axis ({window} window)", "",
+             "| axis: controller | Mean | Max | RMSE | paper Mean | paper Max | paper RMSE |",
+             "|---|---|---|---|---|---|---|"]
+    for ax in AXES:
+        for c, s in summaries.items():
+            if window not in s["metrics"]:
+                continue
+            m = s["metrics"][window][ax]
+            p = paper.get(c, {}).get(ax) if paper else None
+            ps = [f"{v:.6f}" for v in p] if p else ["-", "-", "-"]
+            lines.append(f"| {ax}: {c} | {m['mean']:.6f} | {m['max']:.6f} | {m['rmse']:.6f} | "
+                         + " | ".join(ps) + " |")
+    text = "\n".join(lines) + "\n"
+    path.write_text(text)
+    return text
+
+
+def write_csv(path: Path, runs: list[RunResult]) -> None:
+    with path.open("w", newline="") as f:
+        w = csv.writer(f)
+        header = ["controller"]
+        fields = list(runs[0].log)
+        for k in fields:
+            width = runs[0].log[k].shape[1]
+            header += [k] if width == 1 else [f"{k}[{i}]" for i in range(width)]
+        w.writerow(header)
+        for r in runs:
+            data = np.hstack([r.log[k] for k in fields])
+            for row in data:
+                w.writerow([r.controller, *(f"{v:.9g}" for v in row)])
+
+
+def write_json(path: Path, obj: dict) -> None:
+    path.write_text(json.dumps(obj, indent=2, sort_keys=True) + "\n")
