@@ -128,6 +128,42 @@ def codec_figures() -> dict:
     return {"parse_packets_per_s": n / parse_s, "encode_status_us": enc_us}
 
 
+def control_figures() -> dict:
+    """Median of one ANNB step (model + 6 NNs + backstepping) on a state from the paper
+    scenario, and simulated seconds per wall second for the paper mission at 1 kHz physics and
+    250 Hz control (the realistic scenario's rates, one controller, 10 s)."""
+    from companion.control.controller import Controller
+    from companion.control.types import Reference, VehicleState
+    from companion.model import ArmJointState, build_vehicle_model
+    from companion.config.vehicle import load_vehicle
+    from companion.control.config import load_controller_params
+    from sim_bridge.scenario.config import load_scenario
+    from sim_bridge.scenario.runner import run_closed_loop
+
+    model = build_vehicle_model(load_vehicle(ROOT / "configs/vehicles/paper_hexa.yaml"))
+    out = {}
+    for mode in ("paper", "exact"):
+        import dataclasses as dc
+        p = dc.replace(load_controller_params(ROOT / "configs/controllers/annb.yaml"), coupling_model=mode)
+        ctrl = Controller("annb", p, model)
+        arm = ArmJointState(np.array([0.5, 0.3, -1.57, 0.0]), np.array([0.1, 0.2, 0, 0]), np.array([0.1, -0.3, 0, 0]))
+        st = VehicleState(12.0, np.array([0.01, -0.01, -1.0]), np.array([0.02, 0.0, 0.01]),
+                          np.array([0.01, -0.02, 0.0]), np.array([0.01, 0.02, 0.0]),
+                          np.array([0.1, 0.0, 0.05]), np.array([0.1, 0.2, 0.0]), arm)
+        ref = Reference.hold([0.0, 0.0, -1.0])
+        mem = ctrl.initial_memory()
+        _, mem = ctrl.step(st, ref, mem, 0.004)
+        out[f"annb_step_{mode}_us"] = {"median": median_us(lambda: ctrl.step(st, ref, mem, 0.004), n=500, repeats=5),
+                                       "target_max": 250}
+    sc = load_scenario(ROOT / "configs/scenarios/paper_sim_realistic.yaml")
+    r = run_closed_loop(sc, "annb", progress=False, duration_s=10.0)
+    out["sim_speed_realistic_annb_x_real_time"] = {"value": r.sim_seconds / r.wall_seconds, "target_min": 20}
+    sc = load_scenario(ROOT / "configs/scenarios/paper_sim.yaml")
+    r = run_closed_loop(sc, "annb", progress=False, duration_s=10.0)
+    out["sim_speed_ideal_1khz_control_annb_x_real_time"] = {"value": r.sim_seconds / r.wall_seconds}
+    return out
+
+
 def main() -> int:
     figures = {
         "machine": {"python": sys.version.split()[0], "platform": platform.platform(),
@@ -135,6 +171,7 @@ def main() -> int:
         "model": model_figures(),
         "arm_bus_pty": arm_bus_figures(),
         "codec": codec_figures(),
+        "control_and_sim": control_figures(),
     }
     json.dump(figures, sys.stdout, indent=2)
     sys.stdout.write("\n")

@@ -23,3 +23,8 @@ def hexa_model(hexa_vehicle):
     from companion.model import build_vehicle_model
 
     return build_vehicle_model(hexa_vehicle)
+
+
+@pytest.fixture(scope="session")
+def quad_path() -> Path:
+    return VEHICLES / "paper_quad.yaml"

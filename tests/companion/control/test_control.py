@@ -1,0 +1,71 @@
+"""Controller building blocks against independent computations."""
+
+import math
+
+import numpy as np
+from numpy.testing import assert_allclose
+
+from companion.control.config import load_controller_params, parse_controller_params
+from companion.control.rbfnn import RbfLayout, rbf_basis, rbf_output, rbf_update
+from companion.control.shaping import thrust_and_tilt
+from companion.config.yamlio import ConfigError
+from companion.model.frames import R_frd2ned
+
+import pytest
+
+ROOT = __import__("pathlib").Path(__file__).resolve().parents[3]
+
+
+def test_thrust_and_tilt_inverts_the_papers_force_map():
+    rng = np.random.default_rng(0)
+    for _ in range(200):
+        phi, theta, psi = rng.uniform(-0.5, 0.5), rng.uniform(-0.5, 0.5), rng.uniform(-3, 3)
+        T = rng.uniform(5, 60)
+        # paper equation pos_att_transform == thrust along -z body, rotated to NED
+        u = -T * R_frd2ned(np.array([phi, theta, psi]))[:, 2]
+        T2, phi2, theta2 = thrust_and_tilt(u, psi, max_tilt_rad=1.0)
+        assert_allclose([T2, phi2, theta2], [T, phi, theta], atol=1e-9)
+
+
+def test_rbf_basis_against_direct_formula_and_gradient_sign():
+    lay = RbfLayout.grid(3, 2, 0.7)
+    X = np.array([[0.2, -0.4], [1.0, 0.5]])
+    S = rbf_basis(lay, X)
+    for c in range(2):
+        for j, C in enumerate(lay.centres):
+            assert_allclose(S[c, j], math.exp(-np.sum((X[c] - C) ** 2) / 0.49))
+    # OGD reduces the squared approximation error for a fixed target
+    W = np.zeros_like(S)
+    target = np.array([1.5, -0.7])
+    for _ in range(3000):
+        E = target - rbf_output(W, S)
+        W = rbf_update(W, S, E, np.array([0.5, 0.5]), 0.01, np.array([1e9, 1e9]))
+    assert np.all(np.abs(target - rbf_output(W, S)) < 0.2 * np.abs(target))
+
+
+def test_weight_projection_bounds_the_norm_under_any_error():
+    lay = RbfLayout.grid(5, 2, 1.0)
+    rng = np.random.default_rng(1)
+    W = np.zeros((6, lay.nodes))
+    w_max = np.full(6, 0.8)
+    for _ in range(500):
+        S = rbf_basis(lay, rng.uniform(-1, 1, size=(6, 2)))
+        W = rbf_update(W, S, rng.normal(0, 100, size=6), np.full(6, 1.0), 0.01, w_max)
+        assert np.all(np.linalg.norm(W, axis=1) <= w_max + 1e-12)
+
+
+def test_controller_files_load_with_the_papers_gains():
+    a = load_controller_params(ROOT / "configs/controllers/annb.yaml")
+    assert_allclose(a.k_pos, [2.0, 2.0, 2.5]) and assert_allclose(a.k_rate, [2.5, 2.5, 3.56])
+    assert_allclose(a.eta, [0.006, 0.006, 0.04, 0.03, 0.03, 0.03])
+    p = load_controller_params(ROOT / "configs/controllers/pid.yaml")
+    assert_allclose(p.kd_vel, [1.0, 1.0, 1.0]) and assert_allclose(p.kd_rate, [0.03, 0.03, 0.02])
+    assert p.coupling_model == "none"
+    assert load_controller_params(ROOT / "configs/controllers/pid_ff.yaml").coupling_model == "paper"
+
+
+def test_bad_controller_file_names_key_and_line():
+    text = (ROOT / "configs/controllers/annb.yaml").read_text().replace("k8: 2.5", "k8: -2.5")
+    with pytest.raises(ConfigError) as ei:
+        parse_controller_params(text, "bad.yaml")
+    assert "gains.k8" in str(ei.value) and "bad.yaml" in str(ei.value) and "> 0" in str(ei.value)
