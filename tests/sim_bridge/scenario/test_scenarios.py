@@ -110,7 +110,8 @@ def test_cli_rejects_unknown_controller_and_bad_scenario(tmp_path):
     p = subprocess.run(cmd, capture_output=True, text=True, cwd=ROOT)
     assert p.returncode == 2 and "lqr" in p.stderr
     bad = tmp_path / "bad.yaml"
-    bad.write_text(SIM.read_text().replace("control_rate_hz: 1000", "control_rate_hz: 300"))
+    text = SIM.read_text().replace("../", str(ROOT / "configs") + "/")
+    bad.write_text(text.replace("control_rate_hz: 1000", "control_rate_hz: 300"))
     (tmp_path / "x").mkdir()
     cmd[5] = str(bad)
     cmd[7] = "pid"
