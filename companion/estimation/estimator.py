@@ -32,6 +32,8 @@ class EstimatorParams:
 
     mode: str = "ideal"
     accel_cutoff_hz: float = 0.0  # 0 = unfiltered
+    #: Accelerometer bias: low-pass of (accelerometer - d/dt velocity); 0 = no estimate.
+    accel_bias_cutoff_hz: float = 0.0
     gyro_diff_cutoff_hz: float = 20.0
     joint_bandwidth_rad_s: float = 40.0
     gravity_m_s2: float = 9.81
@@ -46,13 +48,16 @@ class EstimatorParams:
 @dataclass(frozen=True, eq=False)
 class EstimatorMemory:
     acc_f: np.ndarray  # (3,) filtered NED acceleration
+    acc_bias: np.ndarray  # (3,) estimated accelerometer bias, NED
+    vel_prev: np.ndarray  # (3,) last velocity measurement
     gyro_f: np.ndarray  # (3,) filtered gyro
     joint: np.ndarray  # (3, n) observer state: q, dq, ddq
     started: bool = False
 
 
 def estimator_initial_memory(n_joints: int) -> EstimatorMemory:
-    return EstimatorMemory(np.zeros(3), np.zeros(3), np.zeros((3, n_joints)), False)
+    return EstimatorMemory(np.zeros(3), np.zeros(3), np.zeros(3), np.zeros(3),
+                           np.zeros((3, n_joints)), False)
 
 
 def estimate(vm: VehicleMeasurement, jm: JointMeasurement, p: EstimatorParams,
@@ -61,8 +66,16 @@ def estimate(vm: VehicleMeasurement, jm: JointMeasurement, p: EstimatorParams,
     acc = R @ vm.specific_force_frd_m_s2
     acc[2] += p.gravity_m_s2
     if not mem.started:
-        mem = EstimatorMemory(acc, vm.rates_frd_rad_s.copy(),
+        mem = EstimatorMemory(acc, np.zeros(3), vm.vel_ned_m_s, vm.rates_frd_rad_s.copy(),
                               np.stack((jm.q_rad, jm.dq_rad_s, np.zeros_like(jm.q_rad))), True)
+    bias = mem.acc_bias
+    if p.accel_bias_cutoff_hz > 0.0:
+        # Complementary bias estimate: the low-frequency part of (accelerometer - dv/dt). The
+        # differentiated velocity noise has almost no low-frequency content, so a 0.05 Hz
+        # low-pass leaves ~sigma_v * 2 pi fc of it (3e-3 m/s^2 for sigma_v = 0.01 m/s).
+        dv = (vm.vel_ned_m_s - mem.vel_prev) / dt_s
+        bias = bias + lpf_gain(p.accel_bias_cutoff_hz, dt_s) * ((acc - dv) - bias)
+    acc = acc - bias
     acc_f = mem.acc_f + lpf_gain(p.accel_cutoff_hz, dt_s) * (acc - mem.acc_f)
 
     if p.mode == "ideal" and vm.ang_acc_frd_rad_s2 is not None:
@@ -87,4 +100,4 @@ def estimate(vm: VehicleMeasurement, jm: JointMeasurement, p: EstimatorParams,
         arm = ArmJointState(joint[0], joint[1], joint[2])
     vs = VehicleState(vm.t_s, vm.pos_ned_m, vm.vel_ned_m_s, vm.rpy_rad, vm.rates_frd_rad_s,
                       acc_f, ang_acc, arm)
-    return vs, EstimatorMemory(acc_f, gyro_f, joint, True)
+    return vs, EstimatorMemory(acc_f, bias, vm.vel_ned_m_s, gyro_f, joint, True)

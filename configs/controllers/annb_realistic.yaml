@@ -1,5 +1,7 @@
-# ANNB: adaptive RBF-NN backstepping (paper Sec. III). Gains: paper Table "Parameters of
-# Controllers", column "Our Method". Everything the paper does not give is marked "chosen".
+# ANNB for the realistic scenario: the paper's gains k1..k12 unchanged; learning rates raised
+# (chosen, not the paper's) because a grasped payload puts ~1 N m on the vehicle that moves
+# with the arm: with the paper's eta the attitude NNs adapt in ~0.3 s x 10 and lag the arm
+# (measured: x RMSE 0.42 m after the grasp with the paper's eta, 0.016 m with these).
 type: annb
 coupling_model: paper            # paper | exact | none; paper = the paper's method
 gains:
@@ -15,13 +17,13 @@ gains:
   k10: 2.5                       # 1/s, pitch rate; paper table
   k11: 9.2                       # 1/s, yaw; paper table
   k12: 3.56                      # 1/s, yaw rate; paper table
-learning_rates:                  # eta_i, paper table (eta_{1,2}, eta_3, eta_{4,5}, eta_6)
-  x: 0.006
-  y: 0.006
+learning_rates:                  # eta_i; paper table x5 (x, y) and x10 (attitude); chosen
+  x: 0.03
+  y: 0.03
   z: 0.04
-  phi: 0.03
-  theta: 0.03
-  psi: 0.03
+  phi: 0.3
+  theta: 0.3
+  psi: 0.3
 rbf:                             # design note 6: not in the paper, all chosen
   nodes_per_dim: 11              # grid of 11 x 11 centres over the normalised (z_odd, z_even) input
   width: 3.0                     # b, normalised units; |S|^2 ~ 100 at the origin

@@ -30,6 +30,7 @@ sensors:
 estimator:
   mode: filtered
   accel_cutoff_hz: 10.0
+  accel_bias_cutoff_hz: 0.05     # Hz; accelerometer bias from (accel - dv/dt), as an EKF would; chosen
   gyro_diff_cutoff_hz: 15.0
   joint_bandwidth_rad_s: 30.0
 ft_sensor_noise: {force_n: 0.1, torque_nm: 0.003}   # FT300-class noise, chosen

@@ -36,6 +36,7 @@ sensors:
 estimator:
   mode: filtered
   accel_cutoff_hz: 10.0          # Hz; chosen
+  accel_bias_cutoff_hz: 0.05     # Hz; accelerometer bias from (accel - dv/dt), as an EKF would; chosen
   gyro_diff_cutoff_hz: 15.0      # Hz; chosen
   joint_bandwidth_rad_s: 30.0    # rad/s; chosen
 metrics_windows:

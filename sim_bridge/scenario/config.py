@@ -154,9 +154,11 @@ def load_scenario(path: str | Path, controller_vehicle: str | Path | None = None
                     raise doc.error(("sensors", c), str(exc)) from None
         sensors = SensorConfig(**chans, seed=seed)
 
-    r.unknown_keys(("estimator",), ("mode", "accel_cutoff_hz", "gyro_diff_cutoff_hz", "joint_bandwidth_rad_s"))
+    r.unknown_keys(("estimator",), ("mode", "accel_cutoff_hz", "accel_bias_cutoff_hz",
+                                          "gyro_diff_cutoff_hz", "joint_bandwidth_rad_s"))
     est = {k: r.number(("estimator", k), nonnegative=True)
-           for k in ("accel_cutoff_hz", "gyro_diff_cutoff_hz", "joint_bandwidth_rad_s") if r.has(("estimator", k))}
+           for k in ("accel_cutoff_hz", "accel_bias_cutoff_hz", "gyro_diff_cutoff_hz",
+                     "joint_bandwidth_rad_s") if r.has(("estimator", k))}
     try:
         estimator = EstimatorParams(mode=r.string(("estimator", "mode"), choices=("ideal", "filtered")),
                                     gravity_m_s2=cveh.gravity_m_s2, **est)
