@@ -32,6 +32,7 @@ previous step's dw_des would close a loop through the command filter).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -119,7 +120,8 @@ def annb_step(state: VehicleState, ref: Reference, p: AnnbParams, model: Vehicle
     nn = rbf_output(mem.W, S)
 
     a_des = -p.k_vel * z2 + dalpha - nn[:3] - z1  # NED, excluding gravity
-    ff = coupling_feedforward(model, p.coupling_model, state, a_des)
+    R = R_frd2ned(state.rpy_rad)
+    ff = coupling_feedforward(model, p.coupling_model, state, a_des, R)
     # F_dis_hat at dw = 0: its dw term (-m_man R dw x r_omc) fed from the previous dw_des closes
     # a loop dw_des -> F_hat -> theta_d -> command filter (wn^2) -> dalpha -> dw_des of gain
     # ~ m_man |r_omc| wn^2 / (m_s g) = 0.7 * 0.2 * 1600 / 33 ~ 7: it diverges (seen in a run).
@@ -128,7 +130,7 @@ def annb_step(state: VehicleState, ref: Reference, p: AnnbParams, model: Vehicle
     thrust, phi_d, theta_d = thrust_and_tilt(u, ref.yaw_rad, p.max_tilt_rad)
     # plus the NN's estimate of the additional acceleration (f_add of the paper's model):
     # an unknown force on the body (the 3.75 N step) changes the arm's inertial reaction too.
-    acc_pred = realised_acc_ned(thrust, R_frd2ned(state.rpy_rad), F_hat, m, g) + nn[:3]
+    acc_pred = realised_acc_ned(thrust, R, F_hat, m, g) + nn[:3]
 
     # --- command filter on (phi_d, theta_d) -----------------------------------------------
     att_c, datt_c, ddatt_c = command_filter_step(p.command_filter, mem.att_c, mem.datt_c,
@@ -170,6 +172,7 @@ def annb_step(state: VehicleState, ref: Reference, p: AnnbParams, model: Vehicle
         nn_output=nn,
         nn_weight_norm=np.sqrt(np.einsum("cn,cn->c", W, W)),
     )
-    if not (np.isfinite(torque).all() and np.isfinite(thrust) and np.isfinite(W).all()):
+    # NaN / Inf anywhere propagates into this sum; one check instead of three
+    if not math.isfinite(float(torque.sum()) + thrust + float(W.sum())):
         raise ControllerFault(f"ANNB produced a non-finite command at t={state.t_s:.4f} s")
     return out, AnnbMemory(W, att_c, datt_c, dw_des, True)

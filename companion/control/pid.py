@@ -89,7 +89,8 @@ def pid_step(state: VehicleState, ref: Reference, p: PidParams, model: VehicleMo
     dvel_f = mem.dvel_f + lpf_gain(p.vel_d_cutoff_hz, dt_s) * ((v - vel_prev) / dt_s - mem.dvel_f)
     a_sp = p.kp_vel * e_v + p.ki_vel * i_vel - p.kd_vel * dvel_f + ref.acc_ned_m_s2
 
-    ff = coupling_feedforward(model, p.coupling_model, state, a_sp)
+    R = R_frd2ned(state.rpy_rad)
+    ff = coupling_feedforward(model, p.coupling_model, state, a_sp, R)
     u = m * (a_sp - g * E3)
     F_hat = ff.w0.force_ned_n if ff is not None else np.zeros(3)
     u = u - F_hat
@@ -109,7 +110,7 @@ def pid_step(state: VehicleState, ref: Reference, p: PidParams, model: VehicleMo
     cw = None
     torque = tau_pid
     if ff is not None:
-        cw = ff.at(realised_acc_ned(thrust, R_frd2ned(state.rpy_rad), F_hat, m, g), dw_cmd)
+        cw = ff.at(realised_acc_ned(thrust, R, F_hat, m, g), dw_cmd)
         torque = tau_pid - cw.torque_frd_nm
     if not (np.isfinite(torque).all() and np.isfinite(thrust)):
         raise ControllerFault(f"PID produced a non-finite command at t={state.t_s:.4f} s")

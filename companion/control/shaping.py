@@ -98,13 +98,14 @@ class FeedForward:
 
 
 def coupling_feedforward(model: VehicleModel, mode: str, state: VehicleState,
-                         acc0_ned_m_s2: np.ndarray) -> FeedForward | None:
+                         acc0_ned_m_s2: np.ndarray, R: np.ndarray | None = None) -> FeedForward | None:
     """The feed-forward of ``mode`` ('paper', 'exact'; None for 'none') for the current
     measured attitude, rates and joints. Which accelerations it is then evaluated at is the
     controller's choice (design note 8): never measured ones, see :meth:`FeedForward.at`."""
     if mode == "none":
         return None
-    R = R_frd2ned(state.rpy_rad)
+    if R is None:
+        R = R_frd2ned(state.rpy_rad)
     uav = UavMotion(state.rpy_rad, R.T @ state.vel_ned_m_s, state.rates_frd_rad_s,
                     R.T @ acc0_ned_m_s2, np.zeros(3))
     vip = variable_inertia_parameters(model, state.arm)

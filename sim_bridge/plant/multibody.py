@@ -103,33 +103,70 @@ def build_truth_model(
 
 @dataclass(frozen=True, eq=False)
 class RigidState:
-    """Floating-base state. Arrays are float64; shapes in brackets.
+    """Floating-base state, held as Pinocchio's (q, v) so a step converts nothing; read it
+    through the named properties. Shapes in brackets.
 
     pos_ned_m [3]: position of o; quat_wxyz [4]: body FRD -> NED, scalar first;
     vel_frd_m_s [3]: velocity of o in body axes; rates_frd_rad_s [3]: body angular velocity;
     q_rad, dq_rad_s [n]: arm joints (DH theta_i).
     """
 
-    pos_ned_m: np.ndarray
-    quat_wxyz: np.ndarray
-    vel_frd_m_s: np.ndarray
-    rates_frd_rad_s: np.ndarray
-    q_rad: np.ndarray
-    dq_rad_s: np.ndarray
-
-    def pin_q(self) -> np.ndarray:
-        w, x, y, z = self.quat_wxyz
-        return np.concatenate((self.pos_ned_m, (x, y, z, w), self.q_rad))
-
-    def pin_v(self) -> np.ndarray:
-        return np.concatenate((self.vel_frd_m_s, self.rates_frd_rad_s, self.dq_rad_s))
+    q_pin: np.ndarray  # [p_ned (3), quat xyzw (4), q_arm (n)]
+    v_pin: np.ndarray  # [v_frd (3), w_frd (3), dq_arm (n)]
 
     @staticmethod
-    def from_pin(q: np.ndarray, v: np.ndarray) -> RigidState:
-        x, y, z, w = q[3:7]
-        quat = np.array([w, x, y, z])
-        quat /= np.linalg.norm(quat)
-        return RigidState(q[:3].copy(), quat, v[:3].copy(), v[3:6].copy(), q[7:].copy(), v[6:].copy())
+    def make(pos_ned_m, quat_wxyz, vel_frd_m_s, rates_frd_rad_s, q_rad, dq_rad_s) -> RigidState:
+        w, x, y, z = np.asarray(quat_wxyz, dtype=float) / np.linalg.norm(quat_wxyz)
+        q = np.concatenate((np.asarray(pos_ned_m, dtype=float), (x, y, z, w), np.asarray(q_rad, dtype=float)))
+        v = np.concatenate((np.asarray(vel_frd_m_s, dtype=float), np.asarray(rates_frd_rad_s, dtype=float),
+                            np.asarray(dq_rad_s, dtype=float)))
+        return RigidState(q, v)
+
+    def with_joints(self, q_rad: np.ndarray, dq_rad_s: np.ndarray) -> RigidState:
+        q, v = self.q_pin.copy(), self.v_pin.copy()
+        q[7:] = q_rad
+        v[6:] = dq_rad_s
+        return RigidState(q, v)
+
+    @property
+    def pos_ned_m(self) -> np.ndarray:
+        return self.q_pin[:3]
+
+    @property
+    def quat_wxyz(self) -> np.ndarray:
+        x, y, z, w = self.q_pin[3:7]
+        return np.array((w, x, y, z))
+
+    @property
+    def vel_frd_m_s(self) -> np.ndarray:
+        return self.v_pin[:3]
+
+    @property
+    def rates_frd_rad_s(self) -> np.ndarray:
+        return self.v_pin[3:6]
+
+    @property
+    def q_rad(self) -> np.ndarray:
+        return self.q_pin[7:]
+
+    @property
+    def dq_rad_s(self) -> np.ndarray:
+        return self.v_pin[6:]
+
+    @property
+    def R_frd2ned(self) -> np.ndarray:
+        x, y, z, w = self.q_pin[3:7].tolist()
+        return np.array((
+            (1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)),
+            (2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)),
+            (2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)),
+        ))
+
+    def pin_q(self) -> np.ndarray:
+        return self.q_pin
+
+    def pin_v(self) -> np.ndarray:
+        return self.v_pin
 
 
 @dataclass(frozen=True, eq=False)
@@ -178,12 +215,14 @@ def accelerations(
     else:
         tau = np.concatenate((wrench_body, tau_joints_nm))
         dv = np.array(pin.aba(model, data, q, v, tau))
-    w, vb = s.rates_frd_rad_s, s.vel_frd_m_s
+    w, vb = v[3:6], v[:3]
     acc_o = dv[:3] + cross3(w, vb)
     dw = dv[3:6]
     # Mount wrench from the UAV body alone (a single rigid body with its centroid at o):
     # m_b (a_o - g) = F_ext + F_mount, J_b dw + w x J_b w = tau_ext + tau_mount.
-    g_body = tm.gravity_m_s2 * gravity_dir_frd(s.quat_wxyz)
+    x, y, z, qw = q[3:7].tolist()
+    g_body = tm.gravity_m_s2 * np.array((2.0 * (x * z - qw * y), 2.0 * (y * z + qw * x),
+                                         1.0 - 2.0 * (x * x + y * y)))
     f_mount = tm.uav_mass_kg * (acc_o - g_body) - wrench_body[:3]
     J = tm.uav_inertia_kgm2
     tau_mount = J @ dw + cross3(w, J @ w) - wrench_body[3:]
@@ -227,7 +266,7 @@ def _solve_composite(M: np.ndarray, f6: np.ndarray) -> np.ndarray:
 
 
 def integrate(tm: TruthModel, s: RigidState, dv: np.ndarray, dt: float) -> RigidState:
-    """Semi-implicit Euler step on the configuration manifold."""
-    v_next = s.pin_v() + dv * dt
-    q_next = pin.integrate(tm.model, s.pin_q(), v_next * dt)
-    return RigidState.from_pin(np.asarray(q_next), v_next)
+    """Semi-implicit Euler step on the configuration manifold (pin.integrate keeps the
+    quaternion unit)."""
+    v_next = s.v_pin + dv * dt
+    return RigidState(np.asarray(pin.integrate(tm.model, s.q_pin, v_next * dt)), v_next)

@@ -13,12 +13,11 @@ lag and the thrust curve. Joints: ``prescribed`` (q, dq, ddq imposed exactly) or
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 
 import numpy as np
 
 from companion.config.vehicle import VehicleConfig
-from companion.model.frames import R_from_quat_wxyz
 from companion.model.types import ArmJointState
 from sim_bridge.plant.disturbances import Disturbances
 from sim_bridge.plant.multibody import (
@@ -77,7 +76,7 @@ class PlantState:
 
     @property
     def R_frd2ned(self) -> np.ndarray:
-        return R_from_quat_wxyz(self.rigid.quat_wxyz)
+        return self.rigid.R_frd2ned
 
     @property
     def vel_ned_m_s(self) -> np.ndarray:
@@ -121,7 +120,7 @@ def initial_state(params: PlantParams, pos_ned_m, yaw_rad: float, q_rad, hover: 
     q = np.asarray(q_rad, dtype=float)
     if q.shape != (n,):
         raise ValueError(f"initial q_rad has shape {q.shape}, the arm has {n} joints")
-    rigid = RigidState(np.asarray(pos_ned_m, dtype=float), quat, np.zeros(3), np.zeros(3), q, np.zeros(n))
+    rigid = RigidState.make(pos_ned_m, quat, np.zeros(3), np.zeros(3), q, np.zeros(n))
     tm = params.model(0.0)
     k = params.rotors.count
     w_hover = np.sqrt(tm.mass_total_kg * params.vehicle.gravity_m_s2 / k
@@ -135,7 +134,7 @@ def plant_step(state: PlantState, inputs: PlantInputs, params: PlantParams, dt_s
     payload = params.disturbances.payload_kg(t)
     tm = params.model(payload)
     s = state.rigid
-    R = R_from_quat_wxyz(s.quat_wxyz)
+    R = s.R_frd2ned
 
     act = inputs.actuator
     rotor_speed = state.rotor_speed_rad_s
@@ -160,7 +159,7 @@ def plant_step(state: PlantState, inputs: PlantInputs, params: PlantParams, dt_s
             raise TypeError("prescribed joints take an ArmJointState")
         # The trajectory's sample at t is imposed (q, dq) and its ddq drives the step; the
         # joints integrate with the base and are re-imposed from the next sample.
-        s = replace(s, q_rad=joints.q_rad, dq_rad_s=joints.dq_rad_s)
+        s = s.with_joints(joints.q_rad, joints.dq_rad_s)
         acc = accelerations(tm, s, wrench, ddq_prescribed=joints.ddq_rad_s2)
         nxt = integrate(tm, s, acc.dv, dt_s)
     else:

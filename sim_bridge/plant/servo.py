@@ -55,11 +55,15 @@ class ServoParams:
 def servo_torque(p: ServoParams, q_goal: np.ndarray, dq_goal: np.ndarray, q: np.ndarray,
                  dq: np.ndarray) -> np.ndarray:
     """Joint torques (n,) N m the servos apply, after the torque-speed and current limits."""
-    tau = p.kp_nm_per_rad * (q_goal - q) + p.kd_nms_per_rad * (dq_goal - dq)
+    tau = (p.kp_nm_per_rad * (q_goal - q) + p.kd_nms_per_rad * (dq_goal - dq)).tolist()
     kt = p.stall_torque_nm / p.stall_current_a  # N m / A at the output shaft
     tau_peak = min(p.stall_torque_nm, kt * p.current_limit_a)
-    # Torque-speed line: available torque in the direction of tau shrinks with speed along it.
-    along = np.sign(tau) * dq
-    avail = tau_peak * np.clip(1.0 - along / p.no_load_speed_rad_s, 0.0, 2.0)
-    avail = np.minimum(avail, tau_peak)
-    return np.clip(tau, -avail, avail)
+    w0 = p.no_load_speed_rad_s
+    out = []
+    # Torque-speed line: the torque available in the direction of tau falls linearly with the
+    # speed along that direction (zero at no-load speed; capped at the peak when braking).
+    for t, w in zip(tau, dq.tolist()):
+        along = w if t >= 0.0 else -w
+        avail = min(tau_peak, max(0.0, tau_peak * (1.0 - along / w0)))
+        out.append(max(-avail, min(avail, t)))
+    return np.array(out)

@@ -18,6 +18,10 @@ from sim_bridge.scenario import figures, report
 from sim_bridge.scenario.config import Scenario
 from sim_bridge.scenario.runner import RunResult, run_closed_loop
 
+#: Comparison band of the model check: the arm's motion is at 0.05-0.1 Hz (periods 20 s, 10 s)
+#: with harmonics; 2 Hz keeps its torque and drops the closed-loop jitter.
+LOWPASS_HZ = 2.0
+
 
 def model_estimates(sc: Scenario, r: RunResult) -> tuple[np.ndarray, np.ndarray]:
     """Paper-form and exact-form tau_dis (rows, 3) from the logged *measured* states."""
@@ -64,31 +68,47 @@ def run_model_check(sc: Scenario, out: Path, progress: bool, duration_s: float |
     truth = r.log["mount_torque_frd_nm"]
     measured = truth + rng.normal(0.0, sc.ft_noise_torque_nm, size=truth.shape)
     paper, exact = model_estimates(sc, r)
+    # Compared in the arm's band too: the closed loop jitters the vehicle with sensor noise,
+    # and that jitter (real torque, seen by both the "sensor" and the models) swamps the arm's
+    # own torque on the body x and z axes. Zero-phase low-pass (Butterworth, 2nd order,
+    # forward-backward) of both signals, as an F/T sensor's own filter would.
+    from scipy.signal import butter, filtfilt
+    fs = sc.control_rate_hz
+    bb, aa = butter(2, LOWPASS_HZ / (0.5 * fs))
+    lp = lambda x: filtfilt(bb, aa, x, axis=0)  # noqa: E731
     res = {
         "scenario": sc.name, "kind": sc.kind, "seed": sc.seed, "flown_by": name,
         "window_s": [a, b],
         "mape_floor_fraction": sc.mape_floor_fraction,
         "paper_form": fit_metrics(measured[sel], paper[sel], sc.mape_floor_fraction),
         "exact_form": fit_metrics(measured[sel], exact[sel], sc.mape_floor_fraction),
+        "lowpass_hz": LOWPASS_HZ,
+        "paper_form_lowpass": fit_metrics(lp(measured)[sel], lp(paper)[sel], sc.mape_floor_fraction),
+        "exact_form_lowpass": fit_metrics(lp(measured)[sel], lp(exact)[sel], sc.mape_floor_fraction),
         "paper_reported_mape_percent": report.PAPER_MAPE_PERCENT,
         "run": {"sim_seconds": r.sim_seconds, "physics_steps": r.physics_steps,
                 "control_steps": r.control_steps, "wall_seconds": r.wall_seconds},
     }
     res["exact_nrmse_lower_on_every_axis"] = all(
         res["exact_form"][ax]["nrmse"] < res["paper_form"][ax]["nrmse"] for ax in ("x", "y", "z"))
+    res["exact_nrmse_lower_on_every_axis_lowpass"] = all(
+        res["exact_form_lowpass"][ax]["nrmse"] < res["paper_form_lowpass"][ax]["nrmse"]
+        for ax in ("x", "y", "z"))
     report.write_json(out / "results.json", res)
     lines = ["# paper_experiment: coupling-torque model check", "",
              "| body axis | MAPE paper form | MAPE exact form | paper's MAPE | NRMSE paper form | NRMSE exact form |",
              "|---|---|---|---|---|---|"]
-    for ax in ("x", "y", "z"):
-        p, e = res["paper_form"][ax], res["exact_form"][ax]
-        lines.append(f"| {ax} | {p['mape_percent']:.2f} % | {e['mape_percent']:.2f} % | "
-                     f"{report.PAPER_MAPE_PERCENT[ax]:.2f} % | {p['nrmse']:.4f} | {e['nrmse']:.4f} |")
+    for suffix, label in (("", "raw"), ("_lowpass", f"low-passed {LOWPASS_HZ:g} Hz")):
+        for ax in ("x", "y", "z"):
+            p, e = res["paper_form" + suffix][ax], res["exact_form" + suffix][ax]
+            lines.append(f"| {ax} ({label}) | {p['mape_percent']:.2f} % | {e['mape_percent']:.2f} % | "
+                         f"{report.PAPER_MAPE_PERCENT[ax]:.2f} % | {p['nrmse']:.4f} | {e['nrmse']:.4f} |")
     lines += ["", f"MAPE leaves out samples with |measured| < {sc.mape_floor_fraction:.0%} of the "
               "axis's peak (zero crossings); NRMSE = RMSE / (max - min) of the measurement."]
     (out / "table.md").write_text("\n".join(lines) + "\n")
     report.write_csv(out / "timeseries.csv", [r])
-    figures.model_check_figure(out / "model_check.png", t[sel], measured[sel], paper[sel], exact[sel])
+    figures.model_check_figure(out / "model_check.png", t[sel], lp(measured)[sel], lp(paper)[sel],
+                               lp(exact)[sel])
     res["table_md"] = "\n".join(lines)
     return res
 
@@ -116,10 +136,10 @@ def run_scenario(sc: Scenario, controllers: list[str] | None, out: Path, progres
             r.controller: report.payload_estimate_check(r, p.start_s, p.mass_kg, m_model,
                                                          sc.vehicle.gravity_m_s2)
             for r in runs if r.nn_bound is not None and r.log["t_s"][-1, 0] > p.start_s + 3.0}
+    res["acceptance"] = report.acceptance(sc.name, res)
     report.write_json(out / "results.json", res)
-    window = "all" if "all" in sc.windows else next(iter(sc.windows))
-    res["table_md"] = report.write_table_md(out / "table.md", sc.name, summaries, window,
-                                            res["paper_table"])
+    res["table_md"] = report.write_table_md(out / "table.md", sc.name, summaries,
+                                            list(sc.windows), res["paper_table"])
     report.write_csv(out / "timeseries.csv", runs)
     if figures_on:
         figures.response_figure(out / "response.png", runs, sc.name)

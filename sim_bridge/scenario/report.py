@@ -84,9 +84,18 @@ def payload_estimate_check(r: RunResult, grasp_s: float, mass_kg: float, m_model
             "relative_error": abs(est - true) / true, "settle_s": settle_s}
 
 
-def write_table_md(path: Path, scenario: str, summaries: dict[str, dict], window: str,
+def write_table_md(path: Path, scenario: str, summaries: dict[str, dict], windows: list[str],
                    paper: dict | None) -> str:
-    lines = [f"# {scenario}: |error| per axis ({window} window)", "",
+    lines = []
+    for window in windows:
+        lines += _table_lines(scenario, summaries, window, paper if window == "all" else None)
+    text = "\n".join(lines) + "\n"
+    path.write_text(text)
+    return text
+
+
+def _table_lines(scenario: str, summaries: dict[str, dict], window: str, paper: dict | None) -> list[str]:
+    lines = [f"## {scenario}: |error| per axis, window '{window}'", "",
              "| axis: controller | Mean | Max | RMSE | paper Mean | paper Max | paper RMSE |",
              "|---|---|---|---|---|---|---|"]
     for ax in AXES:
@@ -98,9 +107,7 @@ def write_table_md(path: Path, scenario: str, summaries: dict[str, dict], window
             ps = [f"{v:.6f}" for v in p] if p else ["-", "-", "-"]
             lines.append(f"| {ax}: {c} | {m['mean']:.6f} | {m['max']:.6f} | {m['rmse']:.6f} | "
                          + " | ".join(ps) + " |")
-    text = "\n".join(lines) + "\n"
-    path.write_text(text)
-    return text
+    return lines + [""]
 
 
 def write_csv(path: Path, runs: list[RunResult]) -> None:
@@ -120,3 +127,35 @@ def write_csv(path: Path, runs: list[RunResult]) -> None:
 
 def write_json(path: Path, obj: dict) -> None:
     path.write_text(json.dumps(obj, indent=2, sort_keys=True) + "\n")
+
+
+def acceptance(scenario: str, res: dict) -> dict:
+    """The issue's acceptance targets evaluated on the figures (reported, not tuned to)."""
+    c = res["controllers"]
+    out: dict = {}
+
+    def rm(name, window, ax):
+        return c[name]["metrics"][window][ax]["rmse"]
+
+    if not all(k in c for k in ("pid", "pid_ff", "annb")):
+        return out
+    if scenario == "paper_sim":
+        w = "all"
+        out["ordering_pid_gt_pid_ff_gt_annb"] = {
+            ax: rm("pid", w, ax) > rm("pid_ff", w, ax) > rm("annb", w, ax)
+            for ax in ("x", "y", "phi", "theta")}
+        out["annb_x_rmse_le_paper_2.4e-5"] = rm("annb", w, "x") <= 2.4e-5
+        out["annb_y_rmse_le_paper_6e-6"] = rm("annb", w, "y") <= 6e-6
+        out["pid_x_over_annb_x"] = rm("pid", w, "x") / rm("annb", w, "x")
+        out["pid_x_over_annb_x_ge_100"] = out["pid_x_over_annb_x"] >= 100.0
+    elif scenario == "paper_sim_realistic":
+        w = "arm_motion"
+        for ax in ("x", "y"):
+            out[f"annb_{ax}_rmse_arm_motion_le_1cm"] = rm("annb", w, ax) <= 0.01
+            out[f"pid_{ax}_over_annb_{ax}_arm_motion"] = rm("pid", w, ax) / rm("annb", w, ax)
+            out[f"pid_{ax}_over_annb_{ax}_ge_10"] = out[f"pid_{ax}_over_annb_{ax}_arm_motion"] >= 10
+        pe = res.get("payload_estimate", {}).get("annb")
+        if pe:
+            out["payload_nn_within_20pct_at_2s"] = pe["relative_error"] <= 0.2
+    out["nn_weights_within_bound"] = bool(c["annb"].get("nn_within_bound", False))
+    return out

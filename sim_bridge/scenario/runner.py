@@ -24,6 +24,7 @@ from companion.control.types import Reference
 from companion.estimation.estimator import estimate, estimator_initial_memory
 from companion.model.arm import build_vehicle_model
 from companion.model.frames import rpy_from_R
+from companion.model.linalg import cross3, solve3
 from sim_bridge.plant.plant import (
     PlantInputs,
     PlantParams,
@@ -184,5 +185,5 @@ def _log_row(log, i, st, vs, ref, out, prev, compute_us, m_c, J_c, g) -> None:
         f_pos = a_true - (F_prop + F_hat) / m_c - np.array([0.0, 0.0, g])
         w = s.rates_frd_rad_s
         tau_hat = prev.coupling.torque_frd_nm if prev.coupling is not None else np.zeros(3)
-        dw_model = np.linalg.solve(J_c, prev.torque_frd_nm + tau_hat - np.cross(w, J_c @ w))
+        dw_model = solve3(J_c, prev.torque_frd_nm + tau_hat - cross3(w, J_c @ w))
         log["f_add_true"][i] = np.concatenate((f_pos, last.ang_acc_frd_rad_s2 - dw_model))

@@ -25,7 +25,7 @@ from sim_bridge.plant.rotors import mix, rotor_geometry, rotor_wrench_frd
 def _random_state(rng):
     quat = rng.normal(size=4)
     quat /= np.linalg.norm(quat)
-    return RigidState(rng.normal(size=3), quat, rng.normal(size=3), rng.normal(size=3),
+    return RigidState.make(rng.normal(size=3), quat, rng.normal(size=3), rng.normal(size=3),
                       rng.normal(size=4), rng.normal(size=4))
 
 
