@@ -132,18 +132,18 @@ def control_figures() -> dict:
     """Median of one ANNB step (model + 6 NNs + backstepping) on a state from the paper
     scenario, and simulated seconds per wall second for the paper mission at 1 kHz physics and
     250 Hz control (the realistic scenario's rates, one controller, 10 s)."""
+    from companion.config.vehicle import load_vehicle
+    from companion.control.config import load_controller_params
     from companion.control.controller import Controller
     from companion.control.types import Reference, VehicleState
     from companion.model import ArmJointState, build_vehicle_model
-    from companion.config.vehicle import load_vehicle
-    from companion.control.config import load_controller_params
     from sim_bridge.scenario.config import load_scenario
     from sim_bridge.scenario.runner import run_closed_loop
 
     model = build_vehicle_model(load_vehicle(ROOT / "configs/vehicles/paper_hexa.yaml"))
     out = {}
+    import dataclasses as dc
     for mode in ("paper", "exact"):
-        import dataclasses as dc
         p = dc.replace(load_controller_params(ROOT / "configs/controllers/annb.yaml"), coupling_model=mode)
         ctrl = Controller("annb", p, model)
         arm = ArmJointState(np.array([0.5, 0.3, -1.57, 0.0]), np.array([0.1, 0.2, 0, 0]), np.array([0.1, -0.3, 0, 0]))
@@ -153,8 +153,9 @@ def control_figures() -> dict:
         ref = Reference.hold([0.0, 0.0, -1.0])
         mem = ctrl.initial_memory()
         _, mem = ctrl.step(st, ref, mem, 0.004)
-        out[f"annb_step_{mode}_us"] = {"median": median_us(lambda: ctrl.step(st, ref, mem, 0.004), n=500, repeats=5),
-                                       "target_max": 250}
+        def one(ctrl=ctrl, st=st, ref=ref, mem=mem):
+            return ctrl.step(st, ref, mem, 0.004)
+        out[f"annb_step_{mode}_us"] = {"median": median_us(one, n=500, repeats=5), "target_max": 250}
     sc = load_scenario(ROOT / "configs/scenarios/paper_sim_realistic.yaml")
     r = run_closed_loop(sc, "annb", progress=False, duration_s=10.0)
     out["sim_speed_realistic_annb_x_real_time"] = {"value": r.sim_seconds / r.wall_seconds, "target_min": 20}

@@ -46,7 +46,7 @@ from companion.control.shaping import (
     thrust_and_tilt,
     wrap_pi,
 )
-from companion.control.types import ControlOutput, ControllerFault, Reference, VehicleState
+from companion.control.types import ControllerFault, ControlOutput, Reference, VehicleState
 from companion.model.arm import VehicleModel
 from companion.model.frames import R_frd2ned
 from companion.model.linalg import cross3

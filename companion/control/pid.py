@@ -9,7 +9,10 @@ ours (it gives no units); they give a stable, well-shaped cascade with the paper
 
 D terms (design note 9): on the measurement, not the error (no set-point kick), through a
 first-order low-pass. Unfiltered at 1 kHz the velocity D term differentiates the velocity that
-the previous command just changed: an algebraic loop of gain ~kd that diverges. Cut-offs as
+the previous command just changed: an algebraic loop of gain kd = 1.0 on the commanded
+acceleration, marginal rather than divergent in this formulation - the command alternates at
+half the loop rate (measured, 3 s of the paper scenario: thrust step-to-step std 28 N against
+1.3 N filtered; tests/companion/control/test_control.py). Cut-offs as
 PX4's defaults: velocity D 5 Hz (MPC_VELD_LP), rate D 30 Hz (IMU_DGYRO_CUTOFF). Integrators
 are clamped (anti-windup) to ``i_limit``.
 
@@ -31,7 +34,7 @@ from companion.control.shaping import (
     thrust_and_tilt,
     wrap_pi,
 )
-from companion.control.types import ControlOutput, ControllerFault, Reference, VehicleState
+from companion.control.types import ControllerFault, ControlOutput, Reference, VehicleState
 from companion.model.arm import VehicleModel
 from companion.model.frames import R_frd2ned
 from companion.model.linalg import solve3

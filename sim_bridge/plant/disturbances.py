@@ -63,6 +63,8 @@ class Disturbances:
 
     def force_ned_n(self, t_s: float, vel_ned_m_s: np.ndarray) -> np.ndarray:
         f = np.zeros(3)
+        if not (self.steps or self.gusts):
+            return f
         for s in self.steps:
             f = f + s.force(t_s)
         for g in self.gusts:
@@ -72,4 +74,6 @@ class Disturbances:
         return f
 
     def payload_kg(self, t_s: float) -> float:
+        if not self.payloads:
+            return 0.0
         return float(sum(p.mass(t_s) for p in self.payloads))

@@ -81,16 +81,18 @@ class _Line:
         ch = self.ch
         if ch.ideal:
             return truth
-        if ch.rate_hz and self.held is not None and t - self.t_last < 1.0 / ch.rate_hz - 1e-9:
+        if ch.delay_s:
             self.history.append((t, truth))
             self._trim(t)
+        if ch.rate_hz and self.held is not None and t - self.t_last < 1.0 / ch.rate_hz - 1e-9:
             return self.held
-        self.history.append((t, truth))
-        self._trim(t)
-        value = self.history[0][1]
-        for ts, v in self.history:  # newest entry at least delay_s old
-            if ts <= t - ch.delay_s + 1e-12:
-                value = v
+        if ch.delay_s:
+            value = self.history[0][1]
+            for ts, v in self.history:  # newest entry at least delay_s old
+                if ts <= t - ch.delay_s + 1e-12:
+                    value = v
+        else:
+            value = truth
         out = value + ch.bias
         if ch.noise_std:
             out = out + rng.normal(0.0, ch.noise_std, size=np.shape(value))

@@ -132,9 +132,13 @@ def run_closed_loop(sc: Scenario, name: str, progress: bool = True,
             row += 1
             if show is not None and row % 250 == 0:
                 show(k / n_steps)
-        sample = traj.sample(t)
-        joints = sample if sc.joints == "prescribed" else ServoGoals(sample.q_rad, sample.dq_rad_s)
-        st = plant_step(st, PlantInputs(actuator, joints), plant, dt)
+            if sc.joints == "servo":
+                # the companion streams goal positions at its control rate, as over the bus
+                sample = traj.sample(t)
+                inputs = PlantInputs(actuator, ServoGoals(sample.q_rad, sample.dq_rad_s))
+        if sc.joints == "prescribed":
+            inputs = PlantInputs(actuator, traj.sample(t))
+        st = plant_step(st, inputs, plant, dt)
     if show is not None:
         show(1.0)
     wall = time.perf_counter() - wall0

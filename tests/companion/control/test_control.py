@@ -3,15 +3,14 @@
 import math
 
 import numpy as np
+import pytest
 from numpy.testing import assert_allclose
 
+from companion.config.yamlio import ConfigError
 from companion.control.config import load_controller_params, parse_controller_params
 from companion.control.rbfnn import RbfLayout, rbf_basis, rbf_output, rbf_update
 from companion.control.shaping import thrust_and_tilt
-from companion.config.yamlio import ConfigError
 from companion.model.frames import R_frd2ned
-
-import pytest
 
 ROOT = __import__("pathlib").Path(__file__).resolve().parents[3]
 
@@ -69,3 +68,27 @@ def test_bad_controller_file_names_key_and_line():
     with pytest.raises(ConfigError) as ei:
         parse_controller_params(text, "bad.yaml")
     assert "gains.k8" in str(ei.value) and "bad.yaml" in str(ei.value) and "> 0" in str(ei.value)
+
+
+def test_unfiltered_pid_derivative_chatters_filtered_does_not():
+    """Design note 9: the paper's D gains unfiltered at 1 kHz form an algebraic loop. With
+    the velocity-loop output an acceleration its gain is kd = 1.0: marginal, a sustained
+    alternation of the command at half the loop rate (the design note says diverges; with a
+    gain of exactly 1 here it neither grows nor decays)."""
+    import dataclasses as dc
+
+    from companion.control.types import ControllerFault
+    from sim_bridge.scenario.config import load_scenario
+    from sim_bridge.scenario.runner import run_closed_loop
+
+    sc = load_scenario(ROOT / "configs/scenarios/paper_sim.yaml")
+    p = sc.controllers["pid"]
+    sc.controllers["raw_d"] = dc.replace(p, vel_d_cutoff_hz=0.0, rate_d_cutoff_hz=0.0)
+    ok = run_closed_loop(sc, "pid", progress=False, duration_s=3.0)
+    try:
+        bad = run_closed_loop(sc, "raw_d", progress=False, duration_s=3.0)
+    except (ControllerFault, ValueError):
+        return  # diverged outright: caught
+    chatter = lambda r: np.std(np.diff(r.log["torque_frd_nm"][100:, :2], axis=0))  # noqa: E731
+    assert chatter(bad) > 100 * chatter(ok)
+    assert np.std(np.diff(bad.log["thrust_n"][100:, 0])) > 10 * np.std(np.diff(ok.log["thrust_n"][100:, 0]))
