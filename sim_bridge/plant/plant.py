@@ -50,10 +50,14 @@ class RotorCommand:
 
 @dataclass(frozen=True, eq=False)
 class ServoGoals:
-    """Goal positions (and velocity feed-forward) for the servos, DH theta_i."""
+    """Goal positions (and velocity feed-forward) for the servos, DH theta_i, written at
+    ``issued_t_s``. Between writes the servo moves its internal goal on at ``dq_goal_rad_s``
+    (what Dynamixel's velocity profile does with a streamed goal), instead of holding a
+    staircase whose 4 ms steps would ring the position loop at the stream rate."""
 
     q_goal_rad: np.ndarray
     dq_goal_rad_s: np.ndarray
+    issued_t_s: float = 0.0
 
 
 @dataclass(frozen=True, eq=False)
@@ -165,7 +169,8 @@ def plant_step(state: PlantState, inputs: PlantInputs, params: PlantParams, dt_s
     else:
         if not isinstance(joints, ServoGoals):
             raise TypeError("servo joints take ServoGoals")
-        tau_j = servo_torque(params.servo, joints.q_goal_rad, joints.dq_goal_rad_s, s.q_rad, s.dq_rad_s)
+        q_goal = joints.q_goal_rad + joints.dq_goal_rad_s * (t - joints.issued_t_s)
+        tau_j = servo_torque(params.servo, q_goal, joints.dq_goal_rad_s, s.q_rad, s.dq_rad_s)
         acc = accelerations(tm, s, wrench, tau_joints_nm=tau_j)
         nxt = integrate(tm, s, acc.dv, dt_s)
     return PlantState(t + dt_s, nxt, rotor_speed, acc, payload, f_ext_ned)

@@ -135,7 +135,7 @@ def run_closed_loop(sc: Scenario, name: str, progress: bool = True,
             if sc.joints == "servo":
                 # the companion streams goal positions at its control rate, as over the bus
                 sample = traj.sample(t)
-                inputs = PlantInputs(actuator, ServoGoals(sample.q_rad, sample.dq_rad_s))
+                inputs = PlantInputs(actuator, ServoGoals(sample.q_rad, sample.dq_rad_s, t))
         if sc.joints == "prescribed":
             inputs = PlantInputs(actuator, traj.sample(t))
         st = plant_step(st, inputs, plant, dt)
