@@ -15,6 +15,9 @@ def build_parser() -> argparse.ArgumentParser:
         add_dxl_parser = None
     if add_dxl_parser is not None:
         add_dxl_parser(sub)
+    from sim_bridge.run_cli import add_run_parser
+
+    add_run_parser(sub)
     return parser
 
 

@@ -179,3 +179,10 @@ class VirtualServo:
     @property
     def velocity_rad_s(self) -> float:
         return self.velocity_ticks_s * CT.RAD_PER_TICK
+
+    def report_measured(self, position_rad: float, velocity_rad_s: float) -> None:
+        """Show a position and velocity measured elsewhere (the truth plant's joint) in the
+        Present registers, as the encoder of a servo whose horn the plant moves. The servo's
+        own profile keeps running and stays the plant's goal."""
+        self._put("present_position", CT.rad_to_ticks(position_rad))
+        self._put("present_velocity", int(round(velocity_rad_s / CT.RAD_PER_TICK * 60.0 / 4096.0 / 0.229)))

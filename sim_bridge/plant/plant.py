@@ -96,6 +96,9 @@ class PlantParams:
     joint_mode: str = "prescribed"
     disturbances: Disturbances = field(default_factory=Disturbances)
     servo: ServoParams = field(default_factory=ServoParams)
+    #: Flat ground at this NED height (None: no ground, the paper's scenarios start in the
+    #: air). Contact is plastic: on touching it the vehicle stops and levels (keeps yaw).
+    ground_z_ned_m: float | None = None
     _models: dict = field(default_factory=dict, repr=False)
 
     def __post_init__(self):
@@ -173,4 +176,21 @@ def plant_step(state: PlantState, inputs: PlantInputs, params: PlantParams, dt_s
         tau_j = servo_torque(params.servo, q_goal, joints.dq_goal_rad_s, s.q_rad, s.dq_rad_s)
         acc = accelerations(tm, s, wrench, tau_joints_nm=tau_j)
         nxt = integrate(tm, s, acc.dv, dt_s)
+    if params.ground_z_ned_m is not None and nxt.q_pin[2] >= params.ground_z_ned_m:
+        nxt = _on_ground(nxt, params.ground_z_ned_m)
     return PlantState(t + dt_s, nxt, rotor_speed, acc, payload, f_ext_ned)
+
+
+def on_ground(state: PlantState, params: PlantParams, tol_m: float = 1e-6) -> bool:
+    g = params.ground_z_ned_m
+    return g is not None and state.rigid.q_pin[2] >= g - tol_m
+
+
+def _on_ground(s: RigidState, ground_z: float) -> RigidState:
+    q, v = s.q_pin.copy(), s.v_pin.copy()
+    x, y, z, w = q[3:7]
+    yaw = np.arctan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+    q[2] = ground_z
+    q[3:7] = (0.0, 0.0, np.sin(0.5 * yaw), np.cos(0.5 * yaw))
+    v[:6] = 0.0
+    return RigidState(q, v)

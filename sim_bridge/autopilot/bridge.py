@@ -1,0 +1,299 @@
+"""``SimBridge``: the truth plant presented as an autopilot over real MAVLink, with the arm on
+virtual Dynamixel servos behind a pseudo-terminal.
+
+One simulated clock drives everything: each control period (default 4 ms) the bridge reads
+every pending MAVLink message, lets the emulated autopilot react, runs its inner loops, steps
+the plant at the physics rate with the servos, and sends the telemetry that is due, stamped with
+simulated time (``time_boot_ms``, ``time_usec``). Pacing: real time x ``speed``, or
+``lockstep`` - each control period waits for the client's next SET_ATTITUDE_TARGET (commands,
+parameters and heartbeats are still answered while it waits), so a client that sends one
+setpoint per period runs deterministically and as fast as both sides can go.
+
+The arm: a client commands the servos over the pty (Goal Position and profiles, as on the real
+bus); the servos' profile output is the goal of the plant's XM430 joint model; the plant's joint
+angles are what the client reads back (Present Position / Velocity).
+"""
+
+from __future__ import annotations
+
+import asyncio
+import csv
+import logging
+import math
+import os
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+os.environ.setdefault("MAVLINK20", "1")  # before pymavlink is imported: MAVLink 2 framing
+
+import numpy as np  # noqa: E402
+from pymavlink import mavutil  # noqa: E402
+from pymavlink.dialects.v20 import common as mavlink  # noqa: E402
+
+from companion.config.vehicle import VehicleConfig  # noqa: E402
+from companion.model.frames import rpy_from_R  # noqa: E402
+from sim_bridge.autopilot.inner_loop import Allocator  # noqa: E402
+from sim_bridge.autopilot.px4 import Px4Autopilot  # noqa: E402
+from sim_bridge.dxl.bus import VirtualDxlBus  # noqa: E402
+from sim_bridge.dxl.pty_server import PtyDxlServer  # noqa: E402
+from sim_bridge.plant.multibody import gravity_dir_frd  # noqa: E402
+from sim_bridge.plant.plant import (  # noqa: E402
+    PlantInputs,
+    PlantParams,
+    RotorCommand,
+    ServoGoals,
+    initial_state,
+    on_ground,
+    plant_step,
+)
+from sim_bridge.plant.rotors import mix  # noqa: E402
+
+log = logging.getLogger(__name__)
+
+ARM_IDS = (11, 12, 13, 14)
+DIALECTS = ("px4",)
+TRUTH_FIELDS = ("t_s", "x_ned_m", "y_ned_m", "z_ned_m", "vx_ned_m_s", "vy_ned_m_s", "vz_ned_m_s",
+                "roll_rad", "pitch_rad", "yaw_rad", "p_frd_rad_s", "q_frd_rad_s", "r_frd_rad_s",
+                "q1_rad", "q2_rad", "q3_rad", "q4_rad", "tau_dis_x_nm", "tau_dis_y_nm", "tau_dis_z_nm",
+                "thrust_cmd_n", "torque_cmd_x_nm", "torque_cmd_y_nm", "torque_cmd_z_nm", "armed", "mode")
+
+
+@dataclass(frozen=True)
+class BridgeConfig:
+    vehicle: VehicleConfig
+    dialect: str = "px4"
+    mavlink_urls: tuple[str, ...] = ("udpout:127.0.0.1:14540",)
+    arm_pty: str | None = None
+    speed: float = 1.0
+    lockstep: bool = False
+    control_rate_hz: float = 250.0
+    physics_rate_hz: float = 1000.0
+    log_path: str | None = None
+    start_pos_ned_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    sysid: int = 1
+    lockstep_timeout_s: float = 10.0  # wall seconds without a setpoint before lockstep gives up
+
+    def __post_init__(self):
+        if self.dialect not in DIALECTS:
+            raise ValueError(f"dialect must be one of {DIALECTS} (ardupilot: not yet), got {self.dialect!r}")
+        if not self.speed > 0:
+            raise ValueError(f"speed must be > 0, got {self.speed}")
+        ratio = self.physics_rate_hz / self.control_rate_hz
+        if abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
+            raise ValueError("physics_rate_hz must be an integer multiple of control_rate_hz")
+
+
+@dataclass
+class BridgeStats:
+    control_periods: int = 0
+    messages_in: int = 0
+    bad_data: int = 0
+    messages_out: int = 0
+    lockstep_waits: int = 0
+    latency_s: list = field(default_factory=list)  # setpoint received -> rotor command applied
+
+
+class SimBridge:
+    """Async context manager: opens the MAVLink links and the arm pty; ``run()`` flies."""
+
+    def __init__(self, cfg: BridgeConfig, clock: Callable[[], float] = time.monotonic):
+        self.cfg = cfg
+        self.clock = clock
+        self.plant = PlantParams(cfg.vehicle, actuator_mode="rotors", joint_mode="servo", ground_z_ned_m=0.0)
+        self.state = initial_state(self.plant, cfg.start_pos_ned_m, 0.0, np.zeros(cfg.vehicle.arm.n_joints),
+                                   hover=False)
+        alloc = Allocator.for_rotors(self.plant.rotors)
+        mav_type = mavlink.MAV_TYPE_HEXAROTOR if cfg.vehicle.rotors.count == 6 else mavlink.MAV_TYPE_QUADROTOR
+        self.autopilot = Px4Autopilot(alloc, cfg.vehicle.gravity_m_s2, sysid=cfg.sysid, mav_type=mav_type)
+        self.bus = VirtualDxlBus.open_manipulator_x()
+        self.t = 0.0
+        self.stats = BridgeStats()
+        self._conns: list = []
+        self._pty: PtyDxlServer | None = None
+        self._next_due: dict[str, float] = {}
+        self._log_file = None
+        self._log = None
+        self._last_cmd = (0.0, np.zeros(3))
+        self._sp_count_seen = 0
+
+    # ------------------------------------------------------------------ lifecycle
+    async def __aenter__(self) -> SimBridge:
+        for url in self.cfg.mavlink_urls:
+            self._conns.append(mavutil.mavlink_connection(url, source_system=self.cfg.sysid,
+                                                          source_component=1, autoreconnect=True))
+        if self.cfg.arm_pty:
+            self._pty = PtyDxlServer(self.bus, self.cfg.arm_pty, clock=None)
+            await self._pty.__aenter__()
+        if self.cfg.log_path:
+            self._log_file = open(self.cfg.log_path, "w", newline="")  # noqa: SIM115
+            self._log = csv.writer(self._log_file)
+            self._log.writerow(TRUTH_FIELDS)
+        return self
+
+    async def __aexit__(self, *exc) -> None:
+        if self._pty is not None:
+            await self._pty.__aexit__(*exc)
+        for c in self._conns:
+            c.close()
+        if self._log_file is not None:
+            self._log_file.close()
+
+    # ------------------------------------------------------------------ I/O
+    def _send(self, conn, msg) -> None:
+        try:
+            conn.mav.send(msg)
+            self.stats.messages_out += 1
+        except OSError as exc:  # nobody listening on a UDP port yet: not an error for a sender
+            log.debug("send failed: %s", exc)
+
+    def _broadcast(self, msg) -> None:
+        for c in self._conns:
+            self._send(c, msg)
+
+    def _poll(self) -> None:
+        for c in self._conns:
+            while True:
+                try:
+                    m = c.recv_msg()
+                except (OSError, ConnectionError):
+                    break
+                if m is None:
+                    break
+                if m.get_type() == "BAD_DATA":
+                    self.stats.bad_data += 1
+                    continue
+                self.stats.messages_in += 1
+                if m.get_srcSystem() == self.cfg.sysid and m.get_srcComponent() == 1:
+                    continue  # our own echo on a broadcast link
+                if m.get_type() == "SET_ATTITUDE_TARGET":
+                    self._sp_wall = self.clock()
+                for reply in self.autopilot.on_message(m, self.t):
+                    self._send(c, reply)
+
+    # ------------------------------------------------------------------ telemetry
+    def _telemetry(self, name: str):
+        st, ap = self.state, self.autopilot
+        ms = int(self.t * 1000)
+        R = st.R_frd2ned
+        rpy = rpy_from_R(R)
+        w = st.rigid.rates_frd_rad_s
+        mav = ap.mav
+        if name == "HEARTBEAT":
+            return ap.heartbeat()
+        if name == "ATTITUDE":
+            return mav.attitude_encode(ms, *rpy.tolist(), *w.tolist())
+        if name == "ATTITUDE_QUATERNION":
+            return mav.attitude_quaternion_encode(ms, *st.rigid.quat_wxyz.tolist(), *w.tolist())
+        if name == "LOCAL_POSITION_NED":
+            return mav.local_position_ned_encode(ms, *st.rigid.pos_ned_m.tolist(), *(R @ st.rigid.vel_frd_m_s).tolist())
+        if name == "HIGHRES_IMU":
+            acc = st.last.acc_frd_m_s2 if st.last is not None else np.zeros(3)
+            f = acc - self.cfg.vehicle.gravity_m_s2 * gravity_dir_frd(st.rigid.quat_wxyz)
+            return mav.highres_imu_encode(int(self.t * 1e6), *f.tolist(), *w.tolist(), 0.0, 0.0, 0.0,
+                                          1013.25, 0.0, -st.rigid.pos_ned_m[2], 25.0, 0b1_1110_0011_1111)
+        if name == "ATTITUDE_TARGET":
+            return mav.attitude_target_encode(ms, 0, ap.last_q_sp.tolist(), *ap.last_rates_sp.tolist(),
+                                              ap.last_thrust_norm)
+        if name == "EXTENDED_SYS_STATE":
+            return mav.extended_sys_state_encode(mavlink.MAV_VTOL_STATE_UNDEFINED, ap.landed_state())
+        if name == "SYS_STATUS":
+            sensors = (mavlink.MAV_SYS_STATUS_SENSOR_3D_GYRO | mavlink.MAV_SYS_STATUS_SENSOR_3D_ACCEL
+                       | mavlink.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE)
+            return mav.sys_status_encode(sensors, sensors, sensors, 200, 16200, 800, 90, 0, 0, 0, 0, 0, 0)
+        if name == "BATTERY_STATUS":
+            return mav.battery_status_encode(0, mavlink.MAV_BATTERY_FUNCTION_ALL, mavlink.MAV_BATTERY_TYPE_LIPO,
+                                             2500, [4050] * 4 + [65535] * 6, 800, -1, -1, 90)
+        if name == "AUTOPILOT_VERSION":
+            caps = (mavlink.MAV_PROTOCOL_CAPABILITY_MAVLINK2 | mavlink.MAV_PROTOCOL_CAPABILITY_SET_ATTITUDE_TARGET
+                    | mavlink.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST | mavlink.MAV_PROTOCOL_CAPABILITY_COMMAND_INT)
+            return mav.autopilot_version_encode(caps, (1 << 24) | (15 << 16) | (0 << 8) | 255, 0, 0, 0,
+                                                [0] * 8, [0] * 8, [0] * 8, 0, 0, 0x5349_4D42)
+        if name == "HOME_POSITION":
+            h = ap.home
+            # no GPS in this plant: the local origin is reported at lat/lon 0 (documented)
+            return mav.home_position_encode(0, 0, 0, *h.tolist(), [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0,
+                                            int(self.t * 1e6))
+        raise KeyError(name)
+
+    def _send_due_telemetry(self) -> None:
+        for name, hz in self.autopilot.rates_hz.items():
+            if hz <= 0 or name == "TIMESYNC":
+                continue
+            due = self._next_due.get(name, 0.0)
+            if self.t + 1e-9 >= due:
+                self._broadcast(self._telemetry(name))
+                self._next_due[name] = max(due + 1.0 / hz, self.t) if due else self.t + 1.0 / hz
+        for item in self.autopilot.pending:
+            if isinstance(item, tuple) and item[0] == "once":
+                self._broadcast(self._telemetry(item[1]))
+            else:
+                self._broadcast(item)
+        self.autopilot.pending.clear()
+
+    # ------------------------------------------------------------------ simulation
+    def step(self) -> None:
+        """One control period on the simulated clock (no pacing)."""
+        cfg, ap = self.cfg, self.autopilot
+        dt = 1.0 / cfg.physics_rate_hz
+        div = int(round(cfg.physics_rate_hz / cfg.control_rate_hz))
+        dt_c = dt * div
+        self._poll()
+        ap.observe(self.state, on_ground(self.state, self.plant), self.t)
+        thrust, torque = ap.control(self.t, self.state, dt_c)
+        self._last_cmd = (thrust, torque)
+        if getattr(self, "_sp_wall", None) is not None:
+            self.stats.latency_s.append(self.clock() - self._sp_wall)
+            self._sp_wall = None
+        speeds = mix(self.plant.rotors, thrust, torque) if ap.armed else np.zeros(self.plant.rotors.count)
+        act = RotorCommand(speeds)
+        for _ in range(div):
+            self.bus.advance_to(self.state.t_s)
+            goals = ServoGoals(np.array([self.bus.servos[i].position_rad for i in ARM_IDS]),
+                               np.array([self.bus.servos[i].velocity_rad_s for i in ARM_IDS]), self.state.t_s)
+            self.state = plant_step(self.state, PlantInputs(act, goals), self.plant, dt)
+        for j, i in enumerate(ARM_IDS):
+            self.bus.servos[i].report_measured(float(self.state.rigid.q_rad[j]), float(self.state.rigid.dq_rad_s[j]))
+        self.t = self.state.t_s
+        self._send_due_telemetry()
+        if self._log is not None:
+            self._write_truth()
+        self.stats.control_periods += 1
+
+    def _write_truth(self) -> None:
+        st = self.state
+        R = st.R_frd2ned
+        tau = st.last.mount_torque_frd_nm if st.last is not None else np.zeros(3)
+        th, tq = self._last_cmd
+        self._log.writerow([f"{v:.6g}" for v in (
+            st.t_s, *st.rigid.pos_ned_m, *(R @ st.rigid.vel_frd_m_s), *rpy_from_R(R), *st.rigid.rates_frd_rad_s,
+            *st.rigid.q_rad, *tau, th, *tq)] + [int(self.autopilot.armed), self.autopilot.mode_name])
+
+    async def run(self, duration_s: float | None = None, stop: asyncio.Event | None = None) -> None:
+        """Fly until ``duration_s`` of simulated time or ``stop`` is set."""
+        wall0 = self.clock()
+        t0 = self.t
+        last_hb_wall = -1.0
+        while (duration_s is None or self.t - t0 < duration_s - 1e-9) and not (stop and stop.is_set()):
+            if self.cfg.lockstep and self.t > 0:
+                waited = self.clock()
+                while self.autopilot.counters["setpoints"] == self._sp_count_seen:
+                    self._poll()
+                    now = self.clock()
+                    if now - last_hb_wall > 0.5:
+                        self._broadcast(self.autopilot.heartbeat())
+                        last_hb_wall = now
+                    if now - waited > self.cfg.lockstep_timeout_s or (stop and stop.is_set()):
+                        return
+                    await asyncio.sleep(0.0005)
+                self.stats.lockstep_waits += 1
+                self._sp_count_seen = self.autopilot.counters["setpoints"]
+            self.step()
+            if not self.cfg.lockstep:
+                lag = wall0 + (self.t - t0) / self.cfg.speed - self.clock()
+                await asyncio.sleep(max(0.0, lag))
+            elif self.stats.control_periods % 50 == 0:
+                await asyncio.sleep(0)
+
+    def realtime_factor(self, wall_s: float) -> float:
+        return self.t / wall_s if wall_s > 0 else math.inf

@@ -1,0 +1,175 @@
+"""The emulated autopilot's own loops, shaped like PX4's, as pure functions.
+
+* attitude P on the quaternion error (PX4 ``AttitudeControl``: ``rate_sp = 2 K sign(q_e.w)
+  q_e.xyz`` with ``q_e = q^-1 q_sp``), rates limited to ``MC_*RATE_MAX``;
+* rate PID (PX4 ``RateControl``: ``out = K (P e + I int(e) - D d(rate)/dt)``, D on the
+  measurement, integrator clamped to ``MC_*R_INT_LIM``), output a normalised torque in [-1, 1];
+* the control allocator: normalised torque x the airframe's largest torque per axis (from the
+  rotor geometry), normalised thrust x the rotors' total thrust (a linear thrust curve,
+  PX4's ``THR_MDL_FAC = 0``);
+* position hold (PX4 ``PositionControl``): position P -> velocity PID -> acceleration ->
+  thrust vector scaled by the hover thrust ``MPC_THR_HOVER`` -> attitude and thrust.
+
+Quaternions are (w, x, y, z), body FRD -> NED.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from sim_bridge.autopilot.params import ParamStore
+from sim_bridge.plant.rotors import RotorGeometry
+
+
+def quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    aw, ax, ay, az = a.tolist()
+    bw, bx, by, bz = b.tolist()
+    return np.array((aw * bw - ax * bx - ay * by - az * bz, aw * bx + ax * bw + ay * bz - az * by,
+                     aw * by - ax * bz + ay * bw + az * bx, aw * bz + ax * by - ay * bx + az * bw))
+
+
+def quat_conj(q: np.ndarray) -> np.ndarray:
+    return np.array((q[0], -q[1], -q[2], -q[3]))
+
+
+def quat_from_z_axis_yaw(body_z_ned: np.ndarray, yaw_rad: float) -> np.ndarray:
+    """Attitude whose body z axis is ``body_z_ned`` (unit) with heading ``yaw_rad`` (PX4
+    ``bodyzToAttitude``)."""
+    z = body_z_ned / np.linalg.norm(body_z_ned)
+    y_c = np.array((-math.sin(yaw_rad), math.cos(yaw_rad), 0.0))
+    x = np.cross(y_c, z)
+    if np.linalg.norm(x) < 1e-6:
+        x = np.array((1.0, 0.0, 0.0))
+    x /= np.linalg.norm(x)
+    y = np.cross(z, x)
+    R = np.column_stack((x, y, z))
+    w = math.sqrt(max(0.0, 1.0 + R[0, 0] + R[1, 1] + R[2, 2])) / 2.0
+    if w > 1e-6:
+        return np.array((w, (R[2, 1] - R[1, 2]) / (4 * w), (R[0, 2] - R[2, 0]) / (4 * w),
+                         (R[1, 0] - R[0, 1]) / (4 * w)))
+    # 180 deg about an axis in the x-y plane (not reachable with the tilt limit)
+    return np.array((0.0, math.sqrt(max(0.0, (1 + R[0, 0]) / 2)), math.sqrt(max(0.0, (1 + R[1, 1]) / 2)), 0.0))
+
+
+@dataclass(frozen=True, eq=False)
+class InnerGains:
+    att_p: np.ndarray  # (3,) (rad/s)/rad
+    rate_p: np.ndarray
+    rate_i: np.ndarray
+    rate_d: np.ndarray
+    rate_k: np.ndarray
+    int_lim: np.ndarray
+    rate_max_rad_s: np.ndarray
+
+    @staticmethod
+    def from_params(p: ParamStore) -> InnerGains:
+        ax = ("ROLL", "PITCH", "YAW")
+        v = lambda fmt: np.array([p[fmt.format(a)] for a in ax])  # noqa: E731
+        return InnerGains(
+            att_p=v("MC_{}_P"), rate_p=v("MC_{}RATE_P"), rate_i=v("MC_{}RATE_I"),
+            rate_d=v("MC_{}RATE_D"), rate_k=v("MC_{}RATE_K"),
+            int_lim=np.array([p["MC_RR_INT_LIM"], p["MC_PR_INT_LIM"], p["MC_YR_INT_LIM"]]),
+            rate_max_rad_s=np.radians(v("MC_{}RATE_MAX")))
+
+
+@dataclass(frozen=True, eq=False)
+class RateMemory:
+    i_rate: np.ndarray  # (3,)
+    rate_prev: np.ndarray  # (3,)
+
+
+def rate_memory() -> RateMemory:
+    return RateMemory(np.zeros(3), np.zeros(3))
+
+
+def attitude_to_rates(q_sp: np.ndarray, q: np.ndarray, g: InnerGains) -> np.ndarray:
+    qe = quat_mul(quat_conj(q), q_sp)
+    s = 1.0 if qe[0] >= 0.0 else -1.0
+    return np.clip(2.0 * g.att_p * s * qe[1:], -g.rate_max_rad_s, g.rate_max_rad_s)
+
+
+def rate_control(rate_sp: np.ndarray, rate: np.ndarray, g: InnerGains, mem: RateMemory,
+                 dt_s: float, integrate: bool = True) -> tuple[np.ndarray, RateMemory]:
+    """Normalised torque (3,) in [-1, 1]; ``integrate=False`` on the ground (PX4 resets the
+    integrator while landed)."""
+    e = rate_sp - rate
+    i = np.clip(mem.i_rate + g.rate_i * e * dt_s, -g.int_lim, g.int_lim) if integrate else np.zeros(3)
+    d = (rate - mem.rate_prev) / dt_s
+    out = g.rate_k * (g.rate_p * e + i - g.rate_d * d)
+    return np.clip(out, -1.0, 1.0), RateMemory(i, rate.copy())
+
+
+@dataclass(frozen=True, eq=False)
+class Allocator:
+    """Normalised commands -> physical thrust and torque for the airframe."""
+
+    max_thrust_n: float
+    max_torque_frd_nm: np.ndarray  # (3,)
+
+    @staticmethod
+    def for_rotors(geom: RotorGeometry) -> Allocator:
+        tmax = geom.params.max_thrust_per_rotor_n
+        A = geom.allocation
+        return Allocator(tmax * geom.count,
+                         np.array([np.clip(A[j + 1], 0.0, None).sum() * tmax for j in range(3)]))
+
+    def physical(self, thrust_norm: float, torque_norm: np.ndarray) -> tuple[float, np.ndarray]:
+        return float(np.clip(thrust_norm, 0.0, 1.0)) * self.max_thrust_n, torque_norm * self.max_torque_frd_nm
+
+    def normalised_thrust(self, thrust_n: float) -> float:
+        return thrust_n / self.max_thrust_n
+
+
+@dataclass(frozen=True, eq=False)
+class PosGains:
+    pos_p: np.ndarray  # (3,)
+    vel_p: np.ndarray
+    vel_i: np.ndarray
+    vel_d: np.ndarray
+    hover_thrust: float
+    tilt_max_rad: float
+
+    @staticmethod
+    def from_params(p: ParamStore) -> PosGains:
+        xyz = lambda xy, z: np.array([p[xy], p[xy], p[z]])  # noqa: E731
+        return PosGains(xyz("MPC_XY_P", "MPC_Z_P"), xyz("MPC_XY_VEL_P_ACC", "MPC_Z_VEL_P_ACC"),
+                        xyz("MPC_XY_VEL_I_ACC", "MPC_Z_VEL_I_ACC"), xyz("MPC_XY_VEL_D_ACC", "MPC_Z_VEL_D_ACC"),
+                        p["MPC_THR_HOVER"], math.radians(p["MPC_TILTMAX_AIR"]))
+
+
+@dataclass(frozen=True, eq=False)
+class PosMemory:
+    i_vel: np.ndarray
+    vel_prev: np.ndarray
+
+
+def pos_memory() -> PosMemory:
+    return PosMemory(np.zeros(3), np.zeros(3))
+
+
+def position_control(pos_sp: np.ndarray | None, vel_sp_ff: np.ndarray, pos: np.ndarray,
+                     vel: np.ndarray, yaw_sp: float, g: PosGains, mem: PosMemory, dt_s: float,
+                     gravity: float = 9.81) -> tuple[np.ndarray, float, PosMemory]:
+    """PX4-shaped position hold. ``pos_sp`` None (per axis NaN) = velocity control only.
+    Returns (q_sp (4,), thrust_norm, memory)."""
+    vel_sp = vel_sp_ff.copy()
+    if pos_sp is not None:
+        have = np.isfinite(pos_sp)
+        vel_sp[have] += (g.pos_p * (pos_sp - pos))[have]
+    e = vel_sp - vel
+    i_vel = np.clip(mem.i_vel + e * dt_s, -5.0, 5.0)
+    acc = g.vel_p * e + g.vel_i * i_vel - g.vel_d * (vel - mem.vel_prev) / dt_s
+    thr = (acc - np.array([0.0, 0.0, gravity])) * (g.hover_thrust / gravity)
+    # tilt limit: keep the vertical component, shrink the horizontal one
+    horiz = math.hypot(thr[0], thr[1])
+    max_h = -thr[2] * math.tan(g.tilt_max_rad) if thr[2] < 0 else 0.0
+    if horiz > max_h and horiz > 0:
+        thr[:2] *= max_h / horiz
+    if thr[2] > -0.05 * g.hover_thrust:  # never ask for thrust pointing down
+        thr[2] = -0.05 * g.hover_thrust
+    thrust = float(np.linalg.norm(thr))
+    q_sp = quat_from_z_axis_yaw(-thr / thrust, yaw_sp)
+    return q_sp, thrust, PosMemory(i_vel, vel.copy())

@@ -1,0 +1,106 @@
+"""The emulated autopilot's parameters, by dialect: names, defaults and types as the firmware
+has them (``shared/reference/mavlink-offboard.md`` sec. 5-6), served over the PARAM protocol.
+
+A :class:`ParamStore` refuses unknown names and values outside a parameter's range with a
+:class:`ParamError` naming both; nothing is silently clamped.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from pymavlink.dialects.v20 import common as mavlink
+
+REAL32 = mavlink.MAV_PARAM_TYPE_REAL32
+INT32 = mavlink.MAV_PARAM_TYPE_INT32
+
+
+@dataclass(frozen=True)
+class ParamDef:
+    name: str
+    default: float
+    ptype: int
+    lo: float
+    hi: float
+    doc: str
+
+
+def _r(name, default, lo, hi, doc):
+    return ParamDef(name, float(default), REAL32, float(lo), float(hi), doc)
+
+
+def _i(name, default, lo, hi, doc):
+    return ParamDef(name, float(default), INT32, float(lo), float(hi), doc)
+
+
+#: PX4 (v1.14-1.16 defaults; reference sec. 5-6).
+PX4_PARAMS = (
+    _r("MC_ROLL_P", 4.0, 0.0, 12.0, "roll angle P, (rad/s)/rad"),
+    _r("MC_PITCH_P", 4.0, 0.0, 12.0, "pitch angle P, (rad/s)/rad"),
+    _r("MC_YAW_P", 2.8, 0.0, 5.0, "yaw angle P, (rad/s)/rad"),
+    _r("MC_ROLLRATE_P", 0.15, 0.01, 0.5, "roll rate P, normalised torque per rad/s"),
+    _r("MC_ROLLRATE_I", 0.2, 0.0, 1.0, "roll rate I"),
+    _r("MC_ROLLRATE_D", 0.003, 0.0, 0.01, "roll rate D"),
+    _r("MC_ROLLRATE_K", 1.0, 0.01, 5.0, "roll rate gain multiplier"),
+    _r("MC_PITCHRATE_P", 0.15, 0.01, 0.6, "pitch rate P"),
+    _r("MC_PITCHRATE_I", 0.2, 0.0, 1.0, "pitch rate I"),
+    _r("MC_PITCHRATE_D", 0.003, 0.0, 0.01, "pitch rate D"),
+    _r("MC_PITCHRATE_K", 1.0, 0.01, 5.0, "pitch rate gain multiplier"),
+    _r("MC_YAWRATE_P", 0.2, 0.0, 0.6, "yaw rate P"),
+    _r("MC_YAWRATE_I", 0.1, 0.0, 1.0, "yaw rate I"),
+    _r("MC_YAWRATE_D", 0.0, 0.0, 0.01, "yaw rate D"),
+    _r("MC_YAWRATE_K", 1.0, 0.0, 5.0, "yaw rate gain multiplier"),
+    _r("MC_RR_INT_LIM", 0.3, 0.0, 1.0, "roll rate integrator limit"),
+    _r("MC_PR_INT_LIM", 0.3, 0.0, 1.0, "pitch rate integrator limit"),
+    _r("MC_YR_INT_LIM", 0.3, 0.0, 1.0, "yaw rate integrator limit"),
+    _r("MC_ROLLRATE_MAX", 220.0, 0.0, 1800.0, "deg/s"),
+    _r("MC_PITCHRATE_MAX", 220.0, 0.0, 1800.0, "deg/s"),
+    _r("MC_YAWRATE_MAX", 200.0, 0.0, 1800.0, "deg/s"),
+    _r("MPC_THR_HOVER", 0.5, 0.1, 0.8, "hover thrust, normalised"),
+    _r("MPC_XY_P", 0.95, 0.0, 2.0, "position P, (m/s)/m"),
+    _r("MPC_Z_P", 1.0, 0.1, 1.5, "altitude P, (m/s)/m"),
+    _r("MPC_XY_VEL_P_ACC", 1.8, 1.2, 5.0, "(m/s^2)/(m/s)"),
+    _r("MPC_XY_VEL_I_ACC", 0.4, 0.0, 60.0, "(m/s^2)/m"),
+    _r("MPC_XY_VEL_D_ACC", 0.2, 0.1, 2.0, "(m/s^2)/(m/s^2)"),
+    _r("MPC_Z_VEL_P_ACC", 4.0, 2.0, 15.0, "(m/s^2)/(m/s)"),
+    _r("MPC_Z_VEL_I_ACC", 2.0, 0.2, 3.0, "(m/s^2)/m"),
+    _r("MPC_Z_VEL_D_ACC", 0.0, 0.0, 2.0, "(m/s^2)/(m/s^2)"),
+    _r("MPC_LAND_SPEED", 0.7, 0.6, 3.0, "landing descent speed, m/s"),
+    _r("MPC_TILTMAX_AIR", 45.0, 20.0, 89.0, "deg"),
+    _r("MIS_TAKEOFF_ALT", 2.5, 0.0, 100.0, "takeoff altitude, m"),
+    _r("COM_OF_LOSS_T", 1.0, 0.0, 60.0, "offboard loss timeout, s"),
+    _i("COM_OBL_RC_ACT", 0, 0, 7, "offboard loss action: 0 Position, 1 Altitude, 2 Stabilized, "
+       "3 Return, 4 Land, 5 Hold, 6 Terminate, 7 Disarm"),
+    _r("COM_DISARM_LAND", 2.0, -1.0, 20.0, "disarm after landing, s (-1 off)"),
+    _i("MAV_SYS_ID", 1, 1, 250, "system id"),
+)
+
+
+class ParamError(ValueError):
+    pass
+
+
+class ParamStore:
+    """Ordered parameter table; index order is the PARAM_VALUE param_index."""
+
+    def __init__(self, defs: tuple[ParamDef, ...]):
+        self.defs = {d.name: d for d in defs}
+        self.names = [d.name for d in defs]
+        self.values = {d.name: d.default for d in defs}
+
+    def __getitem__(self, name: str) -> float:
+        return self.values[name]
+
+    def index(self, name: str) -> int:
+        return self.names.index(name)
+
+    def set(self, name: str, value: float) -> float:
+        d = self.defs.get(name)
+        if d is None:
+            raise ParamError(f"unknown parameter {name!r}")
+        if value != value or not d.lo <= value <= d.hi:
+            raise ParamError(f"{name}: {value} outside [{d.lo}, {d.hi}]")
+        if d.ptype == INT32:
+            value = float(int(round(value)))
+        self.values[name] = float(value)
+        return self.values[name]

@@ -1,0 +1,60 @@
+"""``sim-bridge run``: the truth plant as an emulated autopilot over MAVLink, arm on a pty."""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import signal
+import sys
+import time
+
+
+def add_run_parser(sub) -> None:
+    p = sub.add_parser("run", help="run the emulated autopilot (MAVLink) flying the truth plant")
+    p.add_argument("--vehicle", required=True, help="configs/vehicles/*.yaml")
+    p.add_argument("--dialect", default="px4", choices=("px4",),
+                   help="autopilot to emulate (ardupilot: not yet)")
+    p.add_argument("--mavlink", action="append", default=None, metavar="ENDPOINT",
+                   help="pymavlink endpoint, repeatable (default: udpout:127.0.0.1:14540 for the "
+                        "offboard API and udpout:127.0.0.1:14550 for a ground station, as PX4 SITL)")
+    p.add_argument("--arm-pty", default=None, help="symlink path for the virtual Dynamixel bus")
+    p.add_argument("--speed", type=float, default=1.0, help="simulated seconds per wall second")
+    p.add_argument("--lockstep", action="store_true",
+                   help="advance one control period per SET_ATTITUDE_TARGET received")
+    p.add_argument("--duration", type=float, default=None, help="stop after this simulated time (s)")
+    p.add_argument("--log", default=None, help="truth log CSV (one row per control period)")
+    p.add_argument("--control-rate", type=float, default=250.0, help="inner-loop rate, Hz")
+    p.set_defaults(func=_run)
+
+
+def _run(args: argparse.Namespace) -> int:
+    from companion.config.vehicle import load_vehicle
+    from sim_bridge.autopilot.bridge import BridgeConfig, SimBridge
+
+    try:
+        cfg = BridgeConfig(load_vehicle(args.vehicle), dialect=args.dialect,
+                           mavlink_urls=tuple(args.mavlink or ("udpout:127.0.0.1:14540", "udpout:127.0.0.1:14550")),
+                           arm_pty=args.arm_pty, speed=args.speed, lockstep=args.lockstep,
+                           control_rate_hz=args.control_rate, log_path=args.log)
+    except ValueError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+
+    async def main() -> None:
+        stop = asyncio.Event()
+        loop = asyncio.get_running_loop()
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            loop.add_signal_handler(sig, stop.set)
+        async with SimBridge(cfg) as br:
+            print(f"sim-bridge: {cfg.dialect} on {', '.join(cfg.mavlink_urls)}"
+                  + (f", arm on {cfg.arm_pty}" if cfg.arm_pty else "")
+                  + (" (lockstep)" if cfg.lockstep else f" at {cfg.speed:g}x"), flush=True)
+            wall0 = time.monotonic()
+            await br.run(duration_s=args.duration, stop=stop)
+            wall = time.monotonic() - wall0
+            print(f"sim-bridge: stopped at t={br.t:.2f} s after {wall:.2f} s wall "
+                  f"({br.t / wall if wall > 0 else 0:.1f}x), {br.stats.messages_in} messages in, "
+                  f"{br.stats.bad_data} bad, counters {br.autopilot.counters}", flush=True)
+
+    asyncio.run(main())
+    return 0

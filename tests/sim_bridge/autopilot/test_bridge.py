@@ -1,0 +1,235 @@
+"""The emulated PX4 through real UDP sockets: MAVSDK (third-party client) flies it; a
+pymavlink client probes the offboard semantics, commands, parameters and lockstep."""
+
+import asyncio
+import math
+import os
+import random
+import time
+
+import numpy as np
+import pytest
+
+os.environ.setdefault("MAVLINK20", "1")
+from pymavlink import mavutil  # noqa: E402
+
+from companion.config.vehicle import load_vehicle  # noqa: E402
+from sim_bridge.autopilot.bridge import BridgeConfig, SimBridge  # noqa: E402
+
+pytestmark = [pytest.mark.sitl, pytest.mark.asyncio]
+HEXA = os.path.join(os.path.dirname(__file__), "../../../configs/vehicles/paper_hexa.yaml")
+
+
+def _port() -> int:
+    return random.randint(20000, 40000)
+
+
+class Client:
+    """pymavlink GCS on ``udpin``; a task files every message by type."""
+
+    def __init__(self, port: int):
+        self.conn = mavutil.mavlink_connection(f"udpin:127.0.0.1:{port}", source_system=255,
+                                               source_component=190)
+        self.msgs: dict[str, list] = {}
+        self._task = None
+
+    async def __aenter__(self):
+        self._task = asyncio.create_task(self._pump())
+        self.conn.mav.heartbeat_send(6, 8, 0, 0, 4)  # udpin answers only peers it has heard
+        return self
+
+    async def __aexit__(self, *exc):
+        self._task.cancel()
+        self.conn.close()
+
+    async def _pump(self):
+        while True:
+            m = self.conn.recv_msg()
+            if m is None:
+                await asyncio.sleep(0.0005)
+                continue
+            self.msgs.setdefault(m.get_type(), []).append(m)
+
+    async def wait(self, kind, cond=lambda m: True, timeout=5.0, after=0):
+        t0 = time.monotonic()
+        while time.monotonic() - t0 < timeout:
+            for m in self.msgs.get(kind, [])[after:]:
+                if cond(m):
+                    return m
+            await asyncio.sleep(0.002)
+        raise AssertionError(f"no {kind} within {timeout} s")
+
+    def count(self, kind):
+        return len(self.msgs.get(kind, []))
+
+    async def command(self, cmd, *p, timeout=5.0):
+        n = self.count("COMMAND_ACK")
+        p = list(p) + [0.0] * (7 - len(p))
+        self.conn.mav.command_long_send(1, 1, cmd, 0, *p)
+        return await self.wait("COMMAND_ACK", lambda m: m.command == cmd, timeout, after=n)
+
+    def setpoint(self, thrust, q=(1.0, 0.0, 0.0, 0.0), mask=0b00000111):
+        self.conn.mav.set_attitude_target_send(0, 1, 1, mask, list(q), 0.0, 0.0, 0.0, thrust)
+
+
+async def _running(cfg):
+    br = SimBridge(cfg)
+    await br.__aenter__()
+    stop = asyncio.Event()
+    task = asyncio.create_task(br.run(stop=stop))
+    return br, stop, task
+
+
+async def test_mavsdk_flies_the_emulated_px4():
+    from mavsdk.asyncio import Autopilot, ComponentType, Configuration, Mavsdk
+    from mavsdk.asyncio.plugins.action import ActionAsync
+    from mavsdk.asyncio.plugins.offboard import OffboardAsync
+    from mavsdk.asyncio.plugins.telemetry import TelemetryAsync
+    from mavsdk.plugins.offboard import Attitude
+
+    port = _port()
+    cfg = BridgeConfig(load_vehicle(HEXA), mavlink_urls=(f"udpout:127.0.0.1:{port}",), speed=4.0)
+    br, stop, task = await _running(cfg)
+    try:
+        async with Mavsdk(Configuration.create_with_component_type(ComponentType.GROUND_STATION)) as m:
+            await m.add_any_connection(f"udpin://0.0.0.0:{port}")
+            system = await m.first_autopilot(timeout_s=10.0)
+            assert await system.autopilot_type() == Autopilot.PX4
+            tel, act, off = TelemetryAsync(system), ActionAsync(system), OffboardAsync(system)
+            await asyncio.sleep(0.5)
+            pv = await tel.position_velocity_ned()
+            assert abs(pv.position.down_m) < 0.01  # on the ground at the origin
+            att = await tel.attitude_euler()
+            assert abs(att.roll_deg) < 1 and abs(att.pitch_deg) < 1
+            await act.arm()
+            t0 = time.monotonic()
+            while not await tel.armed():
+                assert time.monotonic() - t0 < 5
+                await asyncio.sleep(0.05)
+            await off.set_attitude(Attitude(0.0, 0.0, 0.0, 0.5))  # hover is ~0.45
+            await asyncio.sleep(0.5)
+            await off.start()
+            await asyncio.sleep(1.0)
+            await off.set_attitude(Attitude(0.0, 0.0, 0.0, 0.45))
+            down = (await tel.position_velocity_ned()).position.down_m
+            assert down < -0.5, down  # climbed
+            assert br.autopilot.mode_name == "OFFBOARD"
+            await act.land()
+            t0 = time.monotonic()
+            while await tel.armed():
+                assert time.monotonic() - t0 < 40, br.state.rigid.pos_ned_m
+                await asyncio.sleep(0.2)
+            assert br.state.rigid.pos_ned_m[2] > -0.01  # disarmed on the ground
+            assert br.autopilot.counters["handler_errors"] == 0
+    finally:
+        stop.set()
+        await task
+        await br.__aexit__(None, None, None)
+
+
+async def test_offboard_semantics_commands_and_params():
+    port = _port()
+    cfg = BridgeConfig(load_vehicle(HEXA), mavlink_urls=(f"udpout:127.0.0.1:{port}",), speed=10.0)
+    async with Client(port) as c:
+        br, stop, task = await _running(cfg)
+        try:
+            hb = await c.wait("HEARTBEAT")
+            assert hb.autopilot == mavutil.mavlink.MAV_AUTOPILOT_PX4 and hb.type == mavutil.mavlink.MAV_TYPE_HEXAROTOR
+            # OFFBOARD refused without a prior setpoint stream, with a reason
+            ack = await c.command(176, 1, 6, 0)
+            assert ack.result == mavutil.mavlink.MAV_RESULT_TEMPORARILY_REJECTED
+            await c.wait("STATUSTEXT", lambda m: "Offboard" in m.text)
+            # unsupported and NaN-parameter commands are answered, never ignored
+            assert (await c.command(31337)).result == mavutil.mavlink.MAV_RESULT_UNSUPPORTED
+            assert (await c.command(400, math.nan, math.nan)).result == mavutil.mavlink.MAV_RESULT_DENIED
+            # malformed bytes on the socket: counted, nothing breaks
+            c.conn.write(b"\xfd\x09\x00\x00garbage-not-mavlink\xfe\x05junk")
+            # a stream parser may take the next frame for the rest of a broken one: resync
+            for _ in range(3):
+                c.conn.mav.heartbeat_send(6, 8, 0, 0, 4)
+                await asyncio.sleep(0.05)
+            # params: read, set, out-of-range refused with the value unchanged, unknown refused
+            c.conn.mav.param_request_read_send(1, 1, b"MPC_THR_HOVER", -1)
+            pv = await c.wait("PARAM_VALUE", lambda m: m.param_id == "MPC_THR_HOVER")
+            assert abs(pv.param_value - 0.5) < 1e-6
+            n = c.count("PARAM_VALUE")
+            c.conn.mav.param_set_send(1, 1, b"MPC_THR_HOVER", 0.42, 9)
+            pv = await c.wait("PARAM_VALUE", lambda m: m.param_id == "MPC_THR_HOVER", after=n)
+            assert abs(pv.param_value - 0.42) < 1e-6 and br.autopilot.params["MPC_THR_HOVER"] == pytest.approx(0.42)
+            n = c.count("PARAM_VALUE")
+            c.conn.mav.param_set_send(1, 1, b"MPC_THR_HOVER", 5.0, 9)
+            await c.wait("STATUSTEXT", lambda m: "outside" in m.text)
+            pv = await c.wait("PARAM_VALUE", lambda m: m.param_id == "MPC_THR_HOVER", after=n)
+            assert abs(pv.param_value - 0.42) < 1e-6
+            c.conn.mav.param_set_send(1, 1, b"NOT_A_PARAM", 1.0, 9)
+            await c.wait("STATUSTEXT", lambda m: "unknown parameter" in m.text)
+            n = c.count("PARAM_VALUE")
+            c.conn.mav.param_request_list_send(1, 1)
+            await c.wait("PARAM_VALUE", lambda m: m.param_index == m.param_count - 1, after=n)
+            # message interval, timesync
+            assert (await c.command(511, 32, 100_000)).result == mavutil.mavlink.MAV_RESULT_ACCEPTED
+            assert br.autopilot.rates_hz["LOCAL_POSITION_NED"] == pytest.approx(10.0)
+            c.conn.mav.timesync_send(0, 12345)
+            ts = await c.wait("TIMESYNC", lambda m: m.ts1 == 12345)
+            assert ts.tc1 > 0
+            # arm, stream, OFFBOARD accepted, climb; stop streaming -> failsafe to position hold
+            assert (await c.command(400, 1)).result == mavutil.mavlink.MAV_RESULT_ACCEPTED
+            for _ in range(30):
+                c.setpoint(0.47)
+                await asyncio.sleep(0.01)
+            assert (await c.command(176, 1, 6, 0)).result == mavutil.mavlink.MAV_RESULT_ACCEPTED
+            for _ in range(60):
+                c.setpoint(0.5)
+                await asyncio.sleep(0.01)
+            assert br.autopilot.mode_name == "OFFBOARD" and br.state.rigid.pos_ned_m[2] < -0.05
+            await c.wait("STATUSTEXT", lambda m: "offboard control lost" in m.text, timeout=5)
+            assert br.autopilot.mode_name == "POSCTL" and br.autopilot.armed
+            gap = br.autopilot.failsafe_t - br.autopilot.setpoint.t_s
+            loss_t = br.autopilot.params["COM_OF_LOSS_T"]
+            assert loss_t < gap <= loss_t + 0.0081  # within two 4 ms control periods
+            # setpoints resume: no automatic return to offboard
+            for _ in range(30):
+                c.setpoint(0.5)
+                await asyncio.sleep(0.01)
+            assert br.autopilot.mode_name == "POSCTL"
+            # disarm in the air refused; forced disarm accepted
+            assert (await c.command(400, 0)).result == mavutil.mavlink.MAV_RESULT_DENIED
+            assert br.stats.bad_data >= 1 and br.autopilot.counters["handler_errors"] == 0
+        finally:
+            stop.set()
+            await task
+            await br.__aexit__(None, None, None)
+
+
+async def _lockstep_flight(port: int, n: int = 400) -> np.ndarray:
+    cfg = BridgeConfig(load_vehicle(HEXA), mavlink_urls=(f"udpout:127.0.0.1:{port}",), lockstep=True)
+    async with Client(port) as c:
+        br, stop, task = await _running(cfg)
+        try:
+            await c.wait("HEARTBEAT")
+            c.conn.mav.command_long_send(1, 1, 400, 0, 1, 0, 0, 0, 0, 0, 0)
+            await c.wait("COMMAND_ACK")
+            traj = []
+            for k in range(n):
+                before = br.stats.control_periods
+                c.setpoint(0.5 if k < 200 else 0.44)
+                if k == 10:
+                    c.conn.mav.command_long_send(1, 1, 176, 0, 1, 6, 0, 0, 0, 0, 0)
+                t0 = time.monotonic()
+                while br.stats.control_periods == before:
+                    assert time.monotonic() - t0 < 5
+                    await asyncio.sleep(0.0002)
+                traj.append((br.t, *br.state.rigid.pos_ned_m))
+            return np.array(traj)
+        finally:
+            stop.set()
+            await task
+            await br.__aexit__(None, None, None)
+
+
+async def test_lockstep_is_deterministic_and_advances_one_period_per_setpoint():
+    a = await _lockstep_flight(_port())
+    b = await _lockstep_flight(_port())
+    assert np.array_equal(a, b)
+    assert np.allclose(np.diff(a[:, 0]), 0.004)  # one 4 ms control period per setpoint
+    assert a[-1, 3] < -0.1  # it flew (offboard entered at k = 10)
