@@ -442,6 +442,7 @@ class Px4Autopilot:
             vel_ff[2] = self.params["MPC_LAND_SPEED"]
         q_sp, thrust, self.pos_mem = position_control(target, vel_ff, self._pos, self._vel, self.hold_yaw,
                                                       pg, self.pos_mem, dt_s, self.g)
-        if not self.airborne and self.mode == (AUTO, AUTO_LAND):
-            thrust = 0.0
+        if not self.airborne and self.mode != (AUTO, AUTO_TAKEOFF):
+            # landed: PX4 idles the motors until a takeoff (or a stick) asks for more
+            return np.array([math.cos(self.hold_yaw / 2), 0.0, 0.0, math.sin(self.hold_yaw / 2)]), 0.0
         return q_sp, thrust

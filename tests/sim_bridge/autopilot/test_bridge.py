@@ -233,3 +233,79 @@ async def test_lockstep_is_deterministic_and_advances_one_period_per_setpoint():
     assert np.array_equal(a, b)
     assert np.allclose(np.diff(a[:, 0]), 0.004)  # one 4 ms control period per setpoint
     assert a[-1, 3] < -0.1  # it flew (offboard entered at k = 10)
+
+
+async def test_arm_on_the_pty_moves_the_plant_joints(tmp_path):
+    """A client drives the servos over the pty with the project's driver; the truth plant's
+    joints follow, and Present Position is the plant's joint angle (to one encoder tick)."""
+    from arm_driver.bus import DynamixelBus
+    from arm_driver.manipulator import OpenManipulatorX
+    from arm_driver.transport import SerialTransport
+
+    path = tmp_path / "omx"
+    port = _port()
+    cfg = BridgeConfig(load_vehicle(HEXA), mavlink_urls=(f"udpout:127.0.0.1:{port}",), arm_pty=str(path),
+                       speed=1.0)
+    br, stop, task = await _running(cfg)
+    try:
+        async with SerialTransport(str(path)) as tr:
+            arm = OpenManipulatorX(DynamixelBus(tr, timeout_s=0.05, retries=2))
+            await arm.configure_profiles()
+            await arm.set_torque(True)
+            goal = np.array([0.3, 0.4, -0.6, 0.2])
+            await arm.command(goal)
+            await asyncio.sleep(3.0)
+            reading = await arm.read_state()
+        truth = br.state.rigid.q_rad.copy()
+        tick = 2 * math.pi / 4096
+        assert np.all(np.abs(reading.q_rad - truth) <= 1.5 * tick + 0.02 * np.abs(br.state.rigid.dq_rad_s))
+        assert np.all(np.abs(truth - goal) < 0.03), (truth, goal)  # servo droop under gravity
+    finally:
+        stop.set()
+        await task
+        await br.__aexit__(None, None, None)
+
+
+async def _climb_after_entry(port: int, lockstep: bool, speed: float) -> float:
+    """Arm, enter OFFBOARD on a constant 0.5 thrust stream, return the height gained 1.0 s
+    (simulated) after the mode switch."""
+    cfg = BridgeConfig(load_vehicle(HEXA), mavlink_urls=(f"udpout:127.0.0.1:{port}",),
+                       lockstep=lockstep, speed=speed)
+    async with Client(port) as c:
+        br, stop, task = await _running(cfg)
+        try:
+            await c.wait("HEARTBEAT")
+            c.conn.mav.command_long_send(1, 1, 400, 0, 1, 0, 0, 0, 0, 0, 0)
+            t_entry, z0 = None, None
+            k = 0
+            t0 = time.monotonic()
+            while True:
+                assert time.monotonic() - t0 < 30
+                before = br.stats.control_periods
+                c.setpoint(0.5)
+                k += 1
+                if k == 100:
+                    c.conn.mav.command_long_send(1, 1, 176, 0, 1, 6, 0, 0, 0, 0, 0)
+                if lockstep:
+                    while br.stats.control_periods == before:
+                        await asyncio.sleep(0.0002)
+                else:
+                    await asyncio.sleep(0.004 / speed)
+                if t_entry is None and br.autopilot.mode_name == "OFFBOARD":
+                    t_entry, z0 = br.t, br.state.rigid.pos_ned_m[2]
+                if t_entry is not None and br.t - t_entry >= 1.0:
+                    return float(z0 - br.state.rigid.pos_ned_m[2]), br.t - t_entry
+        finally:
+            stop.set()
+            await task
+            await br.__aexit__(None, None, None)
+
+
+async def test_speed_and_lockstep_fly_the_same_trajectory_as_real_time():
+    ls, dt_ls = await _climb_after_entry(_port(), lockstep=True, speed=1.0)
+    rt, dt_rt = await _climb_after_entry(_port(), lockstep=False, speed=1.0)
+    fast, dt_fast = await _climb_after_entry(_port(), lockstep=False, speed=4.0)
+    assert ls > 0.1
+    # same climb 1 s after entry; real-time sampling reads the state up to a few periods late
+    for h, dt in ((rt, dt_rt), (fast, dt_fast)):
+        assert abs(h - ls) < 0.02 + 2.0 * (dt - 1.0), (ls, h, dt)
