@@ -165,6 +165,67 @@ def control_figures() -> dict:
     return out
 
 
+def bridge_figures() -> dict:
+    """The emulated PX4 through real UDP: real-time factor in lockstep (a pymavlink client
+    sending one SET_ATTITUDE_TARGET per 4 ms control period, telemetry raised to 250 Hz), and
+    the latency from a setpoint's arrival to the rotor command computed from it, in real time."""
+    import asyncio
+    import os
+    import random
+
+    os.environ.setdefault("MAVLINK20", "1")
+    from pymavlink import mavutil
+
+    from companion.config.vehicle import load_vehicle
+    from sim_bridge.autopilot.bridge import BridgeConfig, SimBridge
+
+    veh = load_vehicle(ROOT / "configs/vehicles/paper_hexa.yaml")
+
+    async def one(lockstep: bool, periods: int, rate_hz: float = 250.0) -> dict:
+        port = random.randint(40001, 50000)
+        cfg = BridgeConfig(veh, mavlink_urls=(f"udpout:127.0.0.1:{port}",), lockstep=lockstep,
+                           control_rate_hz=rate_hz)
+        cli = mavutil.mavlink_connection(f"udpin:127.0.0.1:{port}", source_system=255)
+        async with SimBridge(cfg) as br:
+            for name in ("ATTITUDE", "ATTITUDE_QUATERNION", "LOCAL_POSITION_NED", "HIGHRES_IMU"):
+                br.autopilot.rates_hz[name] = 250.0
+            stop = asyncio.Event()
+            task = asyncio.create_task(br.run(stop=stop))
+            cli.mav.heartbeat_send(6, 8, 0, 0, 4)
+            t0 = time.perf_counter()
+            while cli.recv_match(type="HEARTBEAT", blocking=False) is None:
+                await asyncio.sleep(0.001)
+            t_start, p_start = time.perf_counter(), br.stats.control_periods
+            lat = []
+            while br.stats.control_periods - p_start < periods:
+                n_sp = br.autopilot.counters["setpoints"]
+                t_send = time.perf_counter()
+                cli.mav.set_attitude_target_send(0, 1, 1, 7, [1, 0, 0, 0], 0, 0, 0, 0.3)
+                # the bridge reads a setpoint at the start of a control period and applies the
+                # rotor command in the same synchronous step: seeing the count move = applied
+                while br.autopilot.counters["setpoints"] == n_sp:
+                    await asyncio.sleep(0)
+                lat.append((time.perf_counter() - t_send) * 1e3)
+                while cli.recv_msg() is not None:
+                    pass
+                if not lockstep:
+                    await asyncio.sleep(0.004)
+            wall = time.perf_counter() - t_start
+            sim = (br.stats.control_periods - p_start) / rate_hz
+            lat = np.array(lat)
+            stop.set()
+            await task
+        cli.close()
+        del t0
+        return {"sim_s": sim, "wall_s": wall, "x_real_time": sim / wall,
+                "setpoint_to_rotor_ms_p50": float(np.percentile(lat, 50)) if lat.size else None,
+                "setpoint_to_rotor_ms_p99": float(np.percentile(lat, 99)) if lat.size else None}
+
+    return {"lockstep_250hz": dict(asyncio.run(one(True, 2500)), target_min_x=10),
+            "real_time_250hz": dict(asyncio.run(one(False, 750)), target_p99_ms=2.0),
+            "real_time_1khz_control": dict(asyncio.run(one(False, 3000, 1000.0)), target_p99_ms=2.0)}
+
+
 def main() -> int:
     figures = {
         "machine": {"python": sys.version.split()[0], "platform": platform.platform(),
@@ -173,6 +234,7 @@ def main() -> int:
         "arm_bus_pty": arm_bus_figures(),
         "codec": codec_figures(),
         "control_and_sim": control_figures(),
+        "bridge": bridge_figures(),
     }
     json.dump(figures, sys.stdout, indent=2)
     sys.stdout.write("\n")
