@@ -12,11 +12,12 @@ import time
 def add_run_parser(sub) -> None:
     p = sub.add_parser("run", help="run the emulated autopilot (MAVLink) flying the truth plant")
     p.add_argument("--vehicle", required=True, help="configs/vehicles/*.yaml")
-    p.add_argument("--dialect", default="px4", choices=("px4",),
-                   help="autopilot to emulate (ardupilot: not yet)")
+    p.add_argument("--dialect", default="px4", choices=("px4", "ardupilot"),
+                   help="autopilot to emulate")
     p.add_argument("--mavlink", action="append", default=None, metavar="ENDPOINT",
-                   help="pymavlink endpoint, repeatable (default: udpout:127.0.0.1:14540 for the "
-                        "offboard API and udpout:127.0.0.1:14550 for a ground station, as PX4 SITL)")
+                   help="pymavlink endpoint, repeatable (default px4: udpout:127.0.0.1:14540 for the "
+                        "offboard API and udpout:127.0.0.1:14550 for a ground station, as PX4 SITL; "
+                        "ardupilot: udpout:127.0.0.1:14550, as sim_vehicle.py's MAVProxy output)")
     p.add_argument("--arm-pty", default=None, help="symlink path for the virtual Dynamixel bus")
     p.add_argument("--speed", type=float, default=1.0, help="simulated seconds per wall second")
     p.add_argument("--lockstep", action="store_true",
@@ -33,7 +34,9 @@ def _run(args: argparse.Namespace) -> int:
 
     try:
         cfg = BridgeConfig(load_vehicle(args.vehicle), dialect=args.dialect,
-                           mavlink_urls=tuple(args.mavlink or ("udpout:127.0.0.1:14540", "udpout:127.0.0.1:14550")),
+                           mavlink_urls=tuple(args.mavlink or (
+                               ("udpout:127.0.0.1:14540", "udpout:127.0.0.1:14550") if args.dialect == "px4"
+                               else ("udpout:127.0.0.1:14550",))),
                            arm_pty=args.arm_pty, speed=args.speed, lockstep=args.lockstep,
                            control_rate_hz=args.control_rate, log_path=args.log)
     except ValueError as exc:

@@ -34,6 +34,7 @@ from pymavlink.dialects.v20 import common as mavlink  # noqa: E402
 from companion.config.vehicle import VehicleConfig  # noqa: E402
 from companion.model.frames import rpy_from_R  # noqa: E402
 from sim_bridge.autopilot.inner_loop import Allocator  # noqa: E402
+from sim_bridge.autopilot.ardupilot import ArduCopterAutopilot  # noqa: E402
 from sim_bridge.autopilot.px4 import Px4Autopilot  # noqa: E402
 from sim_bridge.dxl.bus import VirtualDxlBus  # noqa: E402
 from sim_bridge.dxl.pty_server import PtyDxlServer  # noqa: E402
@@ -52,7 +53,7 @@ from sim_bridge.plant.rotors import mix  # noqa: E402
 log = logging.getLogger(__name__)
 
 ARM_IDS = (11, 12, 13, 14)
-DIALECTS = ("px4",)
+DIALECTS = ("px4", "ardupilot")
 TRUTH_FIELDS = ("t_s", "x_ned_m", "y_ned_m", "z_ned_m", "vx_ned_m_s", "vy_ned_m_s", "vz_ned_m_s",
                 "roll_rad", "pitch_rad", "yaw_rad", "p_frd_rad_s", "q_frd_rad_s", "r_frd_rad_s",
                 "q1_rad", "q2_rad", "q3_rad", "q4_rad", "tau_dis_x_nm", "tau_dis_y_nm", "tau_dis_z_nm",
@@ -76,7 +77,7 @@ class BridgeConfig:
 
     def __post_init__(self):
         if self.dialect not in DIALECTS:
-            raise ValueError(f"dialect must be one of {DIALECTS} (ardupilot: not yet), got {self.dialect!r}")
+            raise ValueError(f"dialect must be one of {DIALECTS}, got {self.dialect!r}")
         if not self.speed > 0:
             raise ValueError(f"speed must be > 0, got {self.speed}")
         ratio = self.physics_rate_hz / self.control_rate_hz
@@ -105,7 +106,13 @@ class SimBridge:
                                    hover=False)
         alloc = Allocator.for_rotors(self.plant.rotors)
         mav_type = mavlink.MAV_TYPE_HEXAROTOR if cfg.vehicle.rotors.count == 6 else mavlink.MAV_TYPE_QUADROTOR
-        self.autopilot = Px4Autopilot(alloc, cfg.vehicle.gravity_m_s2, sysid=cfg.sysid, mav_type=mav_type)
+        if cfg.dialect == "px4":
+            self.autopilot = Px4Autopilot(alloc, cfg.vehicle.gravity_m_s2, sysid=cfg.sysid, mav_type=mav_type)
+        else:
+            # ArduCopter learns MOT_THST_HOVER in flight; start it at the true value (as learned)
+            hover = self.plant.model(0.0).mass_total_kg * cfg.vehicle.gravity_m_s2 / alloc.max_thrust_n
+            self.autopilot = ArduCopterAutopilot(alloc, cfg.vehicle.gravity_m_s2, sysid=cfg.sysid,
+                                                 mav_type=mav_type, hover_thrust=hover)
         self.bus = VirtualDxlBus.open_manipulator_x()
         self.t = 0.0
         self.stats = BridgeStats()
@@ -218,7 +225,7 @@ class SimBridge:
 
     def _send_due_telemetry(self) -> None:
         for name, hz in self.autopilot.rates_hz.items():
-            if hz <= 0 or name == "TIMESYNC":
+            if hz <= 0:
                 continue
             due = self._next_due.get(name, 0.0)
             if self.t + 1e-9 >= due:

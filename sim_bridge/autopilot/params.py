@@ -104,3 +104,40 @@ class ParamStore:
             value = float(int(round(value)))
         self.values[name] = float(value)
         return self.values[name]
+
+
+#: ArduCopter (4.5-4.7 defaults; reference sec. 4-6, 10). MOT_THST_HOVER is learned in flight by
+#: ArduCopter (MOT_HOVER_LEARN = 2); the bridge seeds it with the vehicle's true hover thrust.
+ARDUCOPTER_PARAMS = (
+    _r("ATC_ANG_RLL_P", 4.5, 3.0, 12.0, "roll angle P, (rad/s)/rad"),
+    _r("ATC_ANG_PIT_P", 4.5, 3.0, 12.0, "pitch angle P"),
+    _r("ATC_ANG_YAW_P", 4.5, 3.0, 12.0, "yaw angle P"),
+    _r("ATC_RAT_RLL_P", 0.135, 0.01, 0.5, "roll rate P"),
+    _r("ATC_RAT_RLL_I", 0.135, 0.01, 2.0, "roll rate I"),
+    _r("ATC_RAT_RLL_D", 0.0036, 0.0, 0.05, "roll rate D"),
+    _r("ATC_RAT_RLL_IMAX", 0.5, 0.0, 1.0, "roll rate I limit"),
+    _r("ATC_RAT_PIT_P", 0.135, 0.01, 0.5, "pitch rate P"),
+    _r("ATC_RAT_PIT_I", 0.135, 0.01, 2.0, "pitch rate I"),
+    _r("ATC_RAT_PIT_D", 0.0036, 0.0, 0.05, "pitch rate D"),
+    _r("ATC_RAT_PIT_IMAX", 0.5, 0.0, 1.0, "pitch rate I limit"),
+    _r("ATC_RAT_YAW_P", 0.18, 0.1, 2.5, "yaw rate P"),
+    _r("ATC_RAT_YAW_I", 0.018, 0.01, 1.0, "yaw rate I"),
+    _r("ATC_RAT_YAW_D", 0.0, 0.0, 0.02, "yaw rate D"),
+    _r("ATC_RAT_YAW_IMAX", 0.5, 0.0, 1.0, "yaw rate I limit"),
+    _r("MOT_THST_HOVER", 0.35, 0.2, 0.8, "hover thrust, normalised"),
+    _r("PSC_POSXY_P", 1.0, 0.5, 2.0, "(m/s)/m"),
+    _r("PSC_VELXY_P", 2.0, 0.1, 6.0, "(m/s^2)/(m/s)"),
+    _r("PSC_VELXY_I", 1.0, 0.02, 1.0, "(m/s^2)/m"),
+    _r("PSC_VELXY_D", 0.5, 0.0, 1.0, "(m/s^2)/(m/s^2)"),
+    _r("PSC_POSZ_P", 1.0, 1.0, 3.0, "(m/s)/m"),
+    _r("PSC_VELZ_P", 5.0, 1.0, 8.0, "(m/s^2)/(m/s)"),
+    _r("PSC_VELZ_I", 1.0, 0.0, 10.0, "(m/s^2)/m"),
+    _i("GUID_OPTIONS", 0, 0, 1023, "bit 3 (8): SET_ATTITUDE_TARGET thrust is thrust, not climb rate"),
+    _r("GUID_TIMEOUT", 3.0, 0.1, 5.0, "guided attitude-target timeout, s"),
+    _r("WPNAV_SPEED_UP", 250.0, 10.0, 1000.0, "climb speed for thrust 1, cm/s"),
+    _r("WPNAV_SPEED_DN", 150.0, 10.0, 500.0, "descent speed for thrust 0, cm/s"),
+    _r("LAND_SPEED", 50.0, 30.0, 200.0, "final descent speed, cm/s"),
+    _r("ANGLE_MAX", 3000.0, 1000.0, 8000.0, "lean angle limit, cdeg"),
+    _i("SYSID_THISMAV", 1, 1, 255, "system id"),
+    _i("SYSID_MYGCS", 255, 1, 255, "ground station system id"),
+)

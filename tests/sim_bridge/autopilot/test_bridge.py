@@ -309,3 +309,73 @@ async def test_speed_and_lockstep_fly_the_same_trajectory_as_real_time():
     # same climb 1 s after entry; real-time sampling reads the state up to a few periods late
     for h, dt in ((rt, dt_rt), (fast, dt_fast)):
         assert abs(h - ls) < 0.02 + 2.0 * (dt - 1.0), (ls, h, dt)
+
+
+async def test_ardupilot_guided_nogps_with_pymavlink():
+    """ArduCopter dialect: heartbeat, GUIDED_NOGPS, climb-rate thrust vs GUID_OPTIONS thrust,
+    GUID_TIMEOUT levelling, nothing streamed until asked, LAND and disarm."""
+    port = _port()
+    cfg = BridgeConfig(load_vehicle(HEXA), dialect="ardupilot", mavlink_urls=(f"udpout:127.0.0.1:{port}",),
+                       speed=8.0)
+    async with Client(port) as c:
+        br, stop, task = await _running(cfg)
+        try:
+            hb = await c.wait("HEARTBEAT")
+            assert hb.autopilot == mavutil.mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA and hb.custom_mode == 0
+            assert hb.base_mode == 89
+            await asyncio.sleep(0.3)
+            assert c.count("LOCAL_POSITION_NED") == 0  # nothing streams by default
+            assert (await c.command(511, 32, 20_000)).result == mavutil.mavlink.MAV_RESULT_ACCEPTED
+            await c.wait("LOCAL_POSITION_NED")
+            assert (await c.command(176, 1, 20)).result == mavutil.mavlink.MAV_RESULT_ACCEPTED
+            await c.wait("HEARTBEAT", lambda m: m.custom_mode == 20)
+            assert (await c.command(400, 1)).result == mavutil.mavlink.MAV_RESULT_ACCEPTED
+            await c.wait("HEARTBEAT", lambda m: m.base_mode == 217)
+            # climb-rate semantics: 0.8 climbs at (0.8 - 0.5) x 2 x 2.5 m/s = 1.5 m/s
+            for _ in range(150):
+                c.setpoint(0.8)
+                await asyncio.sleep(0.005)
+            vz = np.mean([m.vz for m in c.msgs["LOCAL_POSITION_NED"][-10:]])
+            assert -1.8 < vz < -1.2, vz
+            # 0.5 holds the altitude
+            for _ in range(200):
+                c.setpoint(0.5)
+                await asyncio.sleep(0.005)
+            z1 = br.state.rigid.pos_ned_m[2]
+            for _ in range(100):
+                c.setpoint(0.5)
+                await asyncio.sleep(0.005)
+            assert abs(br.state.rigid.pos_ned_m[2] - z1) < 0.1 and z1 < -1.0
+            # ignored throttle: rejected and counted
+            n = br.autopilot.counters["setpoints_invalid"]
+            c.setpoint(0.5, mask=0b01000111)
+            await asyncio.sleep(0.05)
+            assert br.autopilot.counters["setpoints_invalid"] == n + 1
+            # GUID_TIMEOUT: targets stop, the vehicle levels and holds, still armed in mode 20
+            c.conn.mav.command_long_send(1, 1, 400, 0, 0, 0, 0, 0, 0, 0, 0)  # disarm in flight
+            ack = await c.wait("COMMAND_ACK", lambda m: m.command == 400 and m.result == 4)
+            assert ack.result == mavutil.mavlink.MAV_RESULT_FAILED
+            await asyncio.sleep(3.5 / 8 + 0.3)  # > GUID_TIMEOUT of simulated time
+            assert br.autopilot.armed and br.autopilot.mode == 20
+            assert abs(br.state.rigid.vel_frd_m_s[2]) < 0.3
+            # GUID_OPTIONS bit 3: the field is thrust. Below hover (~0.45) the vehicle sinks,
+            # where as a climb-rate stick 0.40 would only descend at 0.3 m/s
+            c.conn.mav.param_set_send(1, 1, b"GUID_OPTIONS", 8, 6)
+            await c.wait("PARAM_VALUE", lambda m: m.param_id == "GUID_OPTIONS")
+            z_before = br.state.rigid.pos_ned_m[2]
+            t_before = br.t
+            while br.t - t_before < 0.8:
+                c.setpoint(0.40)
+                await asyncio.sleep(0.002)
+            assert br.state.rigid.pos_ned_m[2] > z_before + 0.25  # ~1 m/s^2 down, not 0.3 m/s
+            # LAND: descends, disarms after touchdown
+            assert (await c.command(176, 1, 9)).result == mavutil.mavlink.MAV_RESULT_ACCEPTED
+            t0 = time.monotonic()
+            while br.autopilot.armed:
+                assert time.monotonic() - t0 < 20, br.state.rigid.pos_ned_m
+                await asyncio.sleep(0.05)
+            assert br.state.rigid.pos_ned_m[2] > -0.01
+        finally:
+            stop.set()
+            await task
+            await br.__aexit__(None, None, None)

@@ -1,0 +1,230 @@
+"""An emulated ArduCopter: the GUIDED_NOGPS path a companion uses without GPS.
+
+Reproduced (``shared/reference/mavlink-offboard.md`` sec. 1, 4, 5, 10): heartbeat
+``autopilot=3``, ``custom_mode`` = mode number, base_mode 89 disarmed / 217 armed; boots in
+STABILIZE; DO_SET_MODE (p1 = 1, p2 = mode) and the SET_MODE message for STABILIZE, ALT_HOLD,
+GUIDED, LOITER, RTL (lands in place here), LAND, GUIDED_NOGPS; arming refused with a
+``PreArm:`` STATUSTEXT and ``MAV_RESULT_FAILED``; disarm in flight refused; SET_ATTITUDE_TARGET
+acted on only in GUIDED / GUIDED_NOGPS, never acknowledged; a non-unit quaternion or an
+ignored throttle (type_mask bit 64) is rejected and counted; thrust is a climb rate
+(0.5 holds, 1 climbs at WPNAV_SPEED_UP, 0 descends at WPNAV_SPEED_DN) unless GUID_OPTIONS bit 3
+makes it thrust; after GUID_TIMEOUT without targets the vehicle levels and holds altitude,
+still armed and in the mode; LAND descends at LAND_SPEED and disarms 2 s after touchdown;
+nothing streams by default but the heartbeat (SET_MESSAGE_INTERVAL turns streams on).
+
+Not reproduced: the EKF start-up window in which arming is refused, RC, GPS modes with a GPS,
+the "ArduPilot Ready" boot quirk.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from pymavlink.dialects.v20 import common as mavlink
+
+from sim_bridge.autopilot.common import ACK, FAILED, FORCE_MAGIC, AutopilotBase, _as_int
+from sim_bridge.autopilot.inner_loop import (
+    Allocator,
+    InnerGains,
+    PosGains,
+    attitude_to_rates,
+    pos_memory,
+    position_control,
+    quat_from_z_axis_yaw,
+    rate_control,
+    rate_memory,
+)
+from sim_bridge.autopilot.params import ARDUCOPTER_PARAMS, ParamStore
+from sim_bridge.plant.plant import PlantState
+
+STABILIZE, ALT_HOLD, GUIDED, LOITER, RTL, LAND, GUIDED_NOGPS = 0, 2, 4, 5, 6, 9, 20
+MODE_NAMES = {STABILIZE: "STABILIZE", ALT_HOLD: "ALT_HOLD", GUIDED: "GUIDED", LOITER: "LOITER",
+              RTL: "RTL", LAND: "LAND", GUIDED_NOGPS: "GUIDED_NOGPS"}
+GUIDED_MODES = (GUIDED, GUIDED_NOGPS)
+DEFAULT_RATES_HZ = {"HEARTBEAT": 1.0}  # "almost nothing streams by default" (reference sec. 10)
+GUID_OPT_THRUST = 8
+LAND_DISARM_DELAY_S = 2.0  # observed on ArduCopter SITL (reference sec. 10)
+
+
+def _gains(p: ParamStore) -> tuple[InnerGains, PosGains]:
+    ax = ("RLL", "PIT", "YAW")
+    v = lambda fmt: np.array([p[fmt.format(a)] for a in ax])  # noqa: E731
+    inner = InnerGains(att_p=v("ATC_ANG_{}_P"), rate_p=v("ATC_RAT_{}_P"), rate_i=v("ATC_RAT_{}_I"),
+                       rate_d=v("ATC_RAT_{}_D"), rate_k=np.ones(3), int_lim=v("ATC_RAT_{}_IMAX"),
+                       rate_max_rad_s=np.radians([360.0, 360.0, 200.0]))
+    xyz = lambda xy, z: np.array([p[xy], p[xy], p[z]])  # noqa: E731
+    pos = PosGains(xyz("PSC_POSXY_P", "PSC_POSZ_P"), xyz("PSC_VELXY_P", "PSC_VELZ_P"),
+                   xyz("PSC_VELXY_I", "PSC_VELZ_I"), np.array([p["PSC_VELXY_D"], p["PSC_VELXY_D"], 0.0]),
+                   p["MOT_THST_HOVER"], math.radians(p["ANGLE_MAX"] / 100.0))
+    return inner, pos
+
+
+class ArduCopterAutopilot(AutopilotBase):
+    AUTOPILOT = mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA
+    HOVER_PARAM = "MOT_THST_HOVER"
+
+    def __init__(self, allocator: Allocator, gravity_m_s2: float, sysid: int = 1, compid: int = 1,
+                 mav_type: int = mavlink.MAV_TYPE_HEXAROTOR, hover_thrust: float | None = None):
+        super().__init__(ARDUCOPTER_PARAMS, DEFAULT_RATES_HZ, allocator, gravity_m_s2, sysid, compid, mav_type)
+        self.params.set("SYSID_THISMAV", sysid)
+        if hover_thrust is not None:
+            self.params.set("MOT_THST_HOVER", hover_thrust)
+        self.mode = STABILIZE
+        self.takeoff_z: float | None = None
+        self.vz_hold_i = 0.0
+
+    @property
+    def mode_name(self) -> str:
+        return MODE_NAMES.get(self.mode, str(self.mode))
+
+    def heartbeat(self):
+        base = 89 | (mavlink.MAV_MODE_FLAG_SAFETY_ARMED if self.armed else 0)
+        state = mavlink.MAV_STATE_ACTIVE if self.armed else mavlink.MAV_STATE_STANDBY
+        return self.mav.heartbeat_encode(self.mav_type, self.AUTOPILOT, base, self.mode, state)
+
+    def _setpoint_in_use(self) -> bool:
+        return self.mode in GUIDED_MODES
+
+    def _auto_disarm_due(self, t: float) -> bool:
+        return self.mode == LAND and t - self.landed_since >= LAND_DISARM_DELAY_S
+
+    # ------------------------------------------------------------------ commands
+    def _on_attitude_target(self, msg, t: float) -> list:
+        if msg.type_mask & mavlink.ATTITUDE_TARGET_TYPEMASK_THROTTLE_IGNORE:
+            self.counters["setpoints_invalid"] += 1  # ArduCopter rejects a target without thrust
+            return []
+        out = super()._on_attitude_target(msg, t)
+        if out and self.mode in GUIDED_MODES:  # invalid q: dropped, guided re-initialised
+            self._enter(self.mode)
+        return out
+
+    def _on_set_mode_message(self, msg, t: float) -> list:
+        if msg.target_system not in (0, self.sysid):
+            return []
+        return self._set_mode(int(msg.custom_mode), mavlink.MAV_CMD_DO_SET_MODE)[1:]  # no ack for SET_MODE
+
+    def _command(self, cmd: int, p: list[float], t: float) -> list | None:
+        if cmd == mavlink.MAV_CMD_COMPONENT_ARM_DISARM:
+            return self._arm_disarm(p)
+        if cmd == mavlink.MAV_CMD_DO_SET_MODE:
+            return self._set_mode(_as_int(p[1]), cmd)
+        if cmd == mavlink.MAV_CMD_NAV_TAKEOFF:
+            if not self.armed or self.mode != GUIDED:
+                return self._ack(cmd, FAILED, "Takeoff: needs GUIDED and armed")
+            alt = p[6] if math.isfinite(p[6]) and p[6] > 0 else 2.5
+            self.takeoff_z = self.home[2] - alt
+            return self._ack(cmd, ACK)
+        if cmd in (mavlink.MAV_CMD_NAV_LAND, mavlink.MAV_CMD_NAV_RETURN_TO_LAUNCH):
+            return self._set_mode(LAND, cmd)
+        return None
+
+    def _arm_disarm(self, p) -> list:
+        cmd = mavlink.MAV_CMD_COMPONENT_ARM_DISARM
+        force = _as_int(p[1]) == FORCE_MAGIC
+        if not math.isfinite(p[0]):
+            return self._ack(cmd, FAILED, "Arm: param1 must be 0 or 1")
+        if p[0] > 0.5:
+            if self.armed:
+                return self._ack(cmd, ACK)
+            if not force and self._tilt_rad > math.radians(25.0):
+                return self._ack(cmd, FAILED, "PreArm: Leaning")
+            if not force and self.airborne:
+                return self._ack(cmd, FAILED, "Arm: vehicle in flight")
+            self.armed = True
+            self.rate_mem, self.pos_mem = rate_memory(), pos_memory()
+            self.home = self._pos.copy()
+            self.hold_pos, self.hold_yaw = self._pos.copy(), self._yaw
+            return self._ack(cmd, ACK)
+        if not self.armed:
+            return self._ack(cmd, ACK)
+        if self.airborne and not force:
+            return self._ack(cmd, FAILED, "Disarm: vehicle in flight")
+        self._disarm()
+        return self._ack(cmd, ACK)
+
+    def _set_mode(self, mode: int, cmd: int) -> list:
+        if mode not in MODE_NAMES:
+            return self._ack(cmd, FAILED, f"Mode change to {mode} failed")
+        self._enter(LAND if mode == RTL else mode)
+        return self._ack(cmd, ACK)
+
+    def _enter(self, mode: int) -> None:
+        if mode != self.mode:
+            self.pos_mem = pos_memory()
+            self.vz_hold_i = 0.0
+        self.mode = mode
+        self.hold_pos, self.hold_yaw = self._pos.copy(), self._yaw
+        self.takeoff_z = None
+
+    # ------------------------------------------------------------------ control
+    def control(self, t: float, st: PlantState, dt_s: float) -> tuple[float, np.ndarray]:
+        if not self.armed:
+            self.last_thrust_norm = 0.0
+            return 0.0, np.zeros(3)
+        inner, posg = _gains(self.params)
+        q = st.rigid.quat_wxyz
+        rates = st.rigid.rates_frd_rad_s
+        sp = self.setpoint
+        fresh = sp is not None and t - sp.t_s <= self.params["GUID_TIMEOUT"]
+        if self.mode in GUIDED_MODES and self.takeoff_z is None and fresh:
+            q_sp = sp.q_wxyz if sp.q_wxyz is not None else q
+            if int(self.params["GUID_OPTIONS"]) & GUID_OPT_THRUST:
+                thrust = sp.thrust_norm
+            else:
+                thrust = self._climb_rate_thrust(sp.thrust_norm, q_sp, posg, dt_s)
+            if sp.q_wxyz is None and np.isfinite(sp.rates_frd_rad_s).all():
+                rate_sp = sp.rates_frd_rad_s.copy()
+            else:
+                rate_sp = attitude_to_rates(q_sp, q, inner)
+            self.last_q_sp = q_sp
+        elif self.mode in GUIDED_MODES and self.takeoff_z is None:
+            # GUID_TIMEOUT: level, hold the altitude (climb rate 0), stay in the mode
+            q_sp = quat_from_z_axis_yaw(np.array([0.0, 0.0, 1.0]), self._yaw)
+            thrust = self._climb_rate_thrust(0.5, q_sp, posg, dt_s)
+            rate_sp = attitude_to_rates(q_sp, q, inner)
+            self.last_q_sp = q_sp
+        else:
+            q_sp, thrust = self._position_modes(posg, dt_s)
+            rate_sp = attitude_to_rates(q_sp, q, inner)
+            self.last_q_sp = q_sp
+        torque_norm, self.rate_mem = rate_control(rate_sp, rates, inner, self.rate_mem, dt_s,
+                                                  integrate=self.airborne)
+        self.last_rates_sp = rate_sp
+        self.last_thrust_norm = float(thrust)
+        return self.alloc.physical(thrust, torque_norm)
+
+    def _climb_rate_thrust(self, stick: float, q_sp: np.ndarray, g: PosGains, dt_s: float) -> float:
+        """ArduCopter's reading of the thrust field without GUID_OPTIONS bit 3: a climb-rate
+        stick (0.5 holds) closed by its own vertical velocity loop around the hover thrust."""
+        if stick >= 0.5:
+            vz_up = (stick - 0.5) * 2.0 * self.params["WPNAV_SPEED_UP"] / 100.0
+        else:
+            vz_up = (stick - 0.5) * 2.0 * self.params["WPNAV_SPEED_DN"] / 100.0
+        e = -vz_up - self._vel[2]  # NED: up is -z
+        self.vz_hold_i = float(np.clip(self.vz_hold_i + e * dt_s, -2.0, 2.0))
+        a_down = g.vel_p[2] * e + g.vel_i[2] * self.vz_hold_i
+        w, x, y, _ = q_sp.tolist()
+        cos_tilt = max(0.5, 1.0 - 2.0 * (x * x + y * y))
+        if not self.airborne and vz_up <= 0.0:
+            return 0.0  # on the ground and not asked to climb: motors at idle
+        return float(np.clip(g.hover_thrust * (1.0 - a_down / self.g) / cos_tilt, 0.0, 1.0))
+
+    def _position_modes(self, g: PosGains, dt_s: float) -> tuple[np.ndarray, float]:
+        vel_ff = np.zeros(3)
+        target = self.hold_pos.copy() if self.hold_pos is not None else self._pos.copy()
+        if self.mode == STABILIZE:
+            target[:2] = math.nan  # no RC here: hold attitude level and altitude
+        if self.mode in GUIDED_MODES and self.takeoff_z is not None:
+            target[2] = self.takeoff_z
+            if abs(self._pos[2] - self.takeoff_z) < 0.2:
+                self.hold_pos = target.copy()
+                self.takeoff_z = None
+        elif self.mode == LAND:
+            target[2] = math.nan
+            vel_ff[2] = self.params["LAND_SPEED"] / 100.0
+        if not self.airborne and not (self.mode in GUIDED_MODES and self.takeoff_z is not None):
+            return np.array([math.cos(self.hold_yaw / 2), 0.0, 0.0, math.sin(self.hold_yaw / 2)]), 0.0
+        q_sp, thrust, self.pos_mem = position_control(target, vel_ff, self._pos, self._vel, self.hold_yaw,
+                                                      g, self.pos_mem, dt_s, self.g)
+        return q_sp, thrust

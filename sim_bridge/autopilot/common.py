@@ -1,0 +1,283 @@
+"""What every emulated autopilot here shares: the MAVLink plumbing (command acks, status
+texts, the PARAM protocol, TIMESYNC, message intervals, SET_ATTITUDE_TARGET decoding) and the
+land detector. The dialects (:mod:`.px4`, :mod:`.ardupilot`) add their modes, command
+semantics and control. No I/O here: messages in, messages out.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import dataclass
+
+import numpy as np
+from pymavlink.dialects.v20 import common as mavlink
+
+from sim_bridge.autopilot.inner_loop import Allocator, pos_memory, rate_memory
+from sim_bridge.autopilot.params import ParamDef, ParamError, ParamStore
+from sim_bridge.plant.plant import PlantState
+
+ACK = mavlink.MAV_RESULT_ACCEPTED
+TEMP_REJECTED = mavlink.MAV_RESULT_TEMPORARILY_REJECTED
+DENIED = mavlink.MAV_RESULT_DENIED
+UNSUPPORTED = mavlink.MAV_RESULT_UNSUPPORTED
+FAILED = mavlink.MAV_RESULT_FAILED
+FORCE_MAGIC = 21196
+
+MSG_ID_TO_NAME = {mavlink.MAVLINK_MSG_ID_HEARTBEAT: "HEARTBEAT", mavlink.MAVLINK_MSG_ID_SYS_STATUS: "SYS_STATUS",
+                  mavlink.MAVLINK_MSG_ID_ATTITUDE: "ATTITUDE",
+                  mavlink.MAVLINK_MSG_ID_ATTITUDE_QUATERNION: "ATTITUDE_QUATERNION",
+                  mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED: "LOCAL_POSITION_NED",
+                  mavlink.MAVLINK_MSG_ID_HIGHRES_IMU: "HIGHRES_IMU",
+                  mavlink.MAVLINK_MSG_ID_ATTITUDE_TARGET: "ATTITUDE_TARGET",
+                  mavlink.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: "EXTENDED_SYS_STATE",
+                  mavlink.MAVLINK_MSG_ID_BATTERY_STATUS: "BATTERY_STATUS",
+                  mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION: "AUTOPILOT_VERSION",
+                  mavlink.MAVLINK_MSG_ID_HOME_POSITION: "HOME_POSITION"}
+ONE_SHOT_ONLY = {"AUTOPILOT_VERSION", "HOME_POSITION"}
+
+
+def _as_int(x: float, default: int = -1) -> int:
+    """Command parameters arrive as floats and may be NaN ("unused"): never crash on them."""
+    return int(round(x)) if math.isfinite(x) else default
+
+
+@dataclass(frozen=True, eq=False)
+class AttitudeSetpoint:
+    """A decoded SET_ATTITUDE_TARGET."""
+
+    t_s: float
+    q_wxyz: np.ndarray | None  # None when the attitude is ignored (type_mask bit 128)
+    rates_frd_rad_s: np.ndarray  # NaN where ignored
+    thrust_norm: float | None  # None when ignored (bit 64)
+
+
+class AutopilotBase:
+    #: mavlink.MAV_AUTOPILOT_* of the dialect
+    AUTOPILOT = mavlink.MAV_AUTOPILOT_GENERIC
+    HOVER_PARAM = ""
+
+    def __init__(self, param_defs: tuple[ParamDef, ...], default_rates_hz: dict[str, float],
+                 allocator: Allocator, gravity_m_s2: float, sysid: int, compid: int, mav_type: int):
+        self.params = ParamStore(param_defs)
+        self.alloc = allocator
+        self.g = gravity_m_s2
+        self.sysid, self.compid, self.mav_type = sysid, compid, mav_type
+        self.mav = mavlink.MAVLink(None, sysid, compid)  # encoder only, never sends
+        self.armed = False
+        self.airborne = False
+        self.landed_since: float | None = 0.0
+        self.setpoint: AttitudeSetpoint | None = None
+        self.sp_times: deque[float] = deque(maxlen=64)
+        self.failsafe: str | None = None
+        self.failsafe_t: float | None = None
+        self.hold_pos: np.ndarray | None = None
+        self.hold_yaw = 0.0
+        self.home = np.zeros(3)
+        self.rate_mem = rate_memory()
+        self.pos_mem = pos_memory()
+        self.default_rates_hz = dict(default_rates_hz)
+        self.rates_hz = dict(default_rates_hz)
+        self.counters = {"setpoints": 0, "setpoints_ignored_mode": 0, "setpoints_wrong_target": 0,
+                         "setpoints_invalid": 0, "commands": 0, "commands_unsupported": 0,
+                         "param_errors": 0, "handler_errors": 0}
+        self.last_thrust_norm = 0.0
+        self.last_q_sp = np.array([1.0, 0.0, 0.0, 0.0])
+        self.last_rates_sp = np.zeros(3)
+        self.pending: list = []  # messages produced outside on_message (failsafe texts)
+        self._pos = np.zeros(3)
+        self._vel = np.zeros(3)
+        self._yaw = 0.0
+        self._tilt_rad = 0.0
+        self._on_ground = True
+
+    # hooks the dialects fill in ------------------------------------------------------------
+    @property
+    def mode_name(self) -> str:
+        raise NotImplementedError
+
+    def heartbeat(self):
+        raise NotImplementedError
+
+    def landed_state(self) -> int:
+        return mavlink.MAV_LANDED_STATE_IN_AIR if self.airborne else mavlink.MAV_LANDED_STATE_ON_GROUND
+
+    def _command(self, cmd: int, p: list[float], t: float) -> list | None:
+        """Dialect commands; None = not known (answered UNSUPPORTED)."""
+        return None
+
+    def _setpoint_in_use(self) -> bool:
+        return False
+
+    def _auto_disarm_due(self, t: float) -> bool:
+        return False
+
+    def control(self, t: float, st: PlantState, dt_s: float) -> tuple[float, np.ndarray]:
+        raise NotImplementedError
+
+    # shared ------------------------------------------------------------------------------
+    def _text(self, severity: int, text: str):
+        return self.mav.statustext_encode(severity, text.encode()[:50])
+
+    # ------------------------------------------------------------------ messages in
+    def on_message(self, msg, t: float) -> list:
+        """Replies to one message. A handler that fails answers FAILED (commands) or is
+        counted; it never takes the vehicle down."""
+        try:
+            return self._dispatch(msg, t)
+        except Exception as exc:  # noqa: BLE001 - bad input must not stop the autopilot
+            self.counters["handler_errors"] = self.counters.get("handler_errors", 0) + 1
+            text = self._text(mavlink.MAV_SEVERITY_ERROR, f"{msg.get_type()}: {type(exc).__name__}")
+            if msg.get_type() in ("COMMAND_LONG", "COMMAND_INT"):
+                return [self.mav.command_ack_encode(msg.command, FAILED), text]
+            return [text]
+
+    def _dispatch(self, msg, t: float) -> list:
+        kind = msg.get_type()
+        if kind == "SET_ATTITUDE_TARGET":
+            return self._on_attitude_target(msg, t)
+        if kind in ("COMMAND_LONG", "COMMAND_INT"):
+            return self._on_command(msg, t)
+        if kind == "PARAM_REQUEST_LIST":
+            return [self._param_value(n) for n in self.params.names] if self._for_me(msg) else []
+        if kind == "PARAM_REQUEST_READ":
+            return self._on_param_read(msg)
+        if kind == "PARAM_SET":
+            return self._on_param_set(msg)
+        if kind == "SET_MODE":
+            return self._on_set_mode_message(msg, t)
+        if kind == "TIMESYNC":
+            if msg.tc1 == 0:
+                return [self.mav.timesync_encode(int(t * 1e9), msg.ts1)]
+            return []
+        return []
+
+    def _for_me(self, msg) -> bool:
+        ts = getattr(msg, "target_system", 0)
+        tc = getattr(msg, "target_component", 0)
+        return ts in (0, self.sysid) and tc in (0, self.compid)
+
+    def _on_attitude_target(self, msg, t: float) -> list:
+        if not self._for_me(msg):
+            self.counters["setpoints_wrong_target"] += 1
+            return []
+        m = msg.type_mask
+        q = None
+        if not m & mavlink.ATTITUDE_TARGET_TYPEMASK_ATTITUDE_IGNORE:
+            qa = np.array(msg.q, dtype=float)
+            n = float(np.linalg.norm(qa))
+            if not (math.isfinite(n) and abs(n - 1.0) < 1e-2):
+                self.counters["setpoints_invalid"] += 1
+                return [self._text(mavlink.MAV_SEVERITY_WARNING, "SET_ATTITUDE_TARGET: q not unit, dropped")]
+            q = qa / n
+        rates = np.array([msg.body_roll_rate, msg.body_pitch_rate, msg.body_yaw_rate], dtype=float)
+        for bit, i in ((mavlink.ATTITUDE_TARGET_TYPEMASK_BODY_ROLL_RATE_IGNORE, 0),
+                       (mavlink.ATTITUDE_TARGET_TYPEMASK_BODY_PITCH_RATE_IGNORE, 1),
+                       (mavlink.ATTITUDE_TARGET_TYPEMASK_BODY_YAW_RATE_IGNORE, 2)):
+            if m & bit:
+                rates[i] = math.nan
+        if not m & mavlink.ATTITUDE_TARGET_TYPEMASK_THROTTLE_IGNORE and not math.isfinite(msg.thrust):
+            self.counters["setpoints_invalid"] += 1
+            return [self._text(mavlink.MAV_SEVERITY_WARNING, "SET_ATTITUDE_TARGET: thrust not finite, dropped")]
+        thrust = None if m & mavlink.ATTITUDE_TARGET_TYPEMASK_THROTTLE_IGNORE else float(np.clip(msg.thrust, 0.0, 1.0))
+        self.setpoint = AttitudeSetpoint(t, q, rates, thrust)
+        self.sp_times.append(t)
+        self.counters["setpoints"] += 1
+        if not self._setpoint_in_use():
+            self.counters["setpoints_ignored_mode"] += 1
+        return []
+
+    def _ack(self, cmd: int, result: int, reason: str | None = None) -> list:
+        out = [self.mav.command_ack_encode(cmd, result)]
+        if reason:
+            sev = mavlink.MAV_SEVERITY_INFO if result == ACK else mavlink.MAV_SEVERITY_CRITICAL
+            out.append(self._text(sev, reason))
+        return out
+
+    def _on_set_mode_message(self, msg, t: float) -> list:
+        return []
+
+    def _on_command(self, msg, t: float) -> list:
+        if not self._for_me(msg):
+            return []
+        self.counters["commands"] += 1
+        cmd = msg.command
+        if msg.get_type() == "COMMAND_INT":
+            p = [msg.param1, msg.param2, msg.param3, msg.param4, msg.x, msg.y, msg.z]
+        else:
+            p = [msg.param1, msg.param2, msg.param3, msg.param4, msg.param5, msg.param6, msg.param7]
+        if cmd == mavlink.MAV_CMD_SET_MESSAGE_INTERVAL:
+            name = MSG_ID_TO_NAME.get(_as_int(p[0]))
+            if name is None or name in ONE_SHOT_ONLY:
+                return self._ack(cmd, DENIED, f"no stream for message id {_as_int(p[0])}")
+            us = p[1] if math.isfinite(p[1]) else 0.0
+            self.rates_hz[name] = (0.0 if us < 0 else self.default_rates_hz.get(name, 0.0) if us == 0 else 1e6 / us)
+            return self._ack(cmd, ACK)
+        if cmd in (mavlink.MAV_CMD_REQUEST_MESSAGE, mavlink.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES):
+            mid = _as_int(p[0]) if cmd == mavlink.MAV_CMD_REQUEST_MESSAGE else mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION
+            name = MSG_ID_TO_NAME.get(mid)
+            if name is None:
+                return self._ack(cmd, DENIED, f"message id {mid} not available")
+            self.pending.append(("once", name))
+            return self._ack(cmd, ACK)
+        out = self._command(cmd, p, t)
+        if out is None:
+            self.counters["commands_unsupported"] += 1
+            return self._ack(cmd, UNSUPPORTED)
+        return out
+
+    def _disarm(self) -> None:
+        self.armed = False
+        self.rate_mem, self.pos_mem = rate_memory(), pos_memory()
+
+    def _param_value(self, name: str):
+        d = self.params.defs[name]
+        return self.mav.param_value_encode(name.encode(), self.params[name], d.ptype,
+                                           len(self.params.names), self.params.index(name))
+
+    def _on_param_read(self, msg) -> list:
+        if not self._for_me(msg):
+            return []
+        name = msg.param_id.rstrip("\x00") if isinstance(msg.param_id, str) else msg.param_id.decode().rstrip("\x00")
+        if msg.param_index >= 0:
+            if msg.param_index >= len(self.params.names):
+                self.counters["param_errors"] += 1
+                return [self._text(mavlink.MAV_SEVERITY_WARNING, f"param index {msg.param_index} out of range")]
+            name = self.params.names[msg.param_index]
+        if name not in self.params.defs:
+            self.counters["param_errors"] += 1
+            return [self._text(mavlink.MAV_SEVERITY_WARNING, f"unknown parameter {name}")]
+        return [self._param_value(name)]
+
+    def _on_param_set(self, msg) -> list:
+        if not self._for_me(msg):
+            return []
+        name = msg.param_id.rstrip("\x00") if isinstance(msg.param_id, str) else msg.param_id.decode().rstrip("\x00")
+        try:
+            self.params.set(name, float(msg.param_value))
+        except ParamError as exc:
+            self.counters["param_errors"] += 1
+            out = [self._text(mavlink.MAV_SEVERITY_WARNING, str(exc))]
+            if name in self.params.defs:
+                out.append(self._param_value(name))  # the unchanged value, as PX4 replies
+            return out
+        return [self._param_value(name)]
+
+    def observe(self, st: PlantState, on_ground: bool, t: float) -> None:
+        """Latch the plant state the commands refer to, and run the land detector."""
+        R = st.R_frd2ned
+        self._pos = st.rigid.pos_ned_m.copy()
+        self._vel = R @ st.rigid.vel_frd_m_s
+        self._yaw = math.atan2(R[1, 0], R[0, 0])
+        self._tilt_rad = math.acos(max(-1.0, min(1.0, R[2, 2])))
+        self._on_ground = on_ground
+        if not on_ground:
+            self.airborne = True
+            self.landed_since = None
+        elif self.airborne and self.last_thrust_norm < 0.9 * self.params[self.HOVER_PARAM]:
+            self.airborne = False
+            self.landed_since = t
+        if self.armed and not self.airborne and self.landed_since is not None and self._auto_disarm_due(t):
+            self._disarm()
+            self.pending.append(self._text(mavlink.MAV_SEVERITY_INFO, "Disarmed by landing"))
+
