@@ -33,8 +33,8 @@ from pymavlink.dialects.v20 import common as mavlink  # noqa: E402
 
 from companion.config.vehicle import VehicleConfig  # noqa: E402
 from companion.model.frames import rpy_from_R  # noqa: E402
-from sim_bridge.autopilot.inner_loop import Allocator  # noqa: E402
 from sim_bridge.autopilot.ardupilot import ArduCopterAutopilot  # noqa: E402
+from sim_bridge.autopilot.inner_loop import Allocator  # noqa: E402
 from sim_bridge.autopilot.px4 import Px4Autopilot  # noqa: E402
 from sim_bridge.dxl.bus import VirtualDxlBus  # noqa: E402
 from sim_bridge.dxl.pty_server import PtyDxlServer  # noqa: E402
