@@ -17,7 +17,7 @@ def add_run_parser(sub) -> None:
     p.add_argument("--mavlink", action="append", default=None, metavar="ENDPOINT",
                    help="pymavlink endpoint, repeatable (default px4: udpout:127.0.0.1:14540 for the "
                         "offboard API and udpout:127.0.0.1:14550 for a ground station, as PX4 SITL; "
-                        "ardupilot: udpout:127.0.0.1:14550, as sim_vehicle.py's MAVProxy output)")
+                        "ardupilot: tcpin:127.0.0.1:5760 as ArduPilot SITL's SERIAL0 and udpout:127.0.0.1:14550)")
     p.add_argument("--arm-pty", default=None, help="symlink path for the virtual Dynamixel bus")
     p.add_argument("--speed", type=float, default=1.0, help="simulated seconds per wall second")
     p.add_argument("--lockstep", action="store_true",
@@ -36,7 +36,7 @@ def _run(args: argparse.Namespace) -> int:
         cfg = BridgeConfig(load_vehicle(args.vehicle), dialect=args.dialect,
                            mavlink_urls=tuple(args.mavlink or (
                                ("udpout:127.0.0.1:14540", "udpout:127.0.0.1:14550") if args.dialect == "px4"
-                               else ("udpout:127.0.0.1:14550",))),
+                               else ("tcpin:127.0.0.1:5760", "udpout:127.0.0.1:14550"))),
                            arm_pty=args.arm_pty, speed=args.speed, lockstep=args.lockstep,
                            control_rate_hz=args.control_rate, log_path=args.log)
     except ValueError as exc:

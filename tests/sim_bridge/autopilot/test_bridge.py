@@ -379,3 +379,33 @@ async def test_ardupilot_guided_nogps_with_pymavlink():
             stop.set()
             await task
             await br.__aexit__(None, None, None)
+
+
+async def test_tcp_endpoint_like_ardupilot_sitl():
+    """ArduPilot SITL serves TCP 5760 and waits for a client; so does the bridge on tcpin."""
+    port = _port()
+    cfg = BridgeConfig(load_vehicle(HEXA), dialect="ardupilot", mavlink_urls=(f"tcpin:127.0.0.1:{port}",),
+                       speed=4.0)
+    br, stop, task = await _running(cfg)
+    try:
+        await asyncio.sleep(0.2)
+        cli = mavutil.mavlink_connection(f"tcp:127.0.0.1:{port}", source_system=255)
+        t0 = time.monotonic()
+        hb = None
+        while hb is None:
+            assert time.monotonic() - t0 < 5
+            hb = cli.recv_match(type="HEARTBEAT", blocking=False)
+            await asyncio.sleep(0.01)
+        assert hb.autopilot == mavutil.mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA
+        cli.mav.command_long_send(1, 1, 400, 0, 1, 0, 0, 0, 0, 0, 0)
+        ack = None
+        while ack is None:
+            assert time.monotonic() - t0 < 10
+            ack = cli.recv_match(type="COMMAND_ACK", blocking=False)
+            await asyncio.sleep(0.01)
+        assert ack.command == 400 and ack.result == mavutil.mavlink.MAV_RESULT_ACCEPTED
+        cli.close()
+    finally:
+        stop.set()
+        await task
+        await br.__aexit__(None, None, None)
