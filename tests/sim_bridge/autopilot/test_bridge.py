@@ -109,7 +109,9 @@ async def test_mavsdk_flies_the_emulated_px4():
             await off.set_attitude(Attitude(0.0, 0.0, 0.0, 0.5))  # hover is ~0.45
             await asyncio.sleep(0.5)
             await off.start()
-            await asyncio.sleep(1.0)
+            t_sim = br.t
+            while br.t - t_sim < 2.0:  # simulated time: robust to a loaded machine
+                await asyncio.sleep(0.05)
             await off.set_attitude(Attitude(0.0, 0.0, 0.0, 0.45))
             down = (await tel.position_velocity_ned()).position.down_m
             assert down < -0.5, down  # climbed
@@ -178,7 +180,8 @@ async def test_offboard_semantics_commands_and_params():
                 c.setpoint(0.47)
                 await asyncio.sleep(0.01)
             assert (await c.command(176, 1, 6, 0)).result == mavutil.mavlink.MAV_RESULT_ACCEPTED
-            for _ in range(60):
+            t_sim = br.t
+            while br.t - t_sim < 2.0:
                 c.setpoint(0.5)
                 await asyncio.sleep(0.01)
             assert br.autopilot.mode_name == "OFFBOARD" and br.state.rigid.pos_ned_m[2] < -0.05
@@ -332,17 +335,20 @@ async def test_ardupilot_guided_nogps_with_pymavlink():
             assert (await c.command(400, 1)).result == mavutil.mavlink.MAV_RESULT_ACCEPTED
             await c.wait("HEARTBEAT", lambda m: m.base_mode == 217)
             # climb-rate semantics: 0.8 climbs at (0.8 - 0.5) x 2 x 2.5 m/s = 1.5 m/s
-            for _ in range(150):
+            t_sim = br.t
+            while br.t - t_sim < 3.0:
                 c.setpoint(0.8)
                 await asyncio.sleep(0.005)
             vz = np.mean([m.vz for m in c.msgs["LOCAL_POSITION_NED"][-10:]])
             assert -1.8 < vz < -1.2, vz
             # 0.5 holds the altitude
-            for _ in range(200):
+            t_sim = br.t
+            while br.t - t_sim < 3.0:
                 c.setpoint(0.5)
                 await asyncio.sleep(0.005)
             z1 = br.state.rigid.pos_ned_m[2]
-            for _ in range(100):
+            t_sim = br.t
+            while br.t - t_sim < 2.0:
                 c.setpoint(0.5)
                 await asyncio.sleep(0.005)
             assert abs(br.state.rigid.pos_ned_m[2] - z1) < 0.1 and z1 < -1.0
@@ -355,7 +361,9 @@ async def test_ardupilot_guided_nogps_with_pymavlink():
             c.conn.mav.command_long_send(1, 1, 400, 0, 0, 0, 0, 0, 0, 0, 0)  # disarm in flight
             ack = await c.wait("COMMAND_ACK", lambda m: m.command == 400 and m.result == 4)
             assert ack.result == mavutil.mavlink.MAV_RESULT_FAILED
-            await asyncio.sleep(3.5 / 8 + 0.3)  # > GUID_TIMEOUT of simulated time
+            t_last = br.autopilot.setpoint.t_s
+            while br.t - t_last < 4.0:  # > GUID_TIMEOUT of simulated time
+                await asyncio.sleep(0.02)
             assert br.autopilot.armed and br.autopilot.mode == 20
             assert abs(br.state.rigid.vel_frd_m_s[2]) < 0.3
             # GUID_OPTIONS bit 3: the field is thrust. Below hover (~0.45) the vehicle sinks,
