@@ -10,6 +10,7 @@ from companion.config.yamlio import ConfigError
 
 def build_parser() -> argparse.ArgumentParser:
     from companion.arm_cli import add_arm_parser
+    from companion.fly_cli import add_fly_parser
     from companion.model_cli import add_model_parser
     from companion.sim_cli import add_sim_parser
 
@@ -21,6 +22,7 @@ def build_parser() -> argparse.ArgumentParser:
     add_model_parser(sub)
     add_arm_parser(sub)
     add_sim_parser(sub)
+    add_fly_parser(sub)
     return parser
 
 

@@ -118,7 +118,7 @@ class SimBridge:
         self.stats = BridgeStats()
         self._conns: list = []
         self._pty: PtyDxlServer | None = None
-        self._next_due: dict[str, float] = {}
+        self._next_due: dict[str, float] = {}  # name -> simulated time it was last due
         self._log_file = None
         self._log = None
         self._last_cmd = (0.0, np.zeros(3))
@@ -227,10 +227,11 @@ class SimBridge:
         for name, hz in self.autopilot.rates_hz.items():
             if hz <= 0:
                 continue
-            due = self._next_due.get(name, 0.0)
-            if self.t + 1e-9 >= due:
+            # due by the time since the last one, so a new SET_MESSAGE_INTERVAL applies at once
+            last = self._next_due.get(name)
+            if last is None or self.t - last >= 1.0 / hz - 1e-9:
                 self._broadcast(self._telemetry(name))
-                self._next_due[name] = max(due + 1.0 / hz, self.t) if due else self.t + 1.0 / hz
+                self._next_due[name] = self.t if last is None or self.t - last > 2.0 / hz else last + 1.0 / hz
         for item in self.autopilot.pending:
             if isinstance(item, tuple) and item[0] == "once":
                 self._broadcast(self._telemetry(item[1]))
@@ -282,7 +283,10 @@ class SimBridge:
         t0 = self.t
         last_hb_wall = -1.0
         while (duration_s is None or self.t - t0 < duration_s - 1e-9) and not (stop and stop.is_set()):
-            if self.cfg.lockstep and self.t > 0:
+            # Lockstep waits for the client's setpoint each period, except when the vehicle is
+            # armed in an autonomous mode (AUTO.LAND / LOITER / TAKEOFF, a failsafe): nobody's
+            # setpoint matters then, so it runs on at full speed until the client is back.
+            if self.cfg.lockstep and self.t > 0 and not (self.autopilot.armed and self.autopilot.runs_autonomously()):
                 waited = self.clock()
                 while self.autopilot.counters["setpoints"] == self._sp_count_seen:
                     self._poll()

@@ -109,6 +109,10 @@ class AutopilotBase:
     def _setpoint_in_use(self) -> bool:
         return False
 
+    def runs_autonomously(self) -> bool:
+        """In a mode that flies itself (land, loiter, takeoff): no client input matters."""
+        return False
+
     def _auto_disarm_due(self, t: float) -> bool:
         return False
 

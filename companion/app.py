@@ -1,0 +1,364 @@
+"""``companion fly``: the offboard app. Connects to the autopilot over MAVLink and to the arm
+over the Dynamixel bus, enters offboard (PX4) or GUIDED_NOGPS (ArduPilot), flies the mission
+with the chosen controller from :mod:`companion.control` (unchanged), streams the mission's
+joint trajectory to the servos, lands, and writes the flight log.
+
+Phases: connect -> configure (message rates, the autopilot's rate-loop parameters, the arm's
+profiles and start pose) -> stream -> mode -> arm -> mission -> land -> disarmed. Every command
+waits for its COMMAND_ACK with timeout and bounded retries; a refusal stops the flight with its
+reason. An operator switching the mode away during the mission ends the companion's control at
+once (no more setpoints, no land command: the operator has the vehicle).
+
+The control loop is triggered by fresh state (one cycle per new ATTITUDE_QUATERNION, requested
+at the control rate): against a lockstep bridge that makes one setpoint per simulated period.
+State older than ``state_timeout_s`` is stale: nothing is computed from it and nothing is sent.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import csv
+import json
+import logging
+import math
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from arm_driver.bus import DxlError
+from arm_driver.manipulator import ArmFaultError, JointLimitError
+from arm_driver.transport import TransportError
+from companion.app_config import CompanionConfig, Mission
+from companion.control.controller import Controller
+from companion.control.setpoint import HoverThrustEstimate, RateLoopModel, torque_authority_frd_nm
+from companion.control.types import ControllerFault, Reference
+from companion.estimation.estimator import estimate, estimator_initial_memory
+from companion.estimation.types import JointMeasurement
+from companion.link.mav import CommandRefused, LinkError, MavLink, mavlink
+from companion.link.state import StaleState, StateAssembler
+from companion.model.arm import build_vehicle_model
+
+log = logging.getLogger(__name__)
+
+PX4_OFFBOARD = 6
+PX4_AUTO, PX4_AUTO_LAND = 4, 6
+AP_GUIDED_NOGPS, AP_LAND = 20, 9
+STATE_MSGS = (mavlink.MAVLINK_MSG_ID_ATTITUDE_QUATERNION, mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED,
+              mavlink.MAVLINK_MSG_ID_HIGHRES_IMU)
+LOG_COLUMNS = ("t_ap_s", "t_mission_s", "phase", "x_m", "y_m", "z_m", "vx_m_s", "vy_m_s", "vz_m_s",
+               "roll_rad", "pitch_rad", "yaw_rad", "ref_x_m", "ref_y_m", "ref_z_m",
+               "roll_d_rad", "pitch_d_rad", "yaw_d_rad", "thrust_n", "tau_x_nm", "tau_y_nm", "tau_z_nm",
+               "thrust_norm", "p_sp_rad_s", "q_sp_rad_s", "r_sp_rad_s", "tau_dis_x_nm", "tau_dis_y_nm",
+               "tau_dis_z_nm", "nn_x", "nn_y", "nn_z", "nn_phi", "nn_theta", "nn_psi", "q1_rad", "q2_rad",
+               "q3_rad", "q4_rad", "q1_goal_rad", "q2_goal_rad", "q3_goal_rad", "q4_goal_rad",
+               "hover_norm", "period_ms", "compute_ms")
+
+
+class FlightAborted(RuntimeError):
+    pass
+
+
+@dataclass
+class FlightSummary:
+    controller: str
+    dialect: str
+    outcome: str = "not started"
+    cycles: int = 0
+    stale_cycles: int = 0
+    mission_start_ap_s: float | None = None
+    mission_end_ap_s: float | None = None
+    period_ms: list = field(default_factory=list)
+    compute_ms: list = field(default_factory=list)
+    events: list = field(default_factory=list)
+
+    def as_dict(self) -> dict:
+        p = np.array(self.period_ms) if self.period_ms else np.zeros(1)
+        c = np.array(self.compute_ms) if self.compute_ms else np.zeros(1)
+        return {"controller": self.controller, "dialect": self.dialect, "outcome": self.outcome,
+                "cycles": self.cycles, "stale_cycles": self.stale_cycles,
+                "mission_start_autopilot_s": self.mission_start_ap_s,
+                "mission_end_autopilot_s": self.mission_end_ap_s,
+                "loop_rate_hz_mean": float(1e3 / p.mean()) if p.mean() > 0 else None,
+                "period_ms_p50": float(np.percentile(p, 50)), "period_ms_p99": float(np.percentile(p, 99)),
+                "jitter_ms_p99": float(np.percentile(np.abs(p - np.median(p)), 99)),
+                "compute_ms_p50": float(np.percentile(c, 50)), "compute_ms_p99": float(np.percentile(c, 99)),
+                "events": self.events}
+
+
+class OffboardApp:
+    def __init__(self, cfg: CompanionConfig, mission: Mission, controller: str, out_dir: Path,
+                 clock=time.monotonic):
+        if controller not in cfg.controllers:
+            raise ValueError(f"controller {controller!r} not in {sorted(cfg.controllers)} ({cfg.path})")
+        self.cfg, self.mission, self.out = cfg, mission, Path(out_dir)
+        self.clock = clock
+        self.model = build_vehicle_model(cfg.vehicle)
+        self.controller = Controller(controller, cfg.controllers[controller], self.model)
+        self.summary = FlightSummary(controller, cfg.dialect)
+        self.rows: list[list] = []
+        self.custom_mode = None
+        self.armed = False
+
+    # ------------------------------------------------------------------ helpers
+    def _on_message(self, m, t: float) -> None:
+        if m.get_type() == "HEARTBEAT":
+            self.custom_mode = m.custom_mode
+            self.armed = bool(m.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
+
+    def _in_control_mode(self) -> bool:
+        if self.custom_mode is None:
+            return False
+        if self.cfg.dialect == "px4":
+            return (self.custom_mode >> 16) & 0xFF == PX4_OFFBOARD
+        return self.custom_mode == AP_GUIDED_NOGPS
+
+    def _event(self, text: str) -> None:
+        log.info(text)
+        self.summary.events.append(text)
+
+    async def _rate_model(self, link: MavLink) -> RateLoopModel:
+        if self.cfg.dialect == "px4":
+            names = [("MC_ROLLRATE_P", "MC_ROLLRATE_K"), ("MC_PITCHRATE_P", "MC_PITCHRATE_K"),
+                     ("MC_YAWRATE_P", "MC_YAWRATE_K")]
+            gains = [await link.read_param(p) * await link.read_param(k) for p, k in names]
+            limits = [math.radians(await link.read_param(n)) for n in
+                      ("MC_ROLLRATE_MAX", "MC_PITCHRATE_MAX", "MC_YAWRATE_MAX")]
+        else:
+            gains = [await link.read_param(n) for n in ("ATC_RAT_RLL_P", "ATC_RAT_PIT_P", "ATC_RAT_YAW_P")]
+            limits = [math.radians(360.0)] * 2 + [math.radians(200.0)]
+        self._event(f"rate-loop model from the autopilot's parameters: gains {np.round(gains, 4).tolist()}")
+        return RateLoopModel(np.array(gains), torque_authority_frd_nm(self.cfg.vehicle.rotors), np.array(limits))
+
+    def _reference(self, tm: float, start: np.ndarray) -> Reference:
+        pos = start.copy()
+        if tm >= self.mission.takeoff_time_s:
+            pos[2] = start[2] - self.mission.takeoff_altitude_m
+        return Reference.hold(pos, 0.0)
+
+    # ------------------------------------------------------------------ flight
+    async def run(self) -> FlightSummary:
+        self.out.mkdir(parents=True, exist_ok=True)
+        try:
+            async with MavLink(self.cfg.mavlink, clock=self.clock) as link:
+                link.add_listener(self._on_message)
+                await self._fly(link)
+        except (LinkError, FlightAborted, ControllerFault, TransportError, DxlError, ArmFaultError,
+                JointLimitError) as exc:
+            self.summary.outcome = f"aborted: {exc}"
+            self._event(self.summary.outcome)
+        finally:
+            self._write()
+        return self.summary
+
+    async def _fly(self, link: MavLink) -> None:
+        hb = await link.wait_heartbeat()
+        want = mavlink.MAV_AUTOPILOT_PX4 if self.cfg.dialect == "px4" else mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA
+        if hb.autopilot != want:
+            raise FlightAborted(f"autopilot type {hb.autopilot}, config {self.cfg.path} says {self.cfg.dialect}")
+        assembler = StateAssembler(self.cfg.state_timeout_s)
+        link.add_listener(assembler.on_message)
+        for mid in STATE_MSGS:
+            await link.set_message_interval(mid, self.cfg.control_rate_hz)
+        rate_model = await self._rate_model(link)
+        if self.cfg.dialect == "ardupilot" and self.cfg.set_guided_options:
+            link.send(link.mav.param_set_encode(link.target_system, link.target_component, b"GUID_OPTIONS", 8,
+                                                mavlink.MAV_PARAM_TYPE_INT32))
+            if int(await link.read_param("GUID_OPTIONS")) & 8 == 0:
+                raise FlightAborted("GUID_OPTIONS bit 3 (thrust is thrust) could not be set")
+        async with contextlib.AsyncExitStack() as stack:
+            arm = await self._open_arm(stack)
+            await self._control(link, assembler, rate_model, arm)
+
+    async def _open_arm(self, stack: contextlib.AsyncExitStack):
+        if not self.cfg.arm_port:
+            self._event("no arm port: the coupling model uses the commanded joints")
+            return None
+        from arm_driver.bus import DynamixelBus
+        from arm_driver.manipulator import OpenManipulatorX
+        from arm_driver.transport import SerialTransport
+
+        tr = await stack.enter_async_context(SerialTransport(self.cfg.arm_port))
+        arm = OpenManipulatorX(DynamixelBus(tr, timeout_s=0.05, retries=2), clock=self.clock)
+        await arm.configure_profiles()
+        await arm.set_torque(True)
+        self._event("arm: profiles set, torque on")
+        return arm
+
+    async def _control(self, link: MavLink, assembler: StateAssembler, rate_model: RateLoopModel, arm) -> None:
+        cfg, ms = self.cfg, self.mission
+        m_model, g = self.model.mass_total_kg, self.model.gravity_m_s2
+        rot = cfg.vehicle.rotors
+        hover0 = m_model * g / (rot.count * rot.max_thrust_per_rotor_n)  # thrust model of the airframe
+        hover = HoverThrustEstimate(hover0, hover0)
+        mem = self.controller.initial_memory()
+        emem = estimator_initial_memory(cfg.vehicle.arm.n_joints)
+        period = 1.0 / cfg.control_rate_hz
+        phase = "stream"
+        n_seen = -1
+        start = None
+        t_prev_cycle = None
+        t_phase = self.clock()
+        mode_lost_since = None
+        type_mask = mavlink.ATTITUDE_TARGET_TYPEMASK_ATTITUDE_IGNORE  # body rates + thrust
+
+
+        # bootstrap: one setpoint so a lockstep bridge produces the first state
+        link.send(link.mav.set_attitude_target_encode(0, link.target_system, link.target_component, type_mask,
+                                                      [1.0, 0, 0, 0], 0.0, 0.0, 0.0, 0.0))
+        n_stream = 0
+        arm_ready = arm is None
+        t_stream0 = None
+        while True:
+            # ---- wait for fresh state
+            t_wait = self.clock()
+            t_nudge = t_wait
+            while assembler.updates == n_seen:
+                if self.clock() - t_wait > 5.0:
+                    raise FlightAborted("no vehicle state for 5 s")
+                if phase == "stream" and self.clock() - t_nudge > 0.1:
+                    # before offboard an idle setpoint is harmless, and a lockstep bridge
+                    # waits for one before it produces the next state
+                    t_nudge = self.clock()
+                    link.send(link.mav.set_attitude_target_encode(
+                        0, link.target_system, link.target_component, type_mask, [1.0, 0, 0, 0],
+                        0.0, 0.0, 0.0, 0.0))
+                link.new_message.clear()
+                with contextlib.suppress(TimeoutError):
+                    await asyncio.wait_for(link.new_message.wait(), 0.05)
+            n_seen = assembler.updates
+            now = self.clock()
+            try:
+                meas = assembler.measurement(now)
+            except StaleState as exc:
+                self.summary.stale_cycles += 1
+                if phase == "stream":  # idle setpoints carry nothing computed from the state
+                    link.send(link.mav.set_attitude_target_encode(
+                        0, link.target_system, link.target_component, type_mask, [1.0, 0, 0, 0],
+                        0.0, 0.0, 0.0, 0.0))
+                elif self.summary.stale_cycles % 50 == 1:
+                    self._event(f"stale state, no setpoint sent: {exc}")
+                continue
+            t0 = self.clock()
+            if t_stream0 is None:
+                t_stream0 = meas.t_s
+            # ---- phase logic
+            if phase == "stream":
+                # idle setpoints (PX4 wants the stream before OFFBOARD) while the arm goes to the
+                # mission's start pose; a lockstep bridge advances on these setpoints
+                n_stream += 1
+                if arm is not None and not arm_ready:
+                    q0 = np.array(ms.arm_trajectory.sample(0.0).q_rad)
+                    await arm.command(q0)
+                    r = await arm.read_state()
+                    arm_ready = bool(np.all(np.abs(r.q_rad - q0) < 0.03))
+                    if arm_ready:
+                        self._event(f"arm at start pose {np.round(r.q_rad, 3).tolist()}")
+                    elif meas.t_s - t_stream0 > 15.0:
+                        raise FlightAborted(f"arm did not reach the start pose: at {np.round(r.q_rad, 3).tolist()}")
+                if arm_ready and n_stream >= int(1.2 * cfg.control_rate_hz):  # > 1 s of setpoints
+                    if cfg.dialect == "px4":
+                        await link.command(mavlink.MAV_CMD_DO_SET_MODE, 1, PX4_OFFBOARD, 0)
+                        self._event("OFFBOARD accepted")
+                    else:
+                        await link.command(mavlink.MAV_CMD_DO_SET_MODE, 1, AP_GUIDED_NOGPS)
+                        self._event("GUIDED_NOGPS accepted")
+                    await link.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1)
+                    self._event("armed")
+                    phase = "mission"
+                    t_phase = self.clock()
+                link.send(link.mav.set_attitude_target_encode(
+                    int(meas.t_s * 1000), link.target_system, link.target_component, type_mask,
+                    [1.0, 0, 0, 0], 0.0, 0.0, 0.0, 0.0))
+                continue
+            if start is None:
+                start = meas.pos_ned_m.copy()
+                self.summary.mission_start_ap_s = meas.t_s
+                self._event(f"mission start at autopilot t = {meas.t_s:.3f} s")
+            tm = meas.t_s - self.summary.mission_start_ap_s
+            if tm >= ms.duration_s:
+                self.summary.mission_end_ap_s = meas.t_s
+                break
+            # operator / GCS switched the mode away: hands off at once
+            if not self._in_control_mode() and self.clock() - t_phase > 0.5:
+                mode_lost_since = mode_lost_since or now
+                if now - mode_lost_since > 0.1:
+                    self.summary.outcome = f"operator took control (mode {self.custom_mode})"
+                    self._event(self.summary.outcome)
+                    return
+            else:
+                mode_lost_since = None
+            # ---- arm
+            goal = ms.arm_trajectory.sample(tm)
+            if arm is not None:
+                await arm.command(goal.q_rad)
+                reading = await arm.read_state()
+                jm = JointMeasurement(meas.t_s, reading.q_rad, reading.dq_rad_s)
+            else:
+                jm = JointMeasurement(meas.t_s, goal.q_rad, goal.dq_rad_s)
+            # ---- estimate, control, map
+            dt = period if t_prev_cycle is None else max(1e-4, min(0.05, meas.t_s - t_prev_cycle))
+            vs, emem = estimate(meas, jm, cfg.estimator, emem, dt)
+            ref = self._reference(tm, start)
+            out, mem = self.controller.step(vs, ref, mem, dt)
+            tilt = math.acos(max(-1.0, min(1.0, math.cos(vs.rpy_rad[0]) * math.cos(vs.rpy_rad[1]))))
+            thrust_norm = hover.normalised(out.thrust_n, m_model, g)
+            if tm > ms.takeoff_time_s + 2.0:  # airborne and settled: learn the hover thrust
+                hover = hover.update(thrust_norm, float(vs.acc_ned_m_s2[2]), tilt, g, dt)
+            rates_sp = rate_model.rates_for_torque(vs.rates_frd_rad_s, out.torque_frd_nm)
+            if not (np.isfinite(rates_sp).all() and math.isfinite(thrust_norm)):
+                raise ControllerFault(f"non-finite setpoint at mission t = {tm:.3f} s")
+            link.send(link.mav.set_attitude_target_encode(
+                int(meas.t_s * 1000), link.target_system, link.target_component, type_mask,
+                [1.0, 0, 0, 0], *rates_sp.tolist(), thrust_norm))
+            compute_ms = (self.clock() - t0) * 1e3
+            if t_prev_cycle is not None:
+                self.summary.period_ms.append((meas.t_s - t_prev_cycle) * 1e3)
+            self.summary.compute_ms.append(compute_ms)
+            t_prev_cycle = meas.t_s
+            self.summary.cycles += 1
+            cw = out.coupling
+            self.rows.append([
+                meas.t_s, tm, phase, *meas.pos_ned_m, *meas.vel_ned_m_s, *meas.rpy_rad, *ref.pos_ned_m,
+                *out.rpy_desired_rad, out.thrust_n, *out.torque_frd_nm, thrust_norm, *rates_sp,
+                *(cw.torque_frd_nm if cw is not None else (0.0, 0.0, 0.0)), *out.nn_output, *jm.q_rad,
+                *goal.q_rad, hover.hover_norm, self.summary.period_ms[-1] if self.summary.period_ms else 0.0,
+                compute_ms])
+        await self._land(link)
+
+    async def _land(self, link: MavLink) -> None:
+        if not self.mission.land:
+            self.summary.outcome = "mission done, left in the air (land: false)"
+            return
+        if self.cfg.dialect == "px4":
+            await link.command(mavlink.MAV_CMD_DO_SET_MODE, 1, PX4_AUTO, PX4_AUTO_LAND)
+        else:
+            await link.command(mavlink.MAV_CMD_DO_SET_MODE, 1, AP_LAND)
+        self._event("LAND accepted")
+        t0 = self.clock()
+        while self.armed:
+            if self.clock() - t0 > 120.0:
+                raise FlightAborted("still armed 120 s after LAND")
+            await asyncio.sleep(0.05)
+        self.summary.outcome = "landed and disarmed"
+        self._event(self.summary.outcome)
+
+    def _write(self) -> None:
+        with (self.out / "flight_log.csv").open("w", newline="") as f:
+            w = csv.writer(f)
+            w.writerow(LOG_COLUMNS)
+            for r in self.rows:
+                w.writerow([v if isinstance(v, str) else f"{v:.7g}" for v in r])
+        meta = self.summary.as_dict()
+        meta.update({"config": self.cfg.path, "mission": self.mission.path,
+                     "coupling_model": self.controller.coupling_model})
+        (self.out / "flight.json").write_text(json.dumps(meta, indent=2) + "\n")
+
+
+async def fly(cfg: CompanionConfig, mission: Mission, controller: str, out_dir: Path) -> FlightSummary:
+    try:
+        return await OffboardApp(cfg, mission, controller, out_dir).run()
+    except CommandRefused as exc:  # pragma: no cover - surfaced by run() already
+        raise FlightAborted(str(exc)) from exc

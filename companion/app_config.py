@@ -1,0 +1,116 @@
+"""Companion configuration (``configs/companion/*.yaml``) and the mission file
+(``configs/missions/*.yaml``), loaded once and validated; errors name file, key and line."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+from companion.config.vehicle import VehicleConfig, load_vehicle
+from companion.config.yamlio import Reader, load_yaml
+from companion.control.annb import AnnbParams
+from companion.control.config import load_controller_params
+from companion.control.pid import PidParams
+from companion.estimation.estimator import EstimatorParams
+from companion.mission.trajectories import SineJointTrajectory, SineSegment
+
+DIALECTS = ("px4", "ardupilot")
+
+
+@dataclass(frozen=True, eq=False)
+class CompanionConfig:
+    path: str
+    dialect: str
+    mavlink: str
+    arm_port: str | None
+    vehicle: VehicleConfig
+    controller: str
+    controllers: dict[str, AnnbParams | PidParams]
+    control_rate_hz: float
+    state_timeout_s: float
+    estimator: EstimatorParams
+    set_guided_options: bool
+
+
+@dataclass(frozen=True, eq=False)
+class Mission:
+    path: str
+    name: str
+    takeoff_time_s: float
+    takeoff_altitude_m: float
+    duration_s: float
+    arm_trajectory: SineJointTrajectory
+    windows: dict[str, tuple[float, float]]
+    land: bool
+
+
+def load_companion_config(path: str | Path) -> CompanionConfig:
+    doc = load_yaml(path)
+    r = Reader(doc)
+    if not isinstance(doc.data, dict):
+        raise doc.error((), "expected a mapping at the top level")
+    r.unknown_keys((), ("dialect", "mavlink", "arm_port", "vehicle", "controller", "controllers",
+                        "control_rate_hz", "state_timeout_s", "estimator", "set_guided_options"))
+    base = Path(path).resolve().parent
+    controllers = {n: load_controller_params(base / r.string(("controllers", n)))
+                   for n in r.mapping(("controllers",))}
+    ctrl = r.string(("controller",), choices=tuple(controllers))
+    arm = r.get(("arm_port",))
+    if arm is not None and not isinstance(arm, str):
+        raise doc.error(("arm_port",), "expected a path or null")
+    r.unknown_keys(("estimator",), ("mode", "accel_cutoff_hz", "accel_bias_cutoff_hz",
+                                    "gyro_diff_cutoff_hz", "joint_bandwidth_rad_s"))
+    est = {k: r.number(("estimator", k), nonnegative=True)
+           for k in ("accel_cutoff_hz", "accel_bias_cutoff_hz", "gyro_diff_cutoff_hz", "joint_bandwidth_rad_s")
+           if r.has(("estimator", k))}
+    vehicle = load_vehicle(base / r.string(("vehicle",)))
+    sgo = r.get(("set_guided_options",)) if r.has(("set_guided_options",)) else False
+    if not isinstance(sgo, bool):
+        raise doc.error(("set_guided_options",), "expected true or false")
+    return CompanionConfig(
+        path=str(path), dialect=r.string(("dialect",), choices=DIALECTS), mavlink=r.string(("mavlink",)),
+        arm_port=arm, vehicle=vehicle, controller=ctrl, controllers=controllers,
+        control_rate_hz=r.number(("control_rate_hz",), positive=True, maximum=1000.0),
+        state_timeout_s=r.number(("state_timeout_s",), positive=True),
+        estimator=EstimatorParams(mode=r.string(("estimator", "mode"), choices=("ideal", "filtered")),
+                                  gravity_m_s2=vehicle.gravity_m_s2, **est),
+        set_guided_options=sgo,
+    )
+
+
+def load_mission(path: str | Path, n_joints: int = 4) -> Mission:
+    doc = load_yaml(path)
+    r = Reader(doc)
+    if not isinstance(doc.data, dict):
+        raise doc.error((), "expected a mapping at the top level")
+    r.unknown_keys((), ("name", "takeoff", "duration_s", "arm_trajectory", "metrics_windows", "land"))
+    r.unknown_keys(("takeoff",), ("time_s", "altitude_m"))
+    base_q = r.array(("arm_trajectory", "base_q_rad"), (n_joints,))
+    segs = []
+    for i, _ in enumerate(r.sequence(("arm_trajectory", "sines"))):
+        kp = ("arm_trajectory", "sines", i)
+        r.unknown_keys(kp, ("joint", "amplitude_rad", "period_s", "start_s", "end_s"))
+        j = r.integer(kp + ("joint",), minimum=1)
+        if j > n_joints:
+            raise doc.error(kp + ("joint",), f"joint {j} does not exist (numbered 1..{n_joints})")
+        try:
+            segs.append(SineSegment(j - 1, r.number(kp + ("amplitude_rad",)),
+                                    r.number(kp + ("period_s",), positive=True),
+                                    r.number(kp + ("start_s",), nonnegative=True),
+                                    r.number(kp + ("end_s",)) if r.has(kp + ("end_s",)) else math.inf))
+        except ValueError as exc:
+            raise doc.error(kp, str(exc)) from None
+    windows = {}
+    for w in r.mapping(("metrics_windows",)):
+        a = r.array(("metrics_windows", w), (2,))
+        if not a[0] < a[1]:
+            raise doc.error(("metrics_windows", w), "start must be before end")
+        windows[w] = (float(a[0]), float(a[1]))
+    land = r.get(("land",)) if r.has(("land",)) else True
+    if not isinstance(land, bool):
+        raise doc.error(("land",), "expected true or false")
+    return Mission(str(path), r.string(("name",)), r.number(("takeoff", "time_s"), nonnegative=True),
+                   r.number(("takeoff", "altitude_m"), positive=True),
+                   r.number(("duration_s",), positive=True),
+                   SineJointTrajectory(tuple(base_q.tolist()), tuple(segs)), windows, land)

@@ -1,0 +1,78 @@
+"""From the controller's thrust (N) and body torque (N m) to what an autopilot accepts:
+SET_ATTITUDE_TARGET with body rates + normalised thrust (design notes, "From controller torque
+to what an autopilot accepts").
+
+Rates + thrust: the autopilot's rate loop turns a rate error into a normalised torque,
+``u = K (P (w_sp - w) + I + ...)``, and its allocator turns that into ``u x tau_max`` N m.
+So the wanted torque tau needs ``w_sp = w + tau / (tau_max K P)``, with K, P read over MAVLink
+(the autopilot's own parameters) and tau_max the airframe's torque authority (from the rotor
+geometry of the companion's vehicle file). The autopilot's integrator is not known to the
+companion; it sees a steady torque error as a slow disturbance, which ANNB's NNs and PID's
+integrators absorb.
+
+Thrust: normalised = thrust_n / (hover thrust in N) x hover_norm, with hover_norm from the
+autopilot's parameter and refined online by :class:`HoverThrustEstimate` (design notes).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from companion.config.vehicle import RotorParams
+
+_AZIMUTHS_DEG = {"quad_x": (45.0, 135.0, 225.0, 315.0),
+                 "hexa_x": (30.0, 90.0, 150.0, 210.0, 270.0, 330.0)}
+_SPIN = {"quad_x": (1, -1, 1, -1), "hexa_x": (1, -1, 1, -1, 1, -1)}
+
+
+def torque_authority_frd_nm(r: RotorParams) -> np.ndarray:
+    """Largest torque per body axis (N m) with half the rotors at full thrust, half at zero:
+    what a normalised torque of 1 means to an autopilot's allocator for this airframe."""
+    az = np.radians(_AZIMUTHS_DEG[r.frame])
+    L = r.arm_length_m
+    tmax = r.max_thrust_per_rotor_n
+    x, y = L * np.cos(az), L * np.sin(az)
+    km_kf = r.torque_coeff_nm_per_rad2_s2 / r.thrust_coeff_n_per_rad2_s2
+    rows = (-y, x, np.array(_SPIN[r.frame], dtype=float) * km_kf)
+    return np.array([np.clip(row, 0.0, None).sum() * tmax for row in rows])
+
+
+@dataclass(frozen=True, eq=False)
+class RateLoopModel:
+    """The autopilot's rate loop as the companion models it: per axis P x K (normalised torque
+    per rad/s) and the airframe's torque authority (N m per unit normalised torque)."""
+
+    gain_norm_per_rad_s: np.ndarray  # (3,)
+    torque_authority_nm: np.ndarray  # (3,)
+    rate_limit_rad_s: np.ndarray  # (3,)
+
+    def rates_for_torque(self, rates_frd_rad_s: np.ndarray, torque_frd_nm: np.ndarray) -> np.ndarray:
+        w_sp = rates_frd_rad_s + torque_frd_nm / (self.torque_authority_nm * self.gain_norm_per_rad_s)
+        return np.clip(w_sp, -self.rate_limit_rad_s, self.rate_limit_rad_s)
+
+
+@dataclass(frozen=True, eq=False)
+class HoverThrustEstimate:
+    """Online hover thrust (normalised), a first-order filter of what the last command implied:
+    ``h = u_norm * m g / T`` with T the thrust the vehicle actually needed, from the measured
+    vertical acceleration ``T = m (g - a_z_ned) / cos(tilt)``. Bounded to +-range of the seed."""
+
+    hover_norm: float
+    seed: float
+    range_norm: float = 0.2
+    tau_s: float = 2.0
+
+    def update(self, u_norm: float, acc_z_ned_m_s2: float, tilt_rad: float, g: float, dt_s: float) -> HoverThrustEstimate:
+        need = (g - acc_z_ned_m_s2) / max(0.5, math.cos(tilt_rad))
+        if u_norm <= 0.05 or need <= 0.5 * g:
+            return self
+        implied = u_norm * g / need
+        h = self.hover_norm + (dt_s / self.tau_s) * (implied - self.hover_norm)
+        h = min(self.seed + self.range_norm, max(self.seed - self.range_norm, h))
+        return HoverThrustEstimate(h, self.seed, self.range_norm, self.tau_s)
+
+    def normalised(self, thrust_n: float, mass_kg: float, g: float) -> float:
+        return float(min(1.0, max(0.0, thrust_n / (mass_kg * g) * self.hover_norm)))

@@ -1,0 +1,83 @@
+"""Error tables of a SITL flight from the bridge's truth log, in the layout ``companion sim``
+writes (``controllers -> {name: {metrics: {window: {axis: {mean, max, rmse}}}}}``), so one
+reader serves both. Position error: truth - the mission's reference; attitude error: truth -
+the attitude the companion's controller asked for (its flight log, nearest earlier sample)."""
+
+from __future__ import annotations
+
+import csv
+import json
+from pathlib import Path
+
+import numpy as np
+
+AXES = ("x", "y", "z", "phi", "theta", "psi")
+
+
+def _read_csv(path: Path) -> dict[str, np.ndarray]:
+    with path.open() as f:
+        rows = list(csv.reader(f))
+    head, body = rows[0], rows[1:]
+    out = {}
+    for j, name in enumerate(head):
+        try:
+            out[name] = np.array([float(r[j]) for r in body])
+        except ValueError:
+            out[name] = np.array([r[j] for r in body])
+    return out
+
+
+def flight_metrics(truth_csv: Path, flight_dir: Path, windows: dict[str, tuple[float, float]],
+                   takeoff_time_s: float, takeoff_alt_m: float) -> dict:
+    meta = json.loads((flight_dir / "flight.json").read_text())
+    t0 = meta["mission_start_autopilot_s"]
+    if t0 is None:
+        raise ValueError(f"{flight_dir}: the flight has no mission start (outcome {meta['outcome']!r})")
+    tr = _read_csv(truth_csv)
+    fl = _read_csv(flight_dir / "flight_log.csv")
+    tm = tr["t_s"] - t0
+    pos = np.stack([tr["x_ned_m"], tr["y_ned_m"], tr["z_ned_m"]], axis=1)
+    i0 = int(np.searchsorted(tm, 0.0))
+    start = pos[min(i0, len(pos) - 1)]
+    ref = np.repeat(start[None, :], len(pos), axis=0)
+    ref[tm >= takeoff_time_s, 2] = start[2] - takeoff_alt_m
+    # companion's desired attitude at each truth sample (nearest earlier flight-log row)
+    k = np.clip(np.searchsorted(fl["t_ap_s"], tr["t_s"], side="right") - 1, 0, len(fl["t_ap_s"]) - 1)
+    att_d = np.stack([fl["roll_d_rad"][k], fl["pitch_d_rad"][k], fl["yaw_d_rad"][k]], axis=1)
+    att = np.stack([tr["roll_rad"], tr["pitch_rad"], tr["yaw_rad"]], axis=1)
+    e = np.hstack((pos - ref, (att - att_d + np.pi) % (2 * np.pi) - np.pi))
+    metrics = {}
+    for name, (a, b) in windows.items():
+        m = (tm >= a) & (tm <= b)
+        if m.any():
+            ea = np.abs(e[m])
+            metrics[name] = {ax: {"mean": float(ea[:, i].mean()), "max": float(ea[:, i].max()),
+                                  "rmse": float(np.sqrt((e[m, i] ** 2).mean()))} for i, ax in enumerate(AXES)}
+    return {"metrics": metrics, "loop": {k: meta[k] for k in ("loop_rate_hz_mean", "period_ms_p99",
+                                                               "jitter_ms_p99", "compute_ms_p50",
+                                                               "compute_ms_p99", "cycles", "stale_cycles")},
+            "outcome": meta["outcome"], "coupling_model": meta.get("coupling_model")}
+
+
+def write_results(out_dir: Path, name: str, summary: dict, window: str) -> str:
+    res = {"scenario": name, "kind": "sitl_flight", "controllers": {summary["controller"]: summary}}
+    (out_dir / "results.json").write_text(json.dumps(res, indent=2, sort_keys=True) + "\n")
+    text = table_md(name, res["controllers"], window)
+    (out_dir / "table.md").write_text(text)
+    return text
+
+
+def table_md(name: str, controllers: dict[str, dict], window: str) -> str:
+    from sim_bridge.scenario.report import PAPER_SIM_TABLE
+
+    lines = [f"## {name}: |error| per axis, window '{window}' (SITL, truth log)", "",
+             "| axis: controller | Mean | Max | RMSE | paper RMSE (whole paper run) |", "|---|---|---|---|---|"]
+    for ax in AXES:
+        for c, s in controllers.items():
+            m = s["metrics"].get(window, {}).get(ax)
+            if m is None:
+                continue
+            p = PAPER_SIM_TABLE.get(c, {}).get(ax)
+            lines.append(f"| {ax}: {c} | {m['mean']:.6f} | {m['max']:.6f} | {m['rmse']:.6f} | "
+                         f"{p[2]:.6f} |" if p else f"| {ax}: {c} | {m['mean']:.6f} | {m['max']:.6f} | {m['rmse']:.6f} | - |")
+    return "\n".join(lines) + "\n"

@@ -1,0 +1,79 @@
+"""``companion fly``: fly a mission with the offboard app; ``companion sitl-table``: merge the
+results of several SITL flights into one table."""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import dataclasses
+import json
+import logging
+import sys
+from pathlib import Path
+
+
+def add_fly_parser(sub) -> None:
+    p = sub.add_parser("fly", help="fly a mission (SITL bridge or a real vehicle)")
+    p.add_argument("--config", required=True, help="configs/companion/*.yaml")
+    p.add_argument("--mission", required=True, help="configs/missions/*.yaml")
+    p.add_argument("--controller", default=None, help="annb | pid | pid_ff (default: the config's)")
+    p.add_argument("--mavlink", default=None, help="override the config's MAVLink endpoint")
+    p.add_argument("--arm-port", default=None, help="override the config's arm serial port")
+    p.add_argument("--no-arm", action="store_true", help="fly without the arm bus")
+    p.add_argument("--truth-log", default=None, help="the bridge's --log CSV: write results.json/table.md")
+    p.add_argument("--out", required=True, help="output directory")
+    p.set_defaults(func=_fly)
+    t = sub.add_parser("sitl-table", help="one table from several `companion fly` output directories")
+    t.add_argument("dirs", nargs="+")
+    t.add_argument("--window", default="arm_motion")
+    t.set_defaults(func=_table)
+
+
+def _fly(args: argparse.Namespace) -> int:
+    from companion.app import OffboardApp
+    from companion.app_config import load_companion_config, load_mission
+    from companion.flight_results import flight_metrics, write_results
+
+    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s: %(message)s")
+    cfg = load_companion_config(args.config)
+    changes = {}
+    if args.mavlink:
+        changes["mavlink"] = args.mavlink
+    if args.arm_port:
+        changes["arm_port"] = args.arm_port
+    if args.no_arm:
+        changes["arm_port"] = None
+    cfg = dataclasses.replace(cfg, **changes)
+    mission = load_mission(args.mission, cfg.vehicle.arm.n_joints)
+    name = args.controller or cfg.controller
+    if name not in cfg.controllers:
+        print(f"error: {args.config}: no controller {name!r} (has {sorted(cfg.controllers)})", file=sys.stderr)
+        return 2
+    out = Path(args.out)
+    summary = asyncio.run(OffboardApp(cfg, mission, name, out).run())
+    print(f"flight: {summary.outcome}; {summary.cycles} cycles, {summary.stale_cycles} stale")
+    if args.truth_log and summary.mission_start_ap_s is None:
+        print(f"error: no results: the flight never started its mission ({summary.outcome})", file=sys.stderr)
+        return 1
+    if args.truth_log:
+        m = flight_metrics(Path(args.truth_log), out, mission.windows, mission.takeoff_time_s,
+                           mission.takeoff_altitude_m)
+        m["controller"] = name
+        window = next(iter(mission.windows))
+        print(write_results(out, mission.name, m, window))
+    return 0 if summary.outcome.startswith(("landed", "mission done")) else 1
+
+
+def _table(args: argparse.Namespace) -> int:
+    from companion.flight_results import table_md
+
+    merged, name = {}, "sitl"
+    for d in args.dirs:
+        r = json.loads((Path(d) / "results.json").read_text())
+        merged.update(r["controllers"])
+        name = r["scenario"]
+    print(table_md(name, merged, args.window))
+    for c, s in merged.items():
+        print(f"{c}: loop {s['loop']['loop_rate_hz_mean']:.1f} Hz, period p99 {s['loop']['period_ms_p99']:.2f} ms, "
+              f"compute p99 {s['loop']['compute_ms_p99']:.2f} ms; {s['outcome']}")
+    return 0

@@ -1,0 +1,201 @@
+"""Asyncio MAVLink link for the companion: one pymavlink connection (UDP, TCP or serial), a
+reader task that files every message, the companion's own heartbeat as an onboard computer,
+commands that wait for their COMMAND_ACK with timeout and bounded retries, parameter reads and
+message-interval requests.
+
+Layering as crazyflie-lib-python: this is the link; vehicle state assembly
+(:mod:`companion.link.state`) and the offboard state machine (:mod:`companion.app`) sit on it.
+Constructors do no I/O; ``async with`` opens and closes; every task has an owner (the link)
+and is cancelled on exit.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import logging
+import math
+import os
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+
+os.environ.setdefault("MAVLINK20", "1")  # MAVLink 2 framing, before pymavlink is imported
+
+from pymavlink import mavutil  # noqa: E402
+from pymavlink.dialects.v20 import common as mavlink  # noqa: E402
+
+log = logging.getLogger(__name__)
+
+COMPANION_COMPID = mavlink.MAV_COMP_ID_ONBOARD_COMPUTER  # 191
+
+
+class LinkError(RuntimeError):
+    pass
+
+
+class CommandRefused(LinkError):
+    """The autopilot answered a command with something other than ACCEPTED."""
+
+    def __init__(self, command: int, result: int, reason: str | None):
+        self.command, self.result, self.reason = command, result, reason
+        name = mavlink.enums["MAV_RESULT"][result].name if result in mavlink.enums["MAV_RESULT"] else result
+        super().__init__(f"command {command} refused: {name}" + (f" ({reason})" if reason else ""))
+
+
+class CommandTimeout(LinkError):
+    pass
+
+
+@dataclass
+class LinkStats:
+    received: int = 0
+    bad_data: int = 0
+    sent: int = 0
+    retries: int = 0
+
+
+class MavLink:
+    def __init__(self, url: str, target_system: int = 1, target_component: int = 1,
+                 clock: Callable[[], float] = time.monotonic, heartbeat_hz: float = 1.0):
+        self.url = url
+        self.target_system, self.target_component = target_system, target_component
+        self.clock = clock
+        self.heartbeat_hz = heartbeat_hz
+        self.conn = None
+        self.latest: dict[str, tuple[float, object]] = {}  # type -> (receive time, message)
+        self.statustexts: list[tuple[float, str]] = []
+        self.stats = LinkStats()
+        self._listeners: list[Callable[[object, float], None]] = []
+        self._acks: dict[int, asyncio.Future] = {}
+        self._tasks: list[asyncio.Task] = []
+        self.new_message = asyncio.Event()
+
+    async def __aenter__(self) -> MavLink:
+        self.conn = mavutil.mavlink_connection(self.url, source_system=self.target_system,
+                                               source_component=COMPANION_COMPID, autoreconnect=True)
+        self._tasks = [asyncio.create_task(self._reader(), name="mav-reader"),
+                       asyncio.create_task(self._heartbeat(), name="mav-heartbeat")]
+        return self
+
+    async def __aexit__(self, *exc) -> None:
+        for t in self._tasks:
+            t.cancel()
+        for t in self._tasks:
+            try:
+                await t
+            except (asyncio.CancelledError, Exception):  # noqa: BLE001 - closing
+                pass
+        if self.conn is not None:
+            self.conn.close()
+
+    def add_listener(self, fn: Callable[[object, float], None]) -> None:
+        self._listeners.append(fn)
+
+    # ------------------------------------------------------------------ tasks
+    async def _reader(self) -> None:
+        while True:
+            got = False
+            while True:
+                try:
+                    m = self.conn.recv_msg()
+                except (OSError, ConnectionError) as exc:
+                    log.warning("mavlink read: %s", exc)
+                    m = None
+                if m is None:
+                    break
+                got = True
+                self._file(m)
+            if got:
+                self.new_message.set()
+            await asyncio.sleep(0.0002 if got else 0.0005)
+
+    def _file(self, m) -> None:
+        kind = m.get_type()
+        if kind == "BAD_DATA":
+            self.stats.bad_data += 1
+            return
+        if m.get_srcSystem() != self.target_system or m.get_srcComponent() != self.target_component:
+            return  # only the autopilot we fly speaks to us here
+        now = self.clock()
+        self.stats.received += 1
+        self.latest[kind] = (now, m)
+        if kind == "STATUSTEXT":
+            self.statustexts.append((now, m.text))
+        elif kind == "COMMAND_ACK":
+            fut = self._acks.get(m.command)
+            if fut is not None and not fut.done() and m.result != mavlink.MAV_RESULT_IN_PROGRESS:
+                fut.set_result(m)
+        for fn in self._listeners:
+            fn(m, now)
+
+    async def _heartbeat(self) -> None:
+        while True:
+            self.send(self.conn.mav.heartbeat_encode(mavlink.MAV_TYPE_ONBOARD_CONTROLLER,
+                                                     mavlink.MAV_AUTOPILOT_INVALID, 0, 0,
+                                                     mavlink.MAV_STATE_ACTIVE))
+            await asyncio.sleep(1.0 / self.heartbeat_hz)
+
+    # ------------------------------------------------------------------ sending
+    def send(self, msg) -> None:
+        try:
+            self.conn.mav.send(msg)
+            self.stats.sent += 1
+        except OSError as exc:
+            log.debug("mavlink send: %s", exc)
+
+    @property
+    def mav(self):
+        return self.conn.mav
+
+    async def wait_heartbeat(self, timeout_s: float = 10.0):
+        t0 = self.clock()
+        while "HEARTBEAT" not in self.latest:
+            if self.clock() - t0 > timeout_s:
+                raise LinkError(f"no heartbeat from system {self.target_system} on {self.url} "
+                                f"within {timeout_s} s")
+            await asyncio.sleep(0.01)
+        return self.latest["HEARTBEAT"][1]
+
+    async def command(self, cmd: int, *params: float, timeout_s: float = 1.0, retries: int = 3):
+        """COMMAND_LONG, resent on timeout (confirmation field counting up); raises
+        :class:`CommandRefused` with the newest STATUSTEXT as the reason, or
+        :class:`CommandTimeout`."""
+        p = list(params) + [0.0] * (7 - len(params))
+        n_text = len(self.statustexts)
+        for attempt in range(retries + 1):
+            fut = asyncio.get_running_loop().create_future()
+            self._acks[cmd] = fut
+            self.send(self.mav.command_long_encode(self.target_system, self.target_component, cmd,
+                                                   attempt, *p))
+            try:
+                ack = await asyncio.wait_for(fut, timeout_s)
+            except TimeoutError:
+                self.stats.retries += 1
+                continue
+            finally:
+                self._acks.pop(cmd, None)
+            if ack.result != mavlink.MAV_RESULT_ACCEPTED:
+                await asyncio.sleep(0.05)  # the reason follows the ack
+                texts = [t for _, t in self.statustexts[n_text:]]
+                raise CommandRefused(cmd, ack.result, texts[-1] if texts else None)
+            return ack
+        raise CommandTimeout(f"command {cmd}: no COMMAND_ACK after {retries + 1} tries of {timeout_s} s")
+
+    async def set_message_interval(self, msg_id: int, rate_hz: float) -> None:
+        await self.command(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, msg_id,
+                           1e6 / rate_hz if rate_hz > 0 else -1)
+
+    async def read_param(self, name: str, timeout_s: float = 1.0, retries: int = 3) -> float:
+        for _ in range(retries + 1):
+            t_req = self.clock()
+            self.send(self.mav.param_request_read_encode(self.target_system, self.target_component,
+                                                         name.encode(), -1))
+            while self.clock() - t_req < timeout_s:
+                got = self.latest.get("PARAM_VALUE")
+                if got and got[0] >= t_req and got[1].param_id == name:
+                    v = float(got[1].param_value)
+                    if not math.isfinite(v):
+                        raise LinkError(f"parameter {name} is not finite: {v}")
+                    return v
+                await asyncio.sleep(0.005)
+        raise CommandTimeout(f"parameter {name}: no PARAM_VALUE")
