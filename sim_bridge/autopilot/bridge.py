@@ -290,6 +290,8 @@ class SimBridge:
                 waited = self.clock()
                 while self.autopilot.counters["setpoints"] == self._sp_count_seen:
                     self._poll()
+                    if self.autopilot.armed and self.autopilot.runs_autonomously():
+                        break  # a command just handed the vehicle to the autopilot
                     now = self.clock()
                     if now - last_hb_wall > 0.5:
                         self._broadcast(self.autopilot.heartbeat())

@@ -1,0 +1,53 @@
+"""End to end, two processes: `sim-bridge run --lockstep` and `companion fly`, through UDP
+MAVLink and the arm's pty, the shortened paper mission; checked from the bridge's truth log."""
+
+import json
+import os
+import random
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[3]
+BIN = Path(sys.executable).parent
+pytestmark = pytest.mark.sitl
+
+
+def _fly(tmp_path: Path, dialect: str, controller: str) -> tuple[dict, dict, subprocess.CompletedProcess]:
+    port = random.randint(20000, 40000)
+    pty = tmp_path / "omx"
+    truth = tmp_path / "truth.csv"
+    out = tmp_path / "flight"
+    bridge = subprocess.Popen(
+        [str(BIN / "sim-bridge"), "run", "--vehicle", str(ROOT / "configs/vehicles/paper_hexa.yaml"),
+         "--dialect", dialect, "--lockstep", "--mavlink", f"udpout:127.0.0.1:{port}",
+         "--arm-pty", str(pty), "--log", str(truth)],
+        cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    try:
+        t0 = time.monotonic()
+        while not pty.exists():
+            assert time.monotonic() - t0 < 20, "bridge did not start"
+            time.sleep(0.05)
+        cfg = "sitl_px4.yaml" if dialect == "px4" else "sitl_ardupilot.yaml"
+        p = subprocess.run(
+            [str(BIN / "companion"), "fly", "--config", str(ROOT / "configs/companion" / cfg),
+             "--mission", str(ROOT / "configs/missions/paper_sim_short.yaml"), "--controller", controller,
+             "--mavlink", f"udpin:127.0.0.1:{port}", "--arm-port", str(pty), "--truth-log", str(truth),
+             "--out", str(out)], cwd=ROOT, capture_output=True, text=True, timeout=300)
+    finally:
+        bridge.terminate()
+        bridge.wait(timeout=10)
+    assert p.returncode == 0, p.stdout[-3000:] + p.stderr[-3000:]
+    return (json.loads((out / "results.json").read_text()), json.loads((out / "flight.json").read_text()), p)
+
+
+def test_annb_flies_the_shortened_paper_mission_px4(tmp_path):
+    res, flight, _ = _fly(tmp_path, "px4", "annb")
+    assert flight["outcome"] == "landed and disarmed"
+    m = res["controllers"]["annb"]["metrics"]["arm_motion"]
+    assert m["x"]["rmse"] <= 0.015 and m["y"]["rmse"] <= 0.015, m
+    assert flight["loop_rate_hz_mean"] >= 200.0 and flight["stale_cycles"] <= 2
+    assert any("OFFBOARD accepted" in e for e in flight["events"])
