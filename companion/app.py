@@ -43,6 +43,7 @@ from companion.model.arm import build_vehicle_model
 
 log = logging.getLogger(__name__)
 
+AUTOPILOT_BASELINE = "autopilot"
 PX4_OFFBOARD = 6
 PX4_AUTO, PX4_AUTO_LAND = 4, 6
 AP_GUIDED_NOGPS, AP_LAND = 20, 9
@@ -91,12 +92,18 @@ class FlightSummary:
 class OffboardApp:
     def __init__(self, cfg: CompanionConfig, mission: Mission, controller: str, out_dir: Path,
                  clock=time.monotonic):
-        if controller not in cfg.controllers:
+        #: "autopilot" = the baseline: the autopilot's own position hold flies, the companion only
+        #: moves the arm and logs ("what the autopilot does alone"; PX4 dialect)
+        self.baseline = controller == AUTOPILOT_BASELINE
+        if not self.baseline and controller not in cfg.controllers:
             raise ValueError(f"controller {controller!r} not in {sorted(cfg.controllers)} ({cfg.path})")
+        if self.baseline and cfg.dialect != "px4":
+            raise ValueError("the autopilot position-hold baseline is for the PX4 dialect")
         self.cfg, self.mission, self.out = cfg, mission, Path(out_dir)
         self.clock = clock
         self.model = build_vehicle_model(cfg.vehicle)
-        self.controller = Controller(controller, cfg.controllers[controller], self.model)
+        first = next(iter(cfg.controllers))
+        self.controller = Controller(controller, cfg.controllers[first if self.baseline else controller], self.model)
         self.summary = FlightSummary(controller, cfg.dialect)
         self.rows: list[list] = []
         self.custom_mode = None
@@ -258,6 +265,18 @@ class OffboardApp:
                         self._event(f"arm at start pose {np.round(r.q_rad, 3).tolist()}")
                     elif meas.t_s - t_stream0 > 15.0:
                         raise FlightAborted(f"arm did not reach the start pose: at {np.round(r.q_rad, 3).tolist()}")
+                if arm_ready and self.baseline:
+                    link.send(link.mav.param_set_encode(link.target_system, link.target_component,
+                                                        b"MIS_TAKEOFF_ALT", ms.takeoff_altitude_m,
+                                                        mavlink.MAV_PARAM_TYPE_REAL32))
+                    if abs(await link.read_param("MIS_TAKEOFF_ALT") - ms.takeoff_altitude_m) > 1e-3:
+                        raise FlightAborted("MIS_TAKEOFF_ALT could not be set")
+                    await link.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1)
+                    await link.command(mavlink.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, math.nan, math.nan, math.nan, math.nan)
+                    self._event("baseline: armed, AUTO.TAKEOFF; the autopilot holds position")
+                    phase = "mission"
+                    t_phase = self.clock()
+                    continue
                 if arm_ready and n_stream >= int(1.2 * cfg.control_rate_hz):  # > 1 s of setpoints
                     if cfg.dialect == "px4":
                         await link.command(mavlink.MAV_CMD_DO_SET_MODE, 1, PX4_OFFBOARD, 0)
@@ -282,7 +301,7 @@ class OffboardApp:
                 self.summary.mission_end_ap_s = meas.t_s
                 break
             # operator / GCS switched the mode away: hands off at once
-            if not self._in_control_mode() and self.clock() - t_phase > 0.5:
+            if not self.baseline and not self._in_control_mode() and self.clock() - t_phase > 0.5:
                 mode_lost_since = mode_lost_since or now
                 if now - mode_lost_since > 0.1:
                     self.summary.outcome = f"operator took control (mode {self.custom_mode})"
@@ -300,6 +319,18 @@ class OffboardApp:
                 jm = JointMeasurement(meas.t_s, goal.q_rad, goal.dq_rad_s)
             # ---- estimate, control, map
             dt = period if t_prev_cycle is None else max(1e-4, min(0.05, meas.t_s - t_prev_cycle))
+            if self.baseline:  # log only: the autopilot flies
+                ref = self._reference(tm, start)
+                if t_prev_cycle is not None:
+                    self.summary.period_ms.append((meas.t_s - t_prev_cycle) * 1e3)
+                t_prev_cycle = meas.t_s
+                self.summary.cycles += 1
+                z3 = (0.0, 0.0, 0.0)
+                self.rows.append([meas.t_s, tm, "autopilot", *meas.pos_ned_m, *meas.vel_ned_m_s, *meas.rpy_rad,
+                                  *ref.pos_ned_m, *z3, 0.0, *z3, 0.0, *z3, *z3, *([0.0] * 6), *jm.q_rad,
+                                  *goal.q_rad, hover.hover_norm, self.summary.period_ms[-1] if self.summary.period_ms else 0.0,
+                                  (self.clock() - t0) * 1e3])
+                continue
             vs, emem = estimate(meas, jm, cfg.estimator, emem, dt)
             ref = self._reference(tm, start)
             out, mem = self.controller.step(vs, ref, mem, dt)

@@ -35,6 +35,8 @@ def flight_metrics(truth_csv: Path, flight_dir: Path, windows: dict[str, tuple[f
         raise ValueError(f"{flight_dir}: the flight has no mission start (outcome {meta['outcome']!r})")
     tr = _read_csv(truth_csv)
     fl = _read_csv(flight_dir / "flight_log.csv")
+    if len(fl["t_ap_s"]) == 0:
+        raise ValueError(f"{flight_dir}: the flight log is empty (outcome {meta['outcome']!r})")
     tm = tr["t_s"] - t0
     pos = np.stack([tr["x_ned_m"], tr["y_ned_m"], tr["z_ned_m"]], axis=1)
     i0 = int(np.searchsorted(tm, 0.0))

@@ -16,7 +16,10 @@ def add_fly_parser(sub) -> None:
     p = sub.add_parser("fly", help="fly a mission (SITL bridge or a real vehicle)")
     p.add_argument("--config", required=True, help="configs/companion/*.yaml")
     p.add_argument("--mission", required=True, help="configs/missions/*.yaml")
-    p.add_argument("--controller", default=None, help="annb | pid | pid_ff (default: the config's)")
+    p.add_argument("--controller", default=None,
+                   help="a name from the config's controllers (annb, pid, pid_ff, annb_noff), or "
+                        "'autopilot': the autopilot's own position hold flies, the companion moves "
+                        "the arm (PX4; the baseline). Default: the config's")
     p.add_argument("--mavlink", default=None, help="override the config's MAVLink endpoint")
     p.add_argument("--arm-port", default=None, help="override the config's arm serial port")
     p.add_argument("--no-arm", action="store_true", help="fly without the arm bus")
@@ -46,13 +49,13 @@ def _fly(args: argparse.Namespace) -> int:
     cfg = dataclasses.replace(cfg, **changes)
     mission = load_mission(args.mission, cfg.vehicle.arm.n_joints)
     name = args.controller or cfg.controller
-    if name not in cfg.controllers:
+    if name not in cfg.controllers and name != "autopilot":
         print(f"error: {args.config}: no controller {name!r} (has {sorted(cfg.controllers)})", file=sys.stderr)
         return 2
     out = Path(args.out)
     summary = asyncio.run(OffboardApp(cfg, mission, name, out).run())
     print(f"flight: {summary.outcome}; {summary.cycles} cycles, {summary.stale_cycles} stale")
-    if args.truth_log and summary.mission_start_ap_s is None:
+    if args.truth_log and (summary.mission_start_ap_s is None or summary.cycles == 0):
         print(f"error: no results: the flight never started its mission ({summary.outcome})", file=sys.stderr)
         return 1
     if args.truth_log:

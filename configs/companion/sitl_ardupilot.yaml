@@ -8,6 +8,7 @@ controllers:
   annb: ../controllers/annb_realistic.yaml
   pid: ../controllers/pid.yaml
   pid_ff: ../controllers/pid_ff.yaml
+  annb_noff: ../controllers/annb_realistic_noff.yaml   # ANNB without the coupling feed-forward
 control_rate_hz: 250                  # Hz; one cycle per fresh ATTITUDE_QUATERNION at this rate
 state_timeout_s: 0.05                 # s; older state is stale: no setpoint is computed from it
 estimator:                            # companion/estimation/estimator.py

@@ -279,14 +279,15 @@ class SimBridge:
 
     async def run(self, duration_s: float | None = None, stop: asyncio.Event | None = None) -> None:
         """Fly until ``duration_s`` of simulated time or ``stop`` is set."""
-        wall0 = self.clock()
+        anchor = (self.clock(), self.t)  # wall and simulated time pacing is measured from
         t0 = self.t
         last_hb_wall = -1.0
         while (duration_s is None or self.t - t0 < duration_s - 1e-9) and not (stop and stop.is_set()):
             # Lockstep waits for the client's setpoint each period, except when the vehicle is
             # armed in an autonomous mode (AUTO.LAND / LOITER / TAKEOFF, a failsafe): nobody's
-            # setpoint matters then, so it runs on at full speed until the client is back.
-            if self.cfg.lockstep and self.t > 0 and not (self.autopilot.armed and self.autopilot.runs_autonomously()):
+            # setpoint matters then, so it runs on, paced at --speed, until the client is back.
+            free = self.autopilot.armed and self.autopilot.runs_autonomously()
+            if self.cfg.lockstep and self.t > 0 and not free:
                 waited = self.clock()
                 while self.autopilot.counters["setpoints"] == self._sp_count_seen:
                     self._poll()
@@ -301,9 +302,12 @@ class SimBridge:
                     await asyncio.sleep(0.0005)
                 self.stats.lockstep_waits += 1
                 self._sp_count_seen = self.autopilot.counters["setpoints"]
+                anchor = None
             self.step()
-            if not self.cfg.lockstep:
-                lag = wall0 + (self.t - t0) / self.cfg.speed - self.clock()
+            if not self.cfg.lockstep or free:
+                if anchor is None:
+                    anchor = (self.clock(), self.t)
+                lag = anchor[0] + (self.t - anchor[1]) / self.cfg.speed - self.clock()
                 await asyncio.sleep(max(0.0, lag))
             elif self.stats.control_periods % 50 == 0:
                 await asyncio.sleep(0)

@@ -2,7 +2,6 @@
 MAVLink and the arm's pty, the shortened paper mission; checked from the bridge's truth log."""
 
 import json
-import os
 import random
 import subprocess
 import sys

@@ -1,0 +1,36 @@
+# ANNB for the realistic scenario: the paper's gains k1..k12 unchanged; learning rates raised
+# (chosen, not the paper's) because a grasped payload puts ~1 N m on the vehicle that moves
+# with the arm: with the paper's eta the attitude NNs adapt in ~0.3 s x 10 and lag the arm
+# (measured: x RMSE 0.42 m after the grasp with the paper's eta, 0.016 m with these).
+type: annb
+coupling_model: none             # ANNB without the coupling feed-forward (ablation)
+gains:
+  k1: 2.0                        # 1/s, x position; paper table
+  k2: 0.3                        # 1/s, x velocity; paper table
+  k3: 2.0                        # 1/s, y position; paper table
+  k4: 0.3                        # 1/s, y velocity; paper table
+  k5: 2.5                        # 1/s, z position; paper table
+  k6: 0.9                        # 1/s, z velocity; paper table
+  k7: 4.0                        # 1/s, roll; paper table
+  k8: 2.5                        # 1/s, roll rate; paper table
+  k9: 4.0                        # 1/s, pitch; paper table
+  k10: 2.5                       # 1/s, pitch rate; paper table
+  k11: 9.2                       # 1/s, yaw; paper table
+  k12: 3.56                      # 1/s, yaw rate; paper table
+learning_rates:                  # eta_i; paper table x5 (x, y) and x10 (attitude); chosen
+  x: 0.03
+  y: 0.03
+  z: 0.04
+  phi: 0.3
+  theta: 0.3
+  psi: 0.3
+rbf:                             # design note 6: not in the paper, all chosen
+  nodes_per_dim: 11              # grid of 11 x 11 centres over the normalised (z_odd, z_even) input
+  width: 3.0                     # b, normalised units; |S|^2 ~ 100 at the origin
+  input_scale_position: [0.05, 0.1]    # m, m/s that map to 1 in the NN input; chosen
+  input_scale_attitude: [0.05, 0.2]    # rad, rad/s that map to 1; chosen
+  weight_norm_max: [3.0, 3.0, 3.0, 5.0, 5.0, 5.0]   # |W_i| bound per channel (projection); chosen
+command_filter:                  # design note 6: derivatives of phi_d, theta_d; chosen
+  natural_freq_rad_s: 40.0       # rad/s, >> attitude loop (~3.3 rad/s), << control rate
+  damping: 1.0
+max_tilt_rad: 0.6                # rad (34 deg) clip on phi_d, theta_d; chosen
