@@ -127,17 +127,25 @@ class OffboardApp:
         self.summary.events.append(text)
 
     async def _rate_model(self, link: MavLink) -> RateLoopModel:
+        async def read(names):
+            return np.array([await link.read_param(n) for n in names])
+
         if self.cfg.dialect == "px4":
-            names = [("MC_ROLLRATE_P", "MC_ROLLRATE_K"), ("MC_PITCHRATE_P", "MC_PITCHRATE_K"),
-                     ("MC_YAWRATE_P", "MC_YAWRATE_K")]
-            gains = [await link.read_param(p) * await link.read_param(k) for p, k in names]
-            limits = [math.radians(await link.read_param(n)) for n in
-                      ("MC_ROLLRATE_MAX", "MC_PITCHRATE_MAX", "MC_YAWRATE_MAX")]
+            ax = ("ROLL", "PITCH", "YAW")
+            p = await read([f"MC_{a}RATE_P" for a in ax])
+            i = await read([f"MC_{a}RATE_I" for a in ax])
+            k = await read([f"MC_{a}RATE_K" for a in ax])
+            lim = await read(["MC_RR_INT_LIM", "MC_PR_INT_LIM", "MC_YR_INT_LIM"])
+            rmax = np.radians(await read([f"MC_{a}RATE_MAX" for a in ax]))
         else:
-            gains = [await link.read_param(n) for n in ("ATC_RAT_RLL_P", "ATC_RAT_PIT_P", "ATC_RAT_YAW_P")]
-            limits = [math.radians(360.0)] * 2 + [math.radians(200.0)]
-        self._event(f"rate-loop model from the autopilot's parameters: gains {np.round(gains, 4).tolist()}")
-        return RateLoopModel(np.array(gains), torque_authority_frd_nm(self.cfg.vehicle.rotors), np.array(limits))
+            ax = ("RLL", "PIT", "YAW")
+            p = await read([f"ATC_RAT_{a}_P" for a in ax])
+            i = await read([f"ATC_RAT_{a}_I" for a in ax])
+            k = np.ones(3)
+            lim = await read([f"ATC_RAT_{a}_IMAX" for a in ax])
+            rmax = np.radians([360.0, 360.0, 200.0])
+        self._event(f"rate-loop model from the autopilot's parameters: P {p.tolist()} I {i.tolist()} K {k.tolist()}")
+        return RateLoopModel(p, i, k, lim, torque_authority_frd_nm(self.cfg.vehicle.rotors), rmax)
 
     def _reference(self, tm: float, start: np.ndarray) -> Reference:
         pos = start.copy()
@@ -216,6 +224,7 @@ class OffboardApp:
         link.send(link.mav.set_attitude_target_encode(0, link.target_system, link.target_component, type_mask,
                                                       [1.0, 0, 0, 0], 0.0, 0.0, 0.0, 0.0))
         n_stream = 0
+        ap_integ = np.zeros(3)  # the companion's model of the autopilot's rate integrator
         arm_ready = arm is None
         t_stream0 = None
         while True:
@@ -338,7 +347,7 @@ class OffboardApp:
             thrust_norm = hover.normalised(out.thrust_n, m_model, g)
             if tm > ms.takeoff_time_s + 2.0:  # airborne and settled: learn the hover thrust
                 hover = hover.update(thrust_norm, float(vs.acc_ned_m_s2[2]), tilt, g, dt)
-            rates_sp = rate_model.rates_for_torque(vs.rates_frd_rad_s, out.torque_frd_nm)
+            rates_sp, ap_integ = rate_model.rates_for_torque(vs.rates_frd_rad_s, out.torque_frd_nm, ap_integ, dt)
             if not (np.isfinite(rates_sp).all() and math.isfinite(thrust_norm)):
                 raise ControllerFault(f"non-finite setpoint at mission t = {tm:.3f} s")
             link.send(link.mav.set_attitude_target_encode(

@@ -25,21 +25,26 @@ def add_run_parser(sub) -> None:
     p.add_argument("--duration", type=float, default=None, help="stop after this simulated time (s)")
     p.add_argument("--log", default=None, help="truth log CSV (one row per control period)")
     p.add_argument("--control-rate", type=float, default=250.0, help="inner-loop rate, Hz")
+    p.add_argument("--sensors", default=None,
+                   help="sensor models for the telemetry, e.g. configs/sensors/realistic.yaml (default: truth)")
     p.set_defaults(func=_run)
 
 
 def _run(args: argparse.Namespace) -> int:
     from companion.config.vehicle import load_vehicle
+    from companion.config.yamlio import ConfigError
     from sim_bridge.autopilot.bridge import BridgeConfig, SimBridge
+    from sim_bridge.scenario.config import load_sensors
 
     try:
-        cfg = BridgeConfig(load_vehicle(args.vehicle), dialect=args.dialect,
+        sensors = load_sensors(args.sensors) if args.sensors else None
+        cfg = BridgeConfig(load_vehicle(args.vehicle), dialect=args.dialect, sensors=sensors,
                            mavlink_urls=tuple(args.mavlink or (
                                ("udpout:127.0.0.1:14540", "udpout:127.0.0.1:14550") if args.dialect == "px4"
                                else ("tcpin:127.0.0.1:5760", "udpout:127.0.0.1:14550"))),
                            arm_pty=args.arm_pty, speed=args.speed, lockstep=args.lockstep,
                            control_rate_hz=args.control_rate, log_path=args.log)
-    except ValueError as exc:
+    except (ValueError, ConfigError) as exc:  # ConfigError names file, key and line
         print(f"error: {exc}", file=sys.stderr)
         return 2
 
@@ -59,5 +64,11 @@ def _run(args: argparse.Namespace) -> int:
                   f"({br.t / wall if wall > 0 else 0:.1f}x), {br.stats.messages_in} messages in, "
                   f"{br.stats.bad_data} bad, counters {br.autopilot.counters}", flush=True)
 
-    asyncio.run(main())
+    from sim_bridge.autopilot.bridge import BridgeError
+
+    try:
+        asyncio.run(main())
+    except BridgeError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
     return 0

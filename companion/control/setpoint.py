@@ -4,11 +4,13 @@ to what an autopilot accepts").
 
 Rates + thrust: the autopilot's rate loop turns a rate error into a normalised torque,
 ``u = K (P (w_sp - w) + I + ...)``, and its allocator turns that into ``u x tau_max`` N m.
-So the wanted torque tau needs ``w_sp = w + tau / (tau_max K P)``, with K, P read over MAVLink
-(the autopilot's own parameters) and tau_max the airframe's torque authority (from the rotor
-geometry of the companion's vehicle file). The autopilot's integrator is not known to the
-companion; it sees a steady torque error as a slow disturbance, which ANNB's NNs and PID's
-integrators absorb.
+So the wanted torque tau needs ``P e + i = tau / (tau_max K)`` with ``e = w_sp - w``, K, P, I
+and the integrator limit read over MAVLink (the autopilot's own parameters) and tau_max the
+airframe's torque authority (from the rotor geometry of the companion's vehicle file). The
+autopilot integrates every rate error it is given, so a torque held through a steady rate error
+would ramp up; the companion therefore carries a model of that integrator (``i``, zero at
+offboard entry, clamped like the autopilot's) and solves for e with it: the rate PID inverted.
+Its D term (on the measured rate) is left out.
 
 Thrust: normalised = thrust_n / (hover thrust in N) x hover_norm, with hover_norm from the
 autopilot's parameter and refined online by :class:`HoverThrustEstimate` (design notes).
@@ -42,16 +44,26 @@ def torque_authority_frd_nm(r: RotorParams) -> np.ndarray:
 
 @dataclass(frozen=True, eq=False)
 class RateLoopModel:
-    """The autopilot's rate loop as the companion models it: per axis P x K (normalised torque
-    per rad/s) and the airframe's torque authority (N m per unit normalised torque)."""
+    """The autopilot's rate loop as the companion models it, per axis: P, I, the multiplier K,
+    the integrator limit (normalised torque), the rate limit, and the airframe's torque
+    authority (N m per unit normalised torque)."""
 
-    gain_norm_per_rad_s: np.ndarray  # (3,)
-    torque_authority_nm: np.ndarray  # (3,)
-    rate_limit_rad_s: np.ndarray  # (3,)
+    p: np.ndarray  # (3,)
+    i: np.ndarray
+    k: np.ndarray
+    int_limit: np.ndarray
+    torque_authority_nm: np.ndarray
+    rate_limit_rad_s: np.ndarray
 
-    def rates_for_torque(self, rates_frd_rad_s: np.ndarray, torque_frd_nm: np.ndarray) -> np.ndarray:
-        w_sp = rates_frd_rad_s + torque_frd_nm / (self.torque_authority_nm * self.gain_norm_per_rad_s)
-        return np.clip(w_sp, -self.rate_limit_rad_s, self.rate_limit_rad_s)
+    def rates_for_torque(self, rates_frd_rad_s: np.ndarray, torque_frd_nm: np.ndarray,
+                         integ: np.ndarray, dt_s: float) -> tuple[np.ndarray, np.ndarray]:
+        """Rate setpoint (3,) for the wanted torque, and the autopilot integrator it leaves."""
+        u = torque_frd_nm / (self.torque_authority_nm * self.k)  # wanted P e + i
+        e = (u - integ) / self.p
+        w_sp = np.clip(rates_frd_rad_s + e, -self.rate_limit_rad_s, self.rate_limit_rad_s)
+        e = w_sp - rates_frd_rad_s
+        integ = np.clip(integ + self.i * e * dt_s, -self.int_limit, self.int_limit)
+        return w_sp, integ
 
 
 @dataclass(frozen=True, eq=False)

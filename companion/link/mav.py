@@ -71,8 +71,11 @@ class MavLink:
         self.new_message = asyncio.Event()
 
     async def __aenter__(self) -> MavLink:
-        self.conn = mavutil.mavlink_connection(self.url, source_system=self.target_system,
-                                               source_component=COMPANION_COMPID, autoreconnect=True)
+        try:
+            self.conn = mavutil.mavlink_connection(self.url, source_system=self.target_system,
+                                                   source_component=COMPANION_COMPID, autoreconnect=True)
+        except (OSError, OverflowError, ValueError) as exc:
+            raise LinkError(f"cannot open MAVLink endpoint {self.url!r}: {exc}") from exc
         self._tasks = [asyncio.create_task(self._reader(), name="mav-reader"),
                        asyncio.create_task(self._heartbeat(), name="mav-heartbeat")]
         return self

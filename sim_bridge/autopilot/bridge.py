@@ -49,6 +49,7 @@ from sim_bridge.plant.plant import (  # noqa: E402
     plant_step,
 )
 from sim_bridge.plant.rotors import mix  # noqa: E402
+from sim_bridge.plant.sensors import SensorConfig, SensorSuite  # noqa: E402
 
 log = logging.getLogger(__name__)
 
@@ -58,6 +59,10 @@ TRUTH_FIELDS = ("t_s", "x_ned_m", "y_ned_m", "z_ned_m", "vx_ned_m_s", "vy_ned_m_
                 "roll_rad", "pitch_rad", "yaw_rad", "p_frd_rad_s", "q_frd_rad_s", "r_frd_rad_s",
                 "q1_rad", "q2_rad", "q3_rad", "q4_rad", "tau_dis_x_nm", "tau_dis_y_nm", "tau_dis_z_nm",
                 "thrust_cmd_n", "torque_cmd_x_nm", "torque_cmd_y_nm", "torque_cmd_z_nm", "armed", "mode")
+
+
+class BridgeError(RuntimeError):
+    pass
 
 
 @dataclass(frozen=True)
@@ -74,6 +79,8 @@ class BridgeConfig:
     start_pos_ned_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
     sysid: int = 1
     lockstep_timeout_s: float = 10.0  # wall seconds without a setpoint before lockstep gives up
+    #: sensor models applied to the vehicle telemetry (None: the plant's truth)
+    sensors: SensorConfig | None = None
 
     def __post_init__(self):
         if self.dialect not in DIALECTS:
@@ -123,12 +130,24 @@ class SimBridge:
         self._log = None
         self._last_cmd = (0.0, np.zeros(3))
         self._sp_count_seen = 0
+        self._suite = SensorSuite(cfg.sensors, cfg.vehicle.gravity_m_s2) if cfg.sensors else None
+        self._meas = None  # this period's sensor sample (autopilot-side "EKF output")
 
     # ------------------------------------------------------------------ lifecycle
     async def __aenter__(self) -> SimBridge:
         for url in self.cfg.mavlink_urls:
-            self._conns.append(mavutil.mavlink_connection(url, source_system=self.cfg.sysid,
-                                                          source_component=1, autoreconnect=True))
+            kind, _, rest = url.partition(":")
+            if kind in ("udpout", "udpin", "udp", "tcp", "tcpin", "udpbcast"):
+                port = rest.rpartition(":")[2]
+                if not port.isdigit() or not 0 < int(port) < 65536:
+                    raise BridgeError(f"MAVLink endpoint {url!r}: port must be 1-65535")
+            try:
+                self._conns.append(mavutil.mavlink_connection(url, source_system=self.cfg.sysid,
+                                                              source_component=1, autoreconnect=True))
+            except (OSError, OverflowError, ValueError) as exc:
+                for c in self._conns:
+                    c.close()
+                raise BridgeError(f"cannot open MAVLink endpoint {url!r}: {exc}") from exc
         if self.cfg.arm_pty:
             self._pty = PtyDxlServer(self.bus, self.cfg.arm_pty, clock=None)
             await self._pty.__aenter__()
@@ -186,6 +205,19 @@ class SimBridge:
         rpy = rpy_from_R(R)
         w = st.rigid.rates_frd_rad_s
         mav = ap.mav
+        vm = self._meas
+        if vm is not None and name in ("ATTITUDE", "ATTITUDE_QUATERNION", "LOCAL_POSITION_NED", "HIGHRES_IMU"):
+            from companion.model.frames import quat_wxyz_from_rpy
+            if name == "ATTITUDE":
+                return mav.attitude_encode(ms, *vm.rpy_rad.tolist(), *vm.rates_frd_rad_s.tolist())
+            if name == "ATTITUDE_QUATERNION":
+                return mav.attitude_quaternion_encode(ms, *quat_wxyz_from_rpy(vm.rpy_rad).tolist(),
+                                                      *vm.rates_frd_rad_s.tolist())
+            if name == "LOCAL_POSITION_NED":
+                return mav.local_position_ned_encode(ms, *vm.pos_ned_m.tolist(), *vm.vel_ned_m_s.tolist())
+            return mav.highres_imu_encode(int(self.t * 1e6), *vm.specific_force_frd_m_s2.tolist(),
+                                          *vm.rates_frd_rad_s.tolist(), 0.0, 0.0, 0.0, 1013.25, 0.0,
+                                          -vm.pos_ned_m[2], 25.0, 0b1_1110_0011_1111)
         if name == "HEARTBEAT":
             return ap.heartbeat()
         if name == "ATTITUDE":
@@ -263,6 +295,8 @@ class SimBridge:
         for j, i in enumerate(ARM_IDS):
             self.bus.servos[i].report_measured(float(self.state.rigid.q_rad[j]), float(self.state.rigid.dq_rad_s[j]))
         self.t = self.state.t_s
+        if self._suite is not None:
+            self._meas = self._suite.sample(self.state)[0]
         self._send_due_telemetry()
         if self._log is not None:
             self._write_truth()

@@ -62,6 +62,31 @@ _TOP = ("name", "kind", "vehicle", "controller_vehicle", "controllers", "duratio
 _CHANNEL_KEYS = ("noise_std", "bias", "delay_s", "rate_hz", "quantum")
 
 
+def read_sensors(r: Reader, key: tuple, seed: int) -> SensorConfig:
+    """``ideal`` or a mapping channel -> {noise_std, bias, delay_s, rate_hz, quantum}."""
+    if r.get(key) == "ideal":
+        return SensorConfig(seed=seed)
+    r.unknown_keys(key, CHANNELS)
+    chans = {}
+    for c in CHANNELS:
+        if r.has(key + (c,)):
+            r.unknown_keys(key + (c,), _CHANNEL_KEYS)
+            vals = {k: r.number(key + (c, k)) for k in _CHANNEL_KEYS if r.has(key + (c, k))}
+            try:
+                chans[c] = Channel(**vals)
+            except ValueError as exc:
+                raise r.doc.error(key + (c,), str(exc)) from None
+    return SensorConfig(**chans, seed=seed)
+
+
+def load_sensors(path: str | Path) -> SensorConfig:
+    """A sensors file (``configs/sensors/*.yaml``): ``seed`` and ``sensors``."""
+    doc = load_yaml(path)
+    r = Reader(doc)
+    r.unknown_keys((), ("seed", "sensors"))
+    return read_sensors(r, ("sensors",), r.integer(("seed",), minimum=0))
+
+
 def _vehicle(r: Reader, base: Path, key: str) -> VehicleConfig:
     return load_vehicle(base / r.string((key,)))
 
@@ -138,21 +163,7 @@ def load_scenario(path: str | Path, controller_vehicle: str | Path | None = None
                                   if r.has(kp + ("drag_n_per_m_s",)) else 0.3))
 
     seed = r.integer(("seed",), minimum=0)
-    sens_raw = r.get(("sensors",))
-    if sens_raw == "ideal":
-        sensors = SensorConfig(seed=seed)
-    else:
-        r.unknown_keys(("sensors",), CHANNELS)
-        chans = {}
-        for c in CHANNELS:
-            if r.has(("sensors", c)):
-                r.unknown_keys(("sensors", c), _CHANNEL_KEYS)
-                vals = {k: r.number(("sensors", c, k)) for k in _CHANNEL_KEYS if r.has(("sensors", c, k))}
-                try:
-                    chans[c] = Channel(**vals)
-                except ValueError as exc:
-                    raise doc.error(("sensors", c), str(exc)) from None
-        sensors = SensorConfig(**chans, seed=seed)
+    sensors = read_sensors(r, ("sensors",), seed)
 
     r.unknown_keys(("estimator",), ("mode", "accel_cutoff_hz", "accel_bias_cutoff_hz",
                                           "gyro_diff_cutoff_hz", "joint_bandwidth_rad_s"))

@@ -17,13 +17,15 @@ pytestmark = pytest.mark.sitl
 
 def _fly(tmp_path: Path, dialect: str, controller: str) -> tuple[dict, dict, subprocess.CompletedProcess]:
     port = random.randint(20000, 40000)
+    tmp_path.mkdir(parents=True, exist_ok=True)
     pty = tmp_path / "omx"
     truth = tmp_path / "truth.csv"
     out = tmp_path / "flight"
     bridge = subprocess.Popen(
         [str(BIN / "sim-bridge"), "run", "--vehicle", str(ROOT / "configs/vehicles/paper_hexa.yaml"),
          "--dialect", dialect, "--lockstep", "--mavlink", f"udpout:127.0.0.1:{port}",
-         "--arm-pty", str(pty), "--log", str(truth)],
+         "--arm-pty", str(pty), "--log", str(truth),
+         "--sensors", str(ROOT / "configs/sensors/realistic.yaml")],
         cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     try:
         t0 = time.monotonic()
@@ -44,9 +46,15 @@ def _fly(tmp_path: Path, dialect: str, controller: str) -> tuple[dict, dict, sub
 
 
 def test_annb_flies_the_shortened_paper_mission_px4(tmp_path):
+    """Realistic sensors on the telemetry; the issue's bounds: X, Y RMSE <= 1.5 cm during the
+    arm motion, >= 5x lower than the companion's PID (flown in the second test)."""
     res, flight, _ = _fly(tmp_path, "px4", "annb")
     assert flight["outcome"] == "landed and disarmed"
     m = res["controllers"]["annb"]["metrics"]["arm_motion"]
     assert m["x"]["rmse"] <= 0.015 and m["y"]["rmse"] <= 0.015, m
     assert flight["loop_rate_hz_mean"] >= 200.0 and flight["stale_cycles"] <= 2
+    assert flight["jitter_ms_p99"] <= 2.0
     assert any("OFFBOARD accepted" in e for e in flight["events"])
+    pid, _, _ = _fly(tmp_path / "pid", "px4", "pid")
+    mp = pid["controllers"]["pid"]["metrics"]["arm_motion"]
+    assert mp["x"]["rmse"] >= 5 * m["x"]["rmse"] and mp["y"]["rmse"] >= 5 * m["y"]["rmse"], (m, mp)
