@@ -71,13 +71,15 @@ class FlightSummary:
     stale_cycles: int = 0
     mission_start_ap_s: float | None = None
     mission_end_ap_s: float | None = None
-    period_ms: list = field(default_factory=list)
+    period_ms: list = field(default_factory=list)  # autopilot-time period between cycles
+    wall_period_ms: list = field(default_factory=list)  # wall-clock period between cycles
     compute_ms: list = field(default_factory=list)
     events: list = field(default_factory=list)
 
     def as_dict(self) -> dict:
         p = np.array(self.period_ms) if self.period_ms else np.zeros(1)
         c = np.array(self.compute_ms) if self.compute_ms else np.zeros(1)
+        w = np.array(self.wall_period_ms) if self.wall_period_ms else np.zeros(1)
         return {"controller": self.controller, "dialect": self.dialect, "outcome": self.outcome,
                 "cycles": self.cycles, "stale_cycles": self.stale_cycles,
                 "mission_start_autopilot_s": self.mission_start_ap_s,
@@ -86,6 +88,8 @@ class FlightSummary:
                 "period_ms_p50": float(np.percentile(p, 50)), "period_ms_p99": float(np.percentile(p, 99)),
                 "jitter_ms_p99": float(np.percentile(np.abs(p - np.median(p)), 99)),
                 "compute_ms_p50": float(np.percentile(c, 50)), "compute_ms_p99": float(np.percentile(c, 99)),
+                "wall_period_ms_p50": float(np.percentile(w, 50)), "wall_period_ms_p99": float(np.percentile(w, 99)),
+                "wall_jitter_ms_p99": float(np.percentile(np.abs(w - np.median(w)), 99)),
                 "events": self.events}
 
 
@@ -107,11 +111,13 @@ class OffboardApp:
         self.summary = FlightSummary(controller, cfg.dialect)
         self.rows: list[list] = []
         self.custom_mode = None
+        self.hb_t = -1.0
         self.armed = False
 
     # ------------------------------------------------------------------ helpers
     def _on_message(self, m, t: float) -> None:
         if m.get_type() == "HEARTBEAT":
+            self.hb_t = t
             self.custom_mode = m.custom_mode
             self.armed = bool(m.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
 
@@ -215,8 +221,8 @@ class OffboardApp:
         n_seen = -1
         start = None
         t_prev_cycle = None
+        t_prev_wall = self.clock()
         t_phase = self.clock()
-        mode_lost_since = None
         type_mask = mavlink.ATTITUDE_TARGET_TYPEMASK_ATTITUDE_IGNORE  # body rates + thrust
 
 
@@ -309,15 +315,12 @@ class OffboardApp:
             if tm >= ms.duration_s:
                 self.summary.mission_end_ap_s = meas.t_s
                 break
-            # operator / GCS switched the mode away: hands off at once
-            if not self.baseline and not self._in_control_mode() and self.clock() - t_phase > 0.5:
-                mode_lost_since = mode_lost_since or now
-                if now - mode_lost_since > 0.1:
-                    self.summary.outcome = f"operator took control (mode {self.custom_mode})"
-                    self._event(self.summary.outcome)
-                    return
-            else:
-                mode_lost_since = None
+            # operator / GCS switched the mode away: hands off at once. Judged only on a
+            # heartbeat newer than our own mode change (heartbeats come at 1 Hz).
+            if not self.baseline and self.hb_t > t_phase and not self._in_control_mode():
+                self.summary.outcome = f"operator took control (mode {self.custom_mode})"
+                self._event(self.summary.outcome)
+                return
             # ---- arm
             goal = ms.arm_trajectory.sample(tm)
             if arm is not None:
@@ -356,6 +359,8 @@ class OffboardApp:
             compute_ms = (self.clock() - t0) * 1e3
             if t_prev_cycle is not None:
                 self.summary.period_ms.append((meas.t_s - t_prev_cycle) * 1e3)
+                self.summary.wall_period_ms.append((now - t_prev_wall) * 1e3)
+            t_prev_wall = now
             self.summary.compute_ms.append(compute_ms)
             t_prev_cycle = meas.t_s
             self.summary.cycles += 1

@@ -226,6 +226,47 @@ def bridge_figures() -> dict:
             "real_time_1khz_control": dict(asyncio.run(one(False, 3000, 1000.0)), target_p99_ms=2.0)}
 
 
+def e2e_figures() -> dict:
+    """End to end in real time (not lockstep): bridge and companion as two processes, the
+    shortened paper mission with ANNB; loop rate and jitter from the companion's flight summary
+    (wall clock), CPU share of each process from the kernel's accounting (wait4 rusage)."""
+    import json
+    import os
+    import random
+    import subprocess
+    import tempfile
+
+    bin_dir = Path(sys.executable).parent
+    port = random.randint(50001, 60000)
+    with tempfile.TemporaryDirectory() as d:
+        d = Path(d)
+        t0 = time.perf_counter()
+        bridge = subprocess.Popen(
+            [str(bin_dir / "sim-bridge"), "run", "--vehicle", str(ROOT / "configs/vehicles/paper_hexa.yaml"),
+             "--mavlink", f"udpout:127.0.0.1:{port}", "--arm-pty", str(d / "omx"),
+             "--sensors", str(ROOT / "configs/sensors/realistic.yaml")],
+            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        while not (d / "omx").exists():
+            time.sleep(0.05)
+        comp = subprocess.Popen(
+            [str(bin_dir / "companion"), "fly", "--config", str(ROOT / "configs/companion/sitl_px4.yaml"),
+             "--mission", str(ROOT / "configs/missions/paper_sim_short.yaml"), "--controller", "annb",
+             "--mavlink", f"udpin:127.0.0.1:{port}", "--arm-port", str(d / "omx"), "--out", str(d / "f")],
+            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        _, _, ru_c = os.wait4(comp.pid, 0)
+        wall = time.perf_counter() - t0
+        bridge.terminate()
+        _, _, ru_b = os.wait4(bridge.pid, 0)
+        f = json.loads((d / "f" / "flight.json").read_text())
+    cpu = lambda ru: (ru.ru_utime + ru.ru_stime) / wall  # noqa: E731
+    return {"outcome": f["outcome"], "loop_rate_hz": f["loop_rate_hz_mean"],
+            "wall_period_ms_p50": f["wall_period_ms_p50"], "wall_period_ms_p99": f["wall_period_ms_p99"],
+            "wall_jitter_ms_p99": f["wall_jitter_ms_p99"], "compute_ms_p50": f["compute_ms_p50"],
+            "compute_ms_p99": f["compute_ms_p99"], "cpu_share_companion": cpu(ru_c),
+            "cpu_share_bridge": cpu(ru_b), "wall_s": wall,
+            "targets": {"loop_rate_hz_min": 200, "jitter_ms_p99_max": 2.0}}
+
+
 def main() -> int:
     figures = {
         "machine": {"python": sys.version.split()[0], "platform": platform.platform(),
@@ -235,6 +276,7 @@ def main() -> int:
         "codec": codec_figures(),
         "control_and_sim": control_figures(),
         "bridge": bridge_figures(),
+        "end_to_end": e2e_figures(),
     }
     json.dump(figures, sys.stdout, indent=2)
     sys.stdout.write("\n")

@@ -58,3 +58,48 @@ def test_annb_flies_the_shortened_paper_mission_px4(tmp_path):
     pid, _, _ = _fly(tmp_path / "pid", "px4", "pid")
     mp = pid["controllers"]["pid"]["metrics"]["arm_motion"]
     assert mp["x"]["rmse"] >= 5 * m["x"]["rmse"] and mp["y"]["rmse"] >= 5 * m["y"]["rmse"], (m, mp)
+
+
+def test_operator_mode_switch_is_respected_at_once(tmp_path):
+    """A ground station on the bridge's second link switches OFFBOARD -> POSCTL mid-mission:
+    the companion stops at once and reports it; it does not fight for the vehicle."""
+    import os
+
+    os.environ.setdefault("MAVLINK20", "1")
+    from pymavlink import mavutil
+
+    port, gcs_port = random.randint(20000, 30000), random.randint(30001, 40000)
+    pty = tmp_path / "omx"
+    gcs = mavutil.mavlink_connection(f"udpin:127.0.0.1:{gcs_port}", source_system=255)
+    bridge = subprocess.Popen(
+        [str(BIN / "sim-bridge"), "run", "--vehicle", str(ROOT / "configs/vehicles/paper_hexa.yaml"),
+         "--lockstep", "--mavlink", f"udpout:127.0.0.1:{port}", "--mavlink", f"udpout:127.0.0.1:{gcs_port}",
+         "--arm-pty", str(pty)], cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        t0 = time.monotonic()
+        while not pty.exists():
+            assert time.monotonic() - t0 < 20
+            time.sleep(0.05)
+        comp = subprocess.Popen(
+            [str(BIN / "companion"), "fly", "--config", str(ROOT / "configs/companion/sitl_px4.yaml"),
+             "--mission", str(ROOT / "configs/missions/paper_sim_short.yaml"), "--mavlink",
+             f"udpin:127.0.0.1:{port}", "--arm-port", str(pty), "--out", str(tmp_path / "f")],
+            cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+        gcs.mav.heartbeat_send(6, 8, 0, 0, 4)
+        seen_offboard = None
+        while True:
+            assert time.monotonic() - t0 < 120
+            m = gcs.recv_match(type="HEARTBEAT", blocking=True, timeout=1.0)
+            if m is not None and (m.custom_mode >> 16) & 0xFF == 6 and seen_offboard is None:
+                seen_offboard = time.monotonic()
+            if seen_offboard and time.monotonic() - seen_offboard > 2.0:
+                gcs.mav.command_long_send(1, 1, 176, 0, 1, 3, 0, 0, 0, 0, 0)  # POSCTL
+                break
+        out, _ = comp.communicate(timeout=60)
+    finally:
+        bridge.terminate()
+        bridge.wait(timeout=10)
+        gcs.close()
+    flight = json.loads((tmp_path / "f" / "flight.json").read_text())
+    assert flight["outcome"].startswith("operator took control"), out[-2000:]
+    assert comp.returncode == 1
