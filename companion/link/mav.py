@@ -71,9 +71,15 @@ class MavLink:
         self.new_message = asyncio.Event()
 
     async def __aenter__(self) -> MavLink:
+        url, kw = self.url, {}
+        if url.startswith("serial:"):  # serial:/dev/ttyAMA0:921600 -> device + baud
+            dev, _, baud = url[len("serial:"):].rpartition(":")
+            if not baud.isdigit() or not dev:
+                raise LinkError(f"serial endpoint {url!r}: expected serial:DEVICE:BAUD")
+            url, kw = dev, {"baud": int(baud)}
         try:
-            self.conn = mavutil.mavlink_connection(self.url, source_system=self.target_system,
-                                                   source_component=COMPANION_COMPID, autoreconnect=True)
+            self.conn = mavutil.mavlink_connection(url, source_system=self.target_system,
+                                                   source_component=COMPANION_COMPID, autoreconnect=True, **kw)
         except (OSError, OverflowError, ValueError) as exc:
             raise LinkError(f"cannot open MAVLink endpoint {self.url!r}: {exc}") from exc
         self._tasks = [asyncio.create_task(self._reader(), name="mav-reader"),
