@@ -3,7 +3,6 @@
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -13,7 +12,7 @@ from companion.control.annb import AnnbParams
 from companion.control.config import load_controller_params
 from companion.control.pid import PidParams
 from companion.estimation.estimator import EstimatorParams
-from companion.mission.trajectories import SineJointTrajectory, SineSegment
+from companion.mission.trajectories import SineJointTrajectory, read_joint_trajectory
 
 DIALECTS = ("px4", "ardupilot")
 
@@ -86,21 +85,7 @@ def load_mission(path: str | Path, n_joints: int = 4) -> Mission:
         raise doc.error((), "expected a mapping at the top level")
     r.unknown_keys((), ("name", "takeoff", "duration_s", "arm_trajectory", "metrics_windows", "land"))
     r.unknown_keys(("takeoff",), ("time_s", "altitude_m"))
-    base_q = r.array(("arm_trajectory", "base_q_rad"), (n_joints,))
-    segs = []
-    for i, _ in enumerate(r.sequence(("arm_trajectory", "sines"))):
-        kp = ("arm_trajectory", "sines", i)
-        r.unknown_keys(kp, ("joint", "amplitude_rad", "period_s", "start_s", "end_s"))
-        j = r.integer(kp + ("joint",), minimum=1)
-        if j > n_joints:
-            raise doc.error(kp + ("joint",), f"joint {j} does not exist (numbered 1..{n_joints})")
-        try:
-            segs.append(SineSegment(j - 1, r.number(kp + ("amplitude_rad",)),
-                                    r.number(kp + ("period_s",), positive=True),
-                                    r.number(kp + ("start_s",), nonnegative=True),
-                                    r.number(kp + ("end_s",)) if r.has(kp + ("end_s",)) else math.inf))
-        except ValueError as exc:
-            raise doc.error(kp, str(exc)) from None
+    traj = read_joint_trajectory(r, ("arm_trajectory",), n_joints)
     windows = {}
     for w in r.mapping(("metrics_windows",)):
         a = r.array(("metrics_windows", w), (2,))
@@ -113,4 +98,4 @@ def load_mission(path: str | Path, n_joints: int = 4) -> Mission:
     return Mission(str(path), r.string(("name",)), r.number(("takeoff", "time_s"), nonnegative=True),
                    r.number(("takeoff", "altitude_m"), positive=True),
                    r.number(("duration_s",), positive=True),
-                   SineJointTrajectory(tuple(base_q.tolist()), tuple(segs)), windows, land)
+                   traj, windows, land)

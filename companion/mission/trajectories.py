@@ -80,3 +80,26 @@ def paper_experiment_trajectory(
             SineSegment(joint=1, amplitude_rad=math.pi / 2, period_s=10.0, start_s=t1, end_s=t2),
         ),
     )
+
+
+def read_joint_trajectory(r, key: tuple, n_joints: int) -> SineJointTrajectory:
+    """``{base_q_rad: [n], sines: [{joint (from 1), amplitude_rad, period_s, start_s, end_s?}]}``
+    from a config :class:`~companion.config.yamlio.Reader` at ``key``; errors name file, key, line."""
+    r.unknown_keys(key, ("base_q_rad", "sines"))
+    base_q = r.array(key + ("base_q_rad",), (n_joints,))
+    segs = []
+    for i, _ in enumerate(r.sequence(key + ("sines",))):
+        kp = key + ("sines", i)
+        r.unknown_keys(kp, ("joint", "amplitude_rad", "period_s", "start_s", "end_s"))
+        j = r.integer(kp + ("joint",), minimum=1)
+        if j > n_joints:
+            raise r.doc.error(kp + ("joint",), f"joint {j} does not exist (the arm has {n_joints}; numbered from 1)")
+        try:
+            segs.append(SineSegment(
+                joint=j - 1, amplitude_rad=r.number(kp + ("amplitude_rad",)),
+                period_s=r.number(kp + ("period_s",), positive=True),
+                start_s=r.number(kp + ("start_s",), nonnegative=True),
+                end_s=r.number(kp + ("end_s",)) if r.has(kp + ("end_s",)) else math.inf))
+        except ValueError as exc:
+            raise r.doc.error(kp, str(exc)) from None
+    return SineJointTrajectory(tuple(base_q.tolist()), tuple(segs))

@@ -32,7 +32,6 @@ from sim_bridge.autopilot.inner_loop import (
     pos_memory,
     position_control,
     quat_from_z_axis_yaw,
-    rate_control,
     rate_memory,
 )
 from sim_bridge.autopilot.params import ARDUCOPTER_PARAMS, ParamStore
@@ -191,11 +190,7 @@ class ArduCopterAutopilot(AutopilotBase):
             q_sp, thrust = self._position_modes(posg, dt_s)
             rate_sp = attitude_to_rates(q_sp, q, inner)
             self.last_q_sp = q_sp
-        torque_norm, self.rate_mem = rate_control(rate_sp, rates, inner, self.rate_mem, dt_s,
-                                                  integrate=self.airborne)
-        self.last_rates_sp = rate_sp
-        self.last_thrust_norm = float(thrust)
-        return self.alloc.physical(thrust, torque_norm)
+        return self._apply(rate_sp, thrust, rates, inner, dt_s)
 
     def _climb_rate_thrust(self, stick: float, q_sp: np.ndarray, g: PosGains, dt_s: float) -> float:
         """ArduCopter's reading of the thrust field without GUID_OPTIONS bit 3: a climb-rate

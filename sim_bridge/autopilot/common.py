@@ -120,6 +120,17 @@ class AutopilotBase:
         raise NotImplementedError
 
     # shared ------------------------------------------------------------------------------
+    def _apply(self, rate_sp: np.ndarray, thrust_norm: float, rates: np.ndarray, gains, dt_s: float
+               ) -> tuple[float, np.ndarray]:
+        """Rate loop and allocation, common to the dialects: thrust (N), torque (N m)."""
+        from sim_bridge.autopilot.inner_loop import rate_control
+
+        torque_norm, self.rate_mem = rate_control(rate_sp, rates, gains, self.rate_mem, dt_s,
+                                                  integrate=self.airborne)
+        self.last_rates_sp = rate_sp
+        self.last_thrust_norm = float(thrust_norm)
+        return self.alloc.physical(thrust_norm, torque_norm)
+
     def _text(self, severity: int, text: str):
         return self.mav.statustext_encode(severity, text.encode()[:50])
 

@@ -41,7 +41,6 @@ from sim_bridge.autopilot.inner_loop import (
     attitude_to_rates,
     pos_memory,
     position_control,
-    rate_control,
     rate_memory,
 )
 from sim_bridge.autopilot.params import PX4_PARAMS
@@ -232,11 +231,7 @@ class Px4Autopilot(AutopilotBase):
             q_sp, thrust = self._auto(t, dt_s)
             rate_sp = attitude_to_rates(q_sp, q, gains)
             self.last_q_sp = q_sp
-        torque_norm, self.rate_mem = rate_control(rate_sp, rates, gains, self.rate_mem, dt_s,
-                                                  integrate=self.airborne)
-        self.last_rates_sp = rate_sp
-        self.last_thrust_norm = float(thrust)
-        return self.alloc.physical(thrust, torque_norm)
+        return self._apply(rate_sp, thrust, rates, gains, dt_s)
 
     def _auto(self, t: float, dt_s: float) -> tuple[np.ndarray, float]:
         pg = PosGains.from_params(self.params)

@@ -15,7 +15,7 @@ from companion.control.annb import AnnbParams
 from companion.control.config import load_controller_params
 from companion.control.pid import PidParams
 from companion.estimation.estimator import EstimatorParams
-from companion.mission.trajectories import SineJointTrajectory, SineSegment
+from companion.mission.trajectories import SineJointTrajectory, read_joint_trajectory
 from sim_bridge.plant.disturbances import Disturbances, PayloadGrasp, StepForce, WindGust
 from sim_bridge.plant.plant import ACTUATOR_MODES, JOINT_MODES
 from sim_bridge.plant.sensors import CHANNELS, Channel, SensorConfig
@@ -121,24 +121,7 @@ def load_scenario(path: str | Path, controller_vehicle: str | Path | None = None
         takeoff_t = r.number(("takeoff", "time_s"), nonnegative=True)
         takeoff_alt = r.number(("takeoff", "altitude_m"))
     n = vehicle.arm.n_joints
-    r.unknown_keys(("arm_trajectory",), ("base_q_rad", "sines"))
-    base_q = r.array(("arm_trajectory", "base_q_rad"), (n,))
-    segs = []
-    for i, _ in enumerate(r.sequence(("arm_trajectory", "sines"))):
-        kp = ("arm_trajectory", "sines", i)
-        r.unknown_keys(kp, ("joint", "amplitude_rad", "period_s", "start_s", "end_s"))
-        j = r.integer(kp + ("joint",), minimum=1)
-        if j > n:
-            raise doc.error(kp + ("joint",), f"joint {j} does not exist (the arm has {n}; numbered from 1)")
-        try:
-            segs.append(SineSegment(
-                joint=j - 1, amplitude_rad=r.number(kp + ("amplitude_rad",)),
-                period_s=r.number(kp + ("period_s",), positive=True),
-                start_s=r.number(kp + ("start_s",), nonnegative=True),
-                end_s=r.number(kp + ("end_s",)) if r.has(kp + ("end_s",)) else math.inf))
-        except ValueError as exc:
-            raise doc.error(kp, str(exc)) from None
-    traj = SineJointTrajectory(tuple(base_q.tolist()), tuple(segs))
+    traj = read_joint_trajectory(r, ("arm_trajectory",), n)
 
     steps, payloads, gusts = [], [], []
     if r.has(("disturbances",)):
