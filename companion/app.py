@@ -33,13 +33,19 @@ from arm_driver.manipulator import ArmFaultError, JointLimitError
 from arm_driver.transport import TransportError
 from companion.app_config import CompanionConfig, Mission
 from companion.control.controller import Controller
-from companion.control.setpoint import HoverThrustEstimate, RateLoopModel, torque_authority_frd_nm
+from companion.control.setpoint import (
+    HoverThrustEstimate,
+    RateLoopModel,
+    attitude_for_rates,
+    torque_authority_frd_nm,
+)
 from companion.control.types import ControllerFault, Reference
 from companion.estimation.estimator import estimate, estimator_initial_memory
 from companion.estimation.types import JointMeasurement
 from companion.link.mav import CommandRefused, LinkError, MavLink, mavlink
 from companion.link.state import StaleState, StateAssembler
 from companion.model.arm import build_vehicle_model
+from companion.model.frames import quat_wxyz_from_rpy
 
 log = logging.getLogger(__name__)
 
@@ -111,6 +117,7 @@ class OffboardApp:
         self.summary = FlightSummary(controller, cfg.dialect)
         self.rows: list[list] = []
         self.custom_mode = None
+        self.timesync = {"samples": 0}
         self.hb_t = -1.0
         self.armed = False
 
@@ -150,7 +157,15 @@ class OffboardApp:
             k = np.ones(3)
             lim = await read([f"ATC_RAT_{a}_IMAX" for a in ax])
             rmax = np.radians([360.0, 360.0, 200.0])
-        self._event(f"rate-loop model from the autopilot's parameters: P {p.tolist()} I {i.tolist()} K {k.tolist()}")
+        hover_name = "MPC_THR_HOVER" if self.cfg.dialect == "px4" else "MOT_THST_HOVER"
+        self.autopilot_hover = await link.read_param(hover_name)
+        self._event(f"rate-loop model from the autopilot's parameters: P {p.tolist()} I {i.tolist()} K {k.tolist()}; "
+                    f"{hover_name} = {self.autopilot_hover:.3f}")
+        if self.cfg.setpoint_mode == "attitude":
+            names = ([f"MC_{a}_P" for a in ("ROLL", "PITCH", "YAW")] if self.cfg.dialect == "px4"
+                     else [f"ATC_ANG_{a}_P" for a in ("RLL", "PIT", "YAW")])
+            self.att_p = await read(names)
+            self._event(f"attitude P from the autopilot: {self.att_p.tolist()}")
         return RateLoopModel(p, i, k, lim, torque_authority_frd_nm(self.cfg.vehicle.rotors), rmax)
 
     def _reference(self, tm: float, start: np.ndarray) -> Reference:
@@ -165,7 +180,10 @@ class OffboardApp:
         try:
             async with MavLink(self.cfg.mavlink, clock=self.clock) as link:
                 link.add_listener(self._on_message)
-                await self._fly(link)
+                try:
+                    await self._fly(link)
+                finally:
+                    self.timesync = link.stats.timesync_summary()
         except (LinkError, FlightAborted, ControllerFault, TransportError, DxlError, ArmFaultError,
                 JointLimitError) as exc:
             self.summary.outcome = f"aborted: {exc}"
@@ -353,9 +371,16 @@ class OffboardApp:
             rates_sp, ap_integ = rate_model.rates_for_torque(vs.rates_frd_rad_s, out.torque_frd_nm, ap_integ, dt)
             if not (np.isfinite(rates_sp).all() and math.isfinite(thrust_norm)):
                 raise ControllerFault(f"non-finite setpoint at mission t = {tm:.3f} s")
-            link.send(link.mav.set_attitude_target_encode(
-                int(meas.t_s * 1000), link.target_system, link.target_component, type_mask,
-                [1.0, 0, 0, 0], *rates_sp.tolist(), thrust_norm))
+            if cfg.setpoint_mode == "attitude":
+                # the autopilot's own (measured) attitude, as its attitude loop will use it
+                q_sp = attitude_for_rates(quat_wxyz_from_rpy(meas.rpy_rad), rates_sp, self.att_p)
+                link.send(link.mav.set_attitude_target_encode(
+                    int(meas.t_s * 1000), link.target_system, link.target_component, 0b00000111,
+                    q_sp.tolist(), 0.0, 0.0, 0.0, thrust_norm))
+            else:
+                link.send(link.mav.set_attitude_target_encode(
+                    int(meas.t_s * 1000), link.target_system, link.target_component, type_mask,
+                    [1.0, 0, 0, 0], *rates_sp.tolist(), thrust_norm))
             compute_ms = (self.clock() - t0) * 1e3
             if t_prev_cycle is not None:
                 self.summary.period_ms.append((meas.t_s - t_prev_cycle) * 1e3)
@@ -397,6 +422,7 @@ class OffboardApp:
             for r in self.rows:
                 w.writerow([v if isinstance(v, str) else f"{v:.7g}" for v in r])
         meta = self.summary.as_dict()
+        meta["timesync"] = self.timesync
         meta.update({"config": self.cfg.path, "mission": self.mission.path,
                      "coupling_model": self.controller.coupling_model})
         (self.out / "flight.json").write_text(json.dumps(meta, indent=2) + "\n")

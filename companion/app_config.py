@@ -30,6 +30,7 @@ class CompanionConfig:
     state_timeout_s: float
     estimator: EstimatorParams
     set_guided_options: bool
+    setpoint_mode: str = "rates"  # "rates" (body rates + thrust) | "attitude" (attitude + thrust)
 
 
 @dataclass(frozen=True, eq=False)
@@ -50,7 +51,8 @@ def load_companion_config(path: str | Path) -> CompanionConfig:
     if not isinstance(doc.data, dict):
         raise doc.error((), "expected a mapping at the top level")
     r.unknown_keys((), ("dialect", "mavlink", "arm_port", "vehicle", "controller", "controllers",
-                        "control_rate_hz", "state_timeout_s", "estimator", "set_guided_options"))
+                        "control_rate_hz", "state_timeout_s", "estimator", "set_guided_options",
+                        "setpoint_mode"))
     base = Path(path).resolve().parent
     controllers = {n: load_controller_params(base / r.string(("controllers", n)))
                    for n in r.mapping(("controllers",))}
@@ -75,6 +77,7 @@ def load_companion_config(path: str | Path) -> CompanionConfig:
         estimator=EstimatorParams(mode=r.string(("estimator", "mode"), choices=("ideal", "filtered")),
                                   gravity_m_s2=vehicle.gravity_m_s2, **est),
         set_guided_options=sgo,
+        setpoint_mode=r.string(("setpoint_mode",), choices=("rates", "attitude")) if r.has(("setpoint_mode",)) else "rates",
     )
 
 

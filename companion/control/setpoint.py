@@ -88,3 +88,22 @@ class HoverThrustEstimate:
 
     def normalised(self, thrust_n: float, mass_kg: float, g: float) -> float:
         return float(min(1.0, max(0.0, thrust_n / (mass_kg * g) * self.hover_norm)))
+
+
+def attitude_for_rates(q_wxyz: np.ndarray, rates_sp_frd_rad_s: np.ndarray, att_p: np.ndarray) -> np.ndarray:
+    """Attitude + thrust mapping: the attitude setpoint whose error the autopilot's attitude P
+    (PX4 / ArduPilot: ``rate_sp = 2 K_att (q^-1 q_sp).xyz``) turns into exactly the wanted rate
+    setpoint. ``u = rates_sp / (2 K_att)`` must be the vector part after normalisation, so
+    ``q_sp = q (x) [1, u / sqrt(1 - |u|^2)]`` normalised (|u| kept below 0.9)."""
+    u = rates_sp_frd_rad_s / (2.0 * att_p)
+    n = float(np.linalg.norm(u))
+    if n > 0.9:
+        u = u * (0.9 / n)
+        n = 0.9
+    v = u / math.sqrt(1.0 - n * n)
+    e = np.array((1.0, *v.tolist()))
+    e /= np.linalg.norm(e)
+    w0, x0, y0, z0 = q_wxyz.tolist()
+    w1, x1, y1, z1 = e.tolist()
+    return np.array((w0 * w1 - x0 * x1 - y0 * y1 - z0 * z1, w0 * x1 + x0 * w1 + y0 * z1 - z0 * y1,
+                     w0 * y1 - x0 * z1 + y0 * w1 + z0 * x1, w0 * z1 + x0 * y1 - y0 * x1 + z0 * w1))

@@ -17,7 +17,7 @@ import math
 import os
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 os.environ.setdefault("MAVLINK20", "1")  # MAVLink 2 framing, before pymavlink is imported
 
@@ -52,6 +52,16 @@ class LinkStats:
     bad_data: int = 0
     sent: int = 0
     retries: int = 0
+    #: TIMESYNC round trips (s) and offsets (autopilot clock - ours, s), newest last
+    rtt_s: list = field(default_factory=list)
+    offset_s: list = field(default_factory=list)
+
+    def timesync_summary(self) -> dict:
+        if not self.rtt_s:
+            return {"samples": 0}
+        r, o = sorted(self.rtt_s), sorted(self.offset_s)
+        return {"samples": len(r), "rtt_ms_p50": 1e3 * r[len(r) // 2], "rtt_ms_max": 1e3 * r[-1],
+                "offset_s_median": o[len(o) // 2]}
 
 
 class MavLink:
@@ -68,6 +78,7 @@ class MavLink:
         self._listeners: list[Callable[[object, float], None]] = []
         self._acks: dict[int, asyncio.Future] = {}
         self._tasks: list[asyncio.Task] = []
+        self._ts_sent: dict[int, float] = {}
         self.new_message = asyncio.Event()
 
     async def __aenter__(self) -> MavLink:
@@ -83,7 +94,8 @@ class MavLink:
         except (OSError, OverflowError, ValueError) as exc:
             raise LinkError(f"cannot open MAVLink endpoint {self.url!r}: {exc}") from exc
         self._tasks = [asyncio.create_task(self._reader(), name="mav-reader"),
-                       asyncio.create_task(self._heartbeat(), name="mav-heartbeat")]
+                       asyncio.create_task(self._heartbeat(), name="mav-heartbeat"),
+                       asyncio.create_task(self._timesync(), name="mav-timesync")]
         return self
 
     async def __aexit__(self, *exc) -> None:
@@ -130,12 +142,29 @@ class MavLink:
         self.latest[kind] = (now, m)
         if kind == "STATUSTEXT":
             self.statustexts.append((now, m.text))
+        elif kind == "TIMESYNC" and m.tc1 != 0 and m.ts1 in self._ts_sent:
+            # reply to our request: ts1 is our send time (ns), tc1 the autopilot's clock (ns)
+            sent = self._ts_sent.pop(m.ts1)
+            rtt = now - sent
+            self.stats.rtt_s.append(rtt)
+            self.stats.offset_s.append(m.tc1 * 1e-9 - (sent + rtt / 2.0))
         elif kind == "COMMAND_ACK":
             fut = self._acks.get(m.command)
             if fut is not None and not fut.done() and m.result != mavlink.MAV_RESULT_IN_PROGRESS:
                 fut.set_result(m)
         for fn in self._listeners:
             fn(m, now)
+
+    async def _timesync(self) -> None:
+        """TIMESYNC at 1 Hz: link latency (round trip) and the autopilot clock's offset."""
+        while True:
+            now = self.clock()
+            ts1 = int(now * 1e9)
+            self._ts_sent[ts1] = now
+            if len(self._ts_sent) > 20:
+                self._ts_sent.pop(next(iter(self._ts_sent)))
+            self.send(self.conn.mav.timesync_encode(0, ts1))
+            await asyncio.sleep(1.0)
 
     async def _heartbeat(self) -> None:
         while True:

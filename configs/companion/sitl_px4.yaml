@@ -18,3 +18,4 @@ estimator:                            # companion/estimation/estimator.py
   gyro_diff_cutoff_hz: 15.0
   joint_bandwidth_rad_s: 30.0
 set_guided_options: false             # ArduPilot only
+setpoint_mode: rates                  # rates | attitude: what SET_ATTITUDE_TARGET carries

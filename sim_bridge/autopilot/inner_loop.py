@@ -96,9 +96,11 @@ def rate_control(rate_sp: np.ndarray, rate: np.ndarray, g: InnerGains, mem: Rate
     """Normalised torque (3,) in [-1, 1]; ``integrate=False`` on the ground (PX4 resets the
     integrator while landed)."""
     e = rate_sp - rate
-    i = np.clip(mem.i_rate + g.rate_i * e * dt_s, -g.int_lim, g.int_lim) if integrate else np.zeros(3)
     d = (rate - mem.rate_prev) / dt_s
-    out = g.rate_k * (g.rate_p * e + i - g.rate_d * d)
+    # PX4 RateControl::update order: the output uses the integral so far, then it integrates
+    i_prev = mem.i_rate if integrate else np.zeros(3)
+    out = g.rate_k * (g.rate_p * e + i_prev - g.rate_d * d)
+    i = np.clip(i_prev + g.rate_i * e * dt_s, -g.int_lim, g.int_lim) if integrate else np.zeros(3)
     return np.clip(out, -1.0, 1.0), RateMemory(i, rate.copy())
 
 
