@@ -42,7 +42,7 @@ from companion.control.setpoint import (
 from companion.control.types import ControllerFault, Reference
 from companion.estimation.estimator import estimate, estimator_initial_memory
 from companion.estimation.types import JointMeasurement
-from companion.link.mav import CommandRefused, LinkError, MavLink, mavlink
+from companion.link.mav import LinkError, MavLink, mavlink
 from companion.link.state import StaleState, StateAssembler
 from companion.model.arm import build_vehicle_model
 from companion.model.frames import quat_wxyz_from_rpy
@@ -66,6 +66,15 @@ LOG_COLUMNS = ("t_ap_s", "t_mission_s", "phase", "x_m", "y_m", "z_m", "vx_m_s", 
 
 class FlightAborted(RuntimeError):
     pass
+
+
+def _send_idle(link: MavLink, t_ap_s: float) -> None:
+    """Level, zero rates, zero thrust: what the companion streams before it flies (PX4 wants
+    the stream before OFFBOARD; a lockstep bridge advances one period per setpoint). Nothing in
+    it is computed from the vehicle state."""
+    link.send(link.mav.set_attitude_target_encode(
+        int(t_ap_s * 1000), link.target_system, link.target_component,
+        mavlink.ATTITUDE_TARGET_TYPEMASK_ATTITUDE_IGNORE, [1.0, 0, 0, 0], 0.0, 0.0, 0.0, 0.0))
 
 
 @dataclass
@@ -245,8 +254,7 @@ class OffboardApp:
 
 
         # bootstrap: one setpoint so a lockstep bridge produces the first state
-        link.send(link.mav.set_attitude_target_encode(0, link.target_system, link.target_component, type_mask,
-                                                      [1.0, 0, 0, 0], 0.0, 0.0, 0.0, 0.0))
+        _send_idle(link, 0.0)
         n_stream = 0
         ap_integ = np.zeros(3)  # the companion's model of the autopilot's rate integrator
         arm_ready = arm is None
@@ -262,9 +270,7 @@ class OffboardApp:
                     # before offboard an idle setpoint is harmless, and a lockstep bridge
                     # waits for one before it produces the next state
                     t_nudge = self.clock()
-                    link.send(link.mav.set_attitude_target_encode(
-                        0, link.target_system, link.target_component, type_mask, [1.0, 0, 0, 0],
-                        0.0, 0.0, 0.0, 0.0))
+                    _send_idle(link, 0.0)
                 link.new_message.clear()
                 with contextlib.suppress(TimeoutError):
                     await asyncio.wait_for(link.new_message.wait(), 0.05)
@@ -275,9 +281,7 @@ class OffboardApp:
             except StaleState as exc:
                 self.summary.stale_cycles += 1
                 if phase == "stream":  # idle setpoints carry nothing computed from the state
-                    link.send(link.mav.set_attitude_target_encode(
-                        0, link.target_system, link.target_component, type_mask, [1.0, 0, 0, 0],
-                        0.0, 0.0, 0.0, 0.0))
+                    _send_idle(link, 0.0)
                 elif self.summary.stale_cycles % 50 == 1:
                     self._event(f"stale state, no setpoint sent: {exc}")
                 continue
@@ -321,9 +325,7 @@ class OffboardApp:
                     self._event("armed")
                     phase = "mission"
                     t_phase = self.clock()
-                link.send(link.mav.set_attitude_target_encode(
-                    int(meas.t_s * 1000), link.target_system, link.target_component, type_mask,
-                    [1.0, 0, 0, 0], 0.0, 0.0, 0.0, 0.0))
+                _send_idle(link, meas.t_s)
                 continue
             if start is None:
                 start = meas.pos_ned_m.copy()
@@ -427,9 +429,3 @@ class OffboardApp:
                      "coupling_model": self.controller.coupling_model})
         (self.out / "flight.json").write_text(json.dumps(meta, indent=2) + "\n")
 
-
-async def fly(cfg: CompanionConfig, mission: Mission, controller: str, out_dir: Path) -> FlightSummary:
-    try:
-        return await OffboardApp(cfg, mission, controller, out_dir).run()
-    except CommandRefused as exc:  # pragma: no cover - surfaced by run() already
-        raise FlightAborted(str(exc)) from exc

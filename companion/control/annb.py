@@ -80,12 +80,11 @@ class AnnbMemory:
     W: np.ndarray  # (6, N) NN weights, channels x, y, z, phi, theta, psi
     att_c: np.ndarray  # (2,) command-filtered (phi_d, theta_d)
     datt_c: np.ndarray  # (2,) their rates
-    ang_acc_prev: np.ndarray  # (3,) last commanded dw_des (for F_dis_hat)
     started: bool = False
 
 
 def annb_initial_memory(p: AnnbParams) -> AnnbMemory:
-    return AnnbMemory(np.zeros((6, p.layout.nodes)), np.zeros(2), np.zeros(2), np.zeros(3), False)
+    return AnnbMemory(np.zeros((6, p.layout.nodes)), np.zeros(2), np.zeros(2), False)
 
 
 def annb_step(state: VehicleState, ref: Reference, p: AnnbParams, model: VehicleModel,
@@ -175,4 +174,4 @@ def annb_step(state: VehicleState, ref: Reference, p: AnnbParams, model: Vehicle
     # NaN / Inf anywhere propagates into this sum; one check instead of three
     if not math.isfinite(float(torque.sum()) + thrust + float(W.sum())):
         raise ControllerFault(f"ANNB produced a non-finite command at t={state.t_s:.4f} s")
-    return out, AnnbMemory(W, att_c, datt_c, dw_des, True)
+    return out, AnnbMemory(W, att_c, datt_c, True)

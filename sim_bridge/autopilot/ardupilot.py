@@ -32,7 +32,6 @@ from sim_bridge.autopilot.inner_loop import (
     pos_memory,
     position_control,
     quat_from_z_axis_yaw,
-    rate_memory,
 )
 from sim_bridge.autopilot.params import ARDUCOPTER_PARAMS, ParamStore
 from sim_bridge.plant.plant import PlantState
@@ -133,10 +132,7 @@ class ArduCopterAutopilot(AutopilotBase):
                 return self._ack(cmd, FAILED, "PreArm: Leaning")
             if not force and self.airborne:
                 return self._ack(cmd, FAILED, "Arm: vehicle in flight")
-            self.armed = True
-            self.rate_mem, self.pos_mem = rate_memory(), pos_memory()
-            self.home = self._pos.copy()
-            self.hold_pos, self.hold_yaw = self._pos.copy(), self._yaw
+            self._arm_now()
             return self._ack(cmd, ACK)
         if not self.armed:
             return self._ack(cmd, ACK)

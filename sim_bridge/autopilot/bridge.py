@@ -19,11 +19,10 @@ from __future__ import annotations
 import asyncio
 import csv
 import logging
-import math
 import os
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 os.environ.setdefault("MAVLINK20", "1")  # before pymavlink is imported: MAVLink 2 framing
 
@@ -32,7 +31,7 @@ from pymavlink import mavutil  # noqa: E402
 from pymavlink.dialects.v20 import common as mavlink  # noqa: E402
 
 from companion.config.vehicle import VehicleConfig  # noqa: E402
-from companion.model.frames import rpy_from_R  # noqa: E402
+from companion.model.frames import quat_wxyz_from_rpy, rpy_from_R  # noqa: E402
 from sim_bridge.autopilot.ardupilot import ArduCopterAutopilot  # noqa: E402
 from sim_bridge.autopilot.inner_loop import Allocator  # noqa: E402
 from sim_bridge.autopilot.px4 import Px4Autopilot  # noqa: E402
@@ -99,7 +98,6 @@ class BridgeStats:
     bad_data: int = 0
     messages_out: int = 0
     lockstep_waits: int = 0
-    latency_s: list = field(default_factory=list)  # setpoint received -> rotor command applied
 
 
 class SimBridge:
@@ -192,8 +190,6 @@ class SimBridge:
                 self.stats.messages_in += 1
                 if m.get_srcSystem() == self.cfg.sysid and m.get_srcComponent() == 1:
                     continue  # our own echo on a broadcast link
-                if m.get_type() == "SET_ATTITUDE_TARGET":
-                    self._sp_wall = self.clock()
                 for reply in self.autopilot.on_message(m, self.t):
                     self._send(c, reply)
 
@@ -207,7 +203,6 @@ class SimBridge:
         mav = ap.mav
         vm = self._meas
         if vm is not None and name in ("ATTITUDE", "ATTITUDE_QUATERNION", "LOCAL_POSITION_NED", "HIGHRES_IMU"):
-            from companion.model.frames import quat_wxyz_from_rpy
             if name == "ATTITUDE":
                 return mav.attitude_encode(ms, *vm.rpy_rad.tolist(), *vm.rates_frd_rad_s.tolist())
             if name == "ATTITUDE_QUATERNION":
@@ -282,9 +277,6 @@ class SimBridge:
         ap.observe(self.state, on_ground(self.state, self.plant), self.t)
         thrust, torque = ap.control(self.t, self.state, dt_c)
         self._last_cmd = (thrust, torque)
-        if getattr(self, "_sp_wall", None) is not None:
-            self.stats.latency_s.append(self.clock() - self._sp_wall)
-            self._sp_wall = None
         speeds = mix(self.plant.rotors, thrust, torque) if ap.armed else np.zeros(self.plant.rotors.count)
         act = RotorCommand(speeds)
         for _ in range(div):
@@ -346,5 +338,3 @@ class SimBridge:
             elif self.stats.control_periods % 50 == 0:
                 await asyncio.sleep(0)
 
-    def realtime_factor(self, wall_s: float) -> float:
-        return self.t / wall_s if wall_s > 0 else math.inf

@@ -241,6 +241,13 @@ class AutopilotBase:
             return self._ack(cmd, UNSUPPORTED)
         return out
 
+    def _arm_now(self) -> None:
+        """The checks passed: arm, reset the loops, home and hold here."""
+        self.armed = True
+        self.rate_mem, self.pos_mem = rate_memory(), pos_memory()
+        self.home = self._pos.copy()
+        self.hold_pos, self.hold_yaw = self._pos.copy(), self._yaw
+
     def _disarm(self) -> None:
         self.armed = False
         self.rate_mem, self.pos_mem = rate_memory(), pos_memory()

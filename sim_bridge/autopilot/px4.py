@@ -41,7 +41,6 @@ from sim_bridge.autopilot.inner_loop import (
     attitude_to_rates,
     pos_memory,
     position_control,
-    rate_memory,
 )
 from sim_bridge.autopilot.params import PX4_PARAMS
 from sim_bridge.plant.plant import PlantState
@@ -152,10 +151,7 @@ class Px4Autopilot(AutopilotBase):
                     return self._ack(cmd, DENIED, "Arming denied: no offboard signal")
                 if self._tilt_rad > math.radians(30.0):
                     return self._ack(cmd, DENIED, "Arming denied: vehicle not level")
-            self.armed = True
-            self.rate_mem, self.pos_mem = rate_memory(), pos_memory()
-            self.home = self._pos.copy()
-            self.hold_pos, self.hold_yaw = self._pos.copy(), self._yaw
+            self._arm_now()
             return self._ack(cmd, ACK, "Armed by external command")
         if not self.armed:
             return self._ack(cmd, ACK)

@@ -221,8 +221,7 @@ def accelerations(
     # Mount wrench from the UAV body alone (a single rigid body with its centroid at o):
     # m_b (a_o - g) = F_ext + F_mount, J_b dw + w x J_b w = tau_ext + tau_mount.
     x, y, z, qw = q[3:7].tolist()
-    g_body = tm.gravity_m_s2 * np.array((2.0 * (x * z - qw * y), 2.0 * (y * z + qw * x),
-                                         1.0 - 2.0 * (x * x + y * y)))
+    g_body = tm.gravity_m_s2 * _down_axis_frd(qw, x, y, z)
     f_mount = tm.uav_mass_kg * (acc_o - g_body) - wrench_body[:3]
     J = tm.uav_inertia_kgm2
     tau_mount = J @ dw + cross3(w, J @ w) - wrench_body[3:]
@@ -238,7 +237,10 @@ def accelerations(
 
 def gravity_dir_frd(quat_wxyz: np.ndarray) -> np.ndarray:
     """NED down axis in body axes: third row of R(body -> NED)."""
-    w, x, y, z = quat_wxyz.tolist()
+    return _down_axis_frd(*quat_wxyz.tolist())
+
+
+def _down_axis_frd(w: float, x: float, y: float, z: float) -> np.ndarray:
     return np.array((2.0 * (x * z - w * y), 2.0 * (y * z + w * x), 1.0 - 2.0 * (x * x + y * y)))
 
 
