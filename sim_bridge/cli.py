@@ -18,6 +18,9 @@ def build_parser() -> argparse.ArgumentParser:
     from sim_bridge.run_cli import add_run_parser
 
     add_run_parser(sub)
+    from sim_bridge.physics_cli import add_physics_parser
+
+    add_physics_parser(sub)
     return parser
 
 

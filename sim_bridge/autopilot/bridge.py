@@ -17,7 +17,6 @@ angles are what the client reads back (Present Position / Velocity).
 from __future__ import annotations
 
 import asyncio
-import csv
 import logging
 import os
 import time
@@ -32,32 +31,20 @@ from pymavlink.dialects.v20 import common as mavlink  # noqa: E402
 
 from companion.config.vehicle import VehicleConfig  # noqa: E402
 from companion.model.frames import quat_wxyz_from_rpy, rpy_from_R  # noqa: E402
+from sim_bridge.armed_plant import TruthLog, step_with_arm  # noqa: E402
 from sim_bridge.autopilot.ardupilot import ArduCopterAutopilot  # noqa: E402
 from sim_bridge.autopilot.inner_loop import Allocator  # noqa: E402
 from sim_bridge.autopilot.px4 import Px4Autopilot  # noqa: E402
 from sim_bridge.dxl.bus import VirtualDxlBus  # noqa: E402
 from sim_bridge.dxl.pty_server import PtyDxlServer  # noqa: E402
 from sim_bridge.plant.multibody import gravity_dir_frd  # noqa: E402
-from sim_bridge.plant.plant import (  # noqa: E402
-    PlantInputs,
-    PlantParams,
-    RotorCommand,
-    ServoGoals,
-    initial_state,
-    on_ground,
-    plant_step,
-)
+from sim_bridge.plant.plant import PlantParams, initial_state, on_ground  # noqa: E402
 from sim_bridge.plant.rotors import mix  # noqa: E402
 from sim_bridge.plant.sensors import SensorConfig, SensorSuite  # noqa: E402
 
 log = logging.getLogger(__name__)
 
-ARM_IDS = (11, 12, 13, 14)
 DIALECTS = ("px4", "ardupilot")
-TRUTH_FIELDS = ("t_s", "x_ned_m", "y_ned_m", "z_ned_m", "vx_ned_m_s", "vy_ned_m_s", "vz_ned_m_s",
-                "roll_rad", "pitch_rad", "yaw_rad", "p_frd_rad_s", "q_frd_rad_s", "r_frd_rad_s",
-                "q1_rad", "q2_rad", "q3_rad", "q4_rad", "tau_dis_x_nm", "tau_dis_y_nm", "tau_dis_z_nm",
-                "thrust_cmd_n", "torque_cmd_x_nm", "torque_cmd_y_nm", "torque_cmd_z_nm", "armed", "mode")
 
 
 class BridgeError(RuntimeError):
@@ -124,9 +111,7 @@ class SimBridge:
         self._conns: list = []
         self._pty: PtyDxlServer | None = None
         self._next_due: dict[str, float] = {}  # name -> simulated time it was last due
-        self._log_file = None
-        self._log = None
-        self._last_cmd = (0.0, np.zeros(3))
+        self._log: TruthLog | None = None
         self._sp_count_seen = 0
         self._suite = SensorSuite(cfg.sensors, cfg.vehicle.gravity_m_s2) if cfg.sensors else None
         self._meas = None  # this period's sensor sample (autopilot-side "EKF output")
@@ -150,9 +135,7 @@ class SimBridge:
             self._pty = PtyDxlServer(self.bus, self.cfg.arm_pty, clock=None)
             await self._pty.__aenter__()
         if self.cfg.log_path:
-            self._log_file = open(self.cfg.log_path, "w", newline="")  # noqa: SIM115
-            self._log = csv.writer(self._log_file)
-            self._log.writerow(TRUTH_FIELDS)
+            self._log = TruthLog(self.cfg.log_path).__enter__()
         return self
 
     async def __aexit__(self, *exc) -> None:
@@ -160,8 +143,8 @@ class SimBridge:
             await self._pty.__aexit__(*exc)
         for c in self._conns:
             c.close()
-        if self._log_file is not None:
-            self._log_file.close()
+        if self._log is not None:
+            self._log.__exit__(*exc)
 
     # ------------------------------------------------------------------ I/O
     def _send(self, conn, msg) -> None:
@@ -276,32 +259,15 @@ class SimBridge:
         self._poll()
         ap.observe(self.state, on_ground(self.state, self.plant), self.t)
         thrust, torque = ap.control(self.t, self.state, dt_c)
-        self._last_cmd = (thrust, torque)
         speeds = mix(self.plant.rotors, thrust, torque) if ap.armed else np.zeros(self.plant.rotors.count)
-        act = RotorCommand(speeds)
-        for _ in range(div):
-            self.bus.advance_to(self.state.t_s)
-            goals = ServoGoals(np.array([self.bus.servos[i].position_rad for i in ARM_IDS]),
-                               np.array([self.bus.servos[i].velocity_rad_s for i in ARM_IDS]), self.state.t_s)
-            self.state = plant_step(self.state, PlantInputs(act, goals), self.plant, dt)
-        for j, i in enumerate(ARM_IDS):
-            self.bus.servos[i].report_measured(float(self.state.rigid.q_rad[j]), float(self.state.rigid.dq_rad_s[j]))
+        self.state = step_with_arm(self.state, self.plant, self.bus, speeds, dt, div)
         self.t = self.state.t_s
         if self._suite is not None:
             self._meas = self._suite.sample(self.state)[0]
         self._send_due_telemetry()
         if self._log is not None:
-            self._write_truth()
+            self._log.write(self.state, thrust, torque, self.autopilot.armed, self.autopilot.mode_name)
         self.stats.control_periods += 1
-
-    def _write_truth(self) -> None:
-        st = self.state
-        R = st.R_frd2ned
-        tau = st.last.mount_torque_frd_nm if st.last is not None else np.zeros(3)
-        th, tq = self._last_cmd
-        self._log.writerow([f"{v:.6g}" for v in (
-            st.t_s, *st.rigid.pos_ned_m, *(R @ st.rigid.vel_frd_m_s), *rpy_from_R(R), *st.rigid.rates_frd_rad_s,
-            *st.rigid.q_rad, *tau, th, *tq)] + [int(self.autopilot.armed), self.autopilot.mode_name])
 
     async def run(self, duration_s: float | None = None, stop: asyncio.Event | None = None) -> None:
         """Fly until ``duration_s`` of simulated time or ``stop`` is set."""

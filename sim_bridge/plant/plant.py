@@ -13,7 +13,7 @@ lag and the thrust curve. Joints: ``prescribed`` (q, dq, ddq imposed exactly) or
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -178,6 +178,9 @@ def plant_step(state: PlantState, inputs: PlantInputs, params: PlantParams, dt_s
         nxt = integrate(tm, s, acc.dv, dt_s)
     if params.ground_z_ned_m is not None and nxt.q_pin[2] >= params.ground_z_ned_m:
         nxt = _on_ground(nxt, params.ground_z_ned_m)
+        # the ground's reaction holds the body still: an accelerometer at rest reads -g, not
+        # the free fall the contact-free dynamics computed (the joints keep their motion)
+        acc = replace(acc, acc_frd_m_s2=np.zeros(3), ang_acc_frd_rad_s2=np.zeros(3))
     return PlantState(t + dt_s, nxt, rotor_speed, acc, payload, f_ext_ned)
 
 

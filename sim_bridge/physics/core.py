@@ -1,0 +1,117 @@
+"""The truth plant as an external physics engine for real autopilot firmware.
+
+:class:`PhysicsCore` is what both firmware backends share: it takes the firmware's per-motor
+commands (throttle 0..1, in the firmware's motor order), maps them onto the plant's rotors
+(:mod:`.airframes`), steps the plant and the arm's virtual servos by the firmware's frame time,
+and samples the sensor models. It opens nothing; the backends (:mod:`.servers`) move bytes.
+
+Throttle to rotor: ``omega_cmd = throttle * max_speed_rad_s``, so thrust = ``T_max *
+throttle^2`` (a fixed-pitch propeller on an ESC that regulates speed). This is PX4's control
+allocation model (``CA_ROTORn_CT``: thrust = CT * u^2, with ``THR_MDL_FAC = 1``) and
+ArduPilot's ``MOT_THST_EXPO = 1``; with other values the firmware's linearisation is off and its
+integrators take up the difference, as on a real airframe.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from companion.config.vehicle import VehicleConfig
+from companion.estimation.types import VehicleMeasurement
+from sim_bridge.armed_plant import step_with_arm
+from sim_bridge.dxl.bus import VirtualDxlBus
+from sim_bridge.physics.airframes import MotorMap, motor_map
+from sim_bridge.plant.plant import PlantParams, PlantState, initial_state, on_ground
+from sim_bridge.plant.rotors import rotor_wrench_frd
+from sim_bridge.plant.sensors import SensorConfig, SensorSuite
+
+FIRMWARES = ("ardupilot", "px4")
+
+
+@dataclass(frozen=True)
+class PhysicsConfig:
+    vehicle: VehicleConfig
+    firmware: str  # "ardupilot" | "px4": whose motor order the commands are in
+    #: sensor models (None: the plant's truth)
+    sensors: SensorConfig | None = None
+    start_pos_ned_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    start_yaw_rad: float = 0.0
+    #: flat ground at NED z = 0 (the firmware boots on the ground); None: no ground (tests)
+    ground: bool = True
+    #: the plant steps at most this long per integration step; a frame is split evenly
+    max_substep_s: float = 0.001
+    #: geodetic origin of the local NED frame (PX4 SITL's default home, Zurich)
+    origin_lat_deg: float = 47.397742
+    origin_lon_deg: float = 8.545594
+    origin_alt_m: float = 488.0
+    #: Earth's field in NED at the origin (gauss): WMM-2025 at the default home (declination
+    #: 3.3 deg E, inclination 63.5 deg, 0.48 G). Change it with the origin, or the firmware's
+    #: compass consistency checks against its own WMM table will fail.
+    mag_ned_gauss: tuple[float, float, float] = (0.2137, 0.0123, 0.4296)
+
+    def __post_init__(self):
+        if self.firmware not in FIRMWARES:
+            raise ValueError(f"firmware must be one of {FIRMWARES}, got {self.firmware!r}")
+        if not self.max_substep_s > 0:
+            raise ValueError(f"max_substep_s must be > 0, got {self.max_substep_s}")
+
+
+@dataclass
+class PhysicsStats:
+    frames: int = 0
+    resets: int = 0
+
+
+class PhysicsCore:
+    def __init__(self, cfg: PhysicsConfig):
+        self.cfg = cfg
+        self.plant = PlantParams(cfg.vehicle, actuator_mode="rotors", joint_mode="servo",
+                                 ground_z_ned_m=0.0 if cfg.ground else None)
+        self.motors: MotorMap = motor_map(cfg.firmware, self.plant.rotors)
+        self.bus = VirtualDxlBus.open_manipulator_x()
+        self.stats = PhysicsStats()
+        self.reset()
+
+    def reset(self) -> None:
+        """Back to the start pose at t = 0 (the firmware restarted). The arm's servos keep
+        their state, as a real arm does when the flight controller reboots."""
+        self.state: PlantState = initial_state(self.plant, self.cfg.start_pos_ned_m, self.cfg.start_yaw_rad,
+                                               np.zeros(self.cfg.vehicle.arm.n_joints), hover=False)
+        self.bus.time_s = 0.0
+        self._suite = SensorSuite(self.cfg.sensors or SensorConfig(), self.cfg.vehicle.gravity_m_s2)
+        self.measurement: VehicleMeasurement = self._suite.sample(self.state)[0]
+        self.throttle_plant = np.zeros(self.plant.rotors.count)
+
+    @property
+    def t_s(self) -> float:
+        return self.state.t_s
+
+    @property
+    def on_ground(self) -> bool:
+        return on_ground(self.state, self.plant)
+
+    def step(self, throttle_fw: np.ndarray, dt_s: float) -> VehicleMeasurement:
+        """Advance by ``dt_s`` with motor throttles (k,) 0..1 in the firmware's motor order;
+        returns the sensor sample at the new time."""
+        k = self.plant.rotors.count
+        th = np.asarray(throttle_fw, dtype=float)
+        if th.shape != (k,):
+            raise ValueError(f"throttle has shape {th.shape}, the airframe has {k} motors")
+        if not (dt_s > 0 and math.isfinite(dt_s)):
+            raise ValueError(f"frame time must be > 0, got {dt_s}")
+        self.throttle_plant = self.motors.to_plant(np.clip(np.nan_to_num(th, nan=0.0), 0.0, 1.0))
+        speeds = self.throttle_plant * self.cfg.vehicle.rotors.max_speed_rad_s
+        n = max(1, math.ceil(dt_s / self.cfg.max_substep_s - 1e-9))
+        self.state = step_with_arm(self.state, self.plant, self.bus, speeds, dt_s / n, n)
+        self.measurement = self._suite.sample(self.state)[0]
+        self.stats.frames += 1
+        return self.measurement
+
+    def commanded_wrench(self) -> tuple[float, np.ndarray]:
+        """Collective thrust (N) and body torque (N m, FRD) the current throttles ask for
+        (at steady rotor speed), for the truth log."""
+        w = rotor_wrench_frd(self.plant.rotors, self.throttle_plant * self.cfg.vehicle.rotors.max_speed_rad_s)
+        return float(-w[2]), w[3:]

@@ -1,0 +1,96 @@
+"""``sim-bridge physics``: the truth plant as the physics engine of real ArduPilot or PX4 SITL."""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import contextlib
+import signal
+import sys
+import time
+
+BACKENDS = ("ardupilot-json", "px4-hil")
+DEFAULT_PORTS = {"ardupilot-json": 9002, "px4-hil": 4560}
+
+
+def add_physics_parser(sub) -> None:
+    p = sub.add_parser("physics", help="be the physics engine of real ArduPilot (JSON) or PX4 (HIL) SITL",
+                       description="Serve the truth plant to real autopilot firmware: ArduPilot SITL "
+                                   "(--model JSON) over UDP, or PX4 SITL's simulator_mavlink over TCP.")
+    p.add_argument("--vehicle", required=True, help="configs/vehicles/*.yaml")
+    p.add_argument("--backend", required=True, choices=BACKENDS)
+    p.add_argument("--arm-pty", default=None, help="symlink path for the virtual Dynamixel bus")
+    p.add_argument("--host", default="0.0.0.0", help="address to listen on (default all)")
+    p.add_argument("--port", type=int, default=None,
+                   help="UDP port (ardupilot-json, default 9002) or TCP port (px4-hil, default 4560)")
+    p.add_argument("--log", default=None, help="truth log CSV, one row per physics frame")
+    p.add_argument("--sensors", default=None, help="sensor models, e.g. configs/sensors/realistic.yaml "
+                                                    "(default: the plant's truth)")
+    p.add_argument("--rate", type=float, default=250.0,
+                   help="px4-hil: HIL_SENSOR rate = physics frame rate, Hz (ArduPilot sets its own)")
+    p.add_argument("--pwm-min", type=float, default=1000.0, help="ardupilot-json: PWM of zero throttle, us")
+    p.add_argument("--pwm-max", type=float, default=2000.0, help="ardupilot-json: PWM of full throttle, us")
+    p.add_argument("--duration", type=float, default=None, help="stop after this simulated time (s)")
+    p.set_defaults(func=_run)
+
+
+def _run(args: argparse.Namespace) -> int:
+    from companion.config.vehicle import load_vehicle
+    from companion.config.yamlio import ConfigError
+    from sim_bridge.armed_plant import TruthLog
+    from sim_bridge.physics.airframes import AirframeError
+    from sim_bridge.physics.core import PhysicsConfig, PhysicsCore
+    from sim_bridge.physics.servers import ArduPilotJsonServer, Px4HilServer
+    from sim_bridge.scenario.config import load_sensors
+
+    port = args.port if args.port is not None else DEFAULT_PORTS[args.backend]
+    if not 0 <= port < 65536:
+        print(f"error: --port must be 0-65535, got {port}", file=sys.stderr)
+        return 2
+    try:
+        sensors = load_sensors(args.sensors) if args.sensors else None
+        firmware = "ardupilot" if args.backend == "ardupilot-json" else "px4"
+        core = PhysicsCore(PhysicsConfig(load_vehicle(args.vehicle), firmware, sensors=sensors))
+    except (ValueError, ConfigError, AirframeError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+
+    async def main() -> None:
+        stop = asyncio.Event()
+        loop = asyncio.get_running_loop()
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            loop.add_signal_handler(sig, stop.set)
+        async with contextlib.AsyncExitStack() as stack:
+            tlog = stack.enter_context(TruthLog(args.log)) if args.log else None
+            if args.arm_pty:
+                from sim_bridge.dxl.pty_server import PtyDxlServer
+
+                await stack.enter_async_context(PtyDxlServer(core.bus, args.arm_pty, clock=None))
+            if args.backend == "ardupilot-json":
+                server = ArduPilotJsonServer(core, args.host, port, truth_log=tlog,
+                                             pwm_min_us=args.pwm_min, pwm_max_us=args.pwm_max)
+            else:
+                server = Px4HilServer(core, args.host, port, rate_hz=args.rate, truth_log=tlog)
+            await stack.enter_async_context(server)
+            proto = "UDP" if args.backend == "ardupilot-json" else "TCP"
+            print(f"sim-bridge physics: {args.backend} on {proto} {args.host}:{server.port}, "
+                  f"{core.plant.rotors.count} motors ({core.plant.rotors.params.frame}, {firmware} order "
+                  f"{[int(i) for i in core.motors.plant_index]} -> plant rotors)"
+                  + (f", arm on {args.arm_pty}" if args.arm_pty else ""), flush=True)
+            wall0 = last = time.monotonic()
+            while not stop.is_set() and (args.duration is None or core.t_s < args.duration):
+                with contextlib.suppress(TimeoutError):
+                    await asyncio.wait_for(stop.wait(), 0.1)
+                if time.monotonic() - last >= 5.0:
+                    last = time.monotonic()
+                    print(f"sim-bridge physics: t={core.t_s:.2f} s, {server.stats}", flush=True)
+            wall = time.monotonic() - wall0
+            print(f"sim-bridge physics: stopped at t={core.t_s:.2f} s after {wall:.1f} s wall; {server.stats}",
+                  flush=True)
+
+    try:
+        asyncio.run(main())
+    except OSError as exc:  # port in use, pty path not writable
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    return 0
