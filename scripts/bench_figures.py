@@ -267,6 +267,40 @@ def e2e_figures() -> dict:
             "targets": {"loop_rate_hz_min": 200, "jitter_ms_p99_max": 2.0}}
 
 
+def physics_figures(frames: int = 2000) -> dict:
+    """``sim-bridge physics`` per-frame cost, in process (decode, plant + arm step, sensors,
+    reply encode), for the JSON backend at SITL's 1200 Hz and PX4's 250 Hz HIL rate."""
+    import struct
+
+    from pymavlink.dialects.v20 import common as mavlink
+
+    from companion.config.vehicle import load_vehicle
+    from sim_bridge.physics.core import PhysicsConfig, PhysicsCore
+    from sim_bridge.physics.servers import ArduPilotJsonServer, Px4HilServer
+
+    v = load_vehicle(ROOT / "configs/vehicles/paper_hexa.yaml")
+    out = {}
+    srv = ArduPilotJsonServer(PhysicsCore(PhysicsConfig(v, "ardupilot", ground=False, start_pos_ned_m=(0, 0, -50))))
+    pkts = [struct.pack("<HHI16H", 18458, 1200, f, *([1500] * 6 + [1000] * 10)) for f in range(1, frames + 1)]
+    t0 = time.perf_counter()
+    for p in pkts:
+        srv.handle_datagram(p, ("127.0.0.1", 1))
+    wall = time.perf_counter() - t0
+    out["ardupilot_json_1200hz"] = {"us_per_frame": round(wall / frames * 1e6, 1),
+                                    "realtime_factor": round(frames / 1200 / wall, 2)}
+    srv = Px4HilServer(PhysicsCore(PhysicsConfig(v, "px4", ground=False, start_pos_ned_m=(0, 0, -50))))
+    mav = mavlink.MAVLink(None)
+    msgs = [mav.hil_actuator_controls_encode(f * 4000, [0.6] * 6 + [0.0] * 10, 128, 1) for f in range(1, frames + 1)]
+    t0 = time.perf_counter()
+    for m in msgs:
+        for r in srv.handle_message(m):
+            r.pack(mav)
+    wall = time.perf_counter() - t0
+    out["px4_hil_250hz"] = {"us_per_frame": round(wall / frames * 1e6, 1),
+                            "realtime_factor": round(frames * 0.004 / wall, 2)}
+    return out
+
+
 def main() -> int:
     figures = {
         "machine": {"python": sys.version.split()[0], "platform": platform.platform(),
@@ -276,6 +310,7 @@ def main() -> int:
         "codec": codec_figures(),
         "control_and_sim": control_figures(),
         "bridge": bridge_figures(),
+        "physics_backends": physics_figures(),
         "end_to_end": e2e_figures(),
     }
     json.dump(figures, sys.stdout, indent=2)
