@@ -42,8 +42,10 @@ def step_with_arm(state: PlantState, plant: PlantParams, bus: VirtualDxlBus, spe
     servos = bus.servos
     for _ in range(substeps):
         bus.advance_to(state.t_s)
+        on = [servos[i].torque_on for i in ARM_IDS]
         goals = ServoGoals(np.array([servos[i].position_rad for i in ARM_IDS]),
-                           np.array([servos[i].velocity_rad_s for i in ARM_IDS]), state.t_s)
+                           np.array([servos[i].velocity_rad_s for i in ARM_IDS]), state.t_s,
+                           None if all(on) else np.array(on))
         state = plant_step(state, PlantInputs(act, goals), plant, dt_s)
     for j, i in enumerate(ARM_IDS):
         servos[i].report_measured(float(state.rigid.q_rad[j]), float(state.rigid.dq_rad_s[j]))

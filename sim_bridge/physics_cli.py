@@ -24,6 +24,8 @@ def add_physics_parser(sub) -> None:
     p.add_argument("--port", type=int, default=None,
                    help="UDP port (ardupilot-json, default 9002) or TCP port (px4-hil, default 4560)")
     p.add_argument("--log", default=None, help="truth log CSV, one row per physics frame")
+    p.add_argument("--faults", default=None,
+                   help="plant-side faults to inject, configs/faults/*.yaml (Dynamixel, IMU, gusts, payload, rotor)")
     p.add_argument("--sensors", default=None, help="sensor models, e.g. configs/sensors/realistic.yaml "
                                                     "(default: the plant's truth)")
     p.add_argument("--rate", type=float, default=250.0,
@@ -38,6 +40,7 @@ def _run(args: argparse.Namespace) -> int:
     from companion.config.vehicle import load_vehicle
     from companion.config.yamlio import ConfigError
     from sim_bridge.armed_plant import TruthLog
+    from sim_bridge.faults.schedule import load_faults
     from sim_bridge.physics.airframes import AirframeError
     from sim_bridge.physics.core import PhysicsConfig, PhysicsCore
     from sim_bridge.physics.servers import ArduPilotJsonServer, Px4HilServer
@@ -49,8 +52,9 @@ def _run(args: argparse.Namespace) -> int:
         return 2
     try:
         sensors = load_sensors(args.sensors) if args.sensors else None
+        faults = load_faults(args.faults) if args.faults else None
         firmware = "ardupilot" if args.backend == "ardupilot-json" else "px4"
-        core = PhysicsCore(PhysicsConfig(load_vehicle(args.vehicle), firmware, sensors=sensors))
+        core = PhysicsCore(PhysicsConfig(load_vehicle(args.vehicle), firmware, sensors=sensors, faults=faults))
     except (ValueError, ConfigError, AirframeError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

@@ -27,24 +27,36 @@ def add_run_parser(sub) -> None:
     p.add_argument("--control-rate", type=float, default=250.0, help="inner-loop rate, Hz")
     p.add_argument("--sensors", default=None,
                    help="sensor models for the telemetry, e.g. configs/sensors/realistic.yaml (default: truth)")
+    p.add_argument("--faults", default=None, help="faults to inject, configs/faults/*.yaml")
+    p.add_argument("--signing-key-file", default=None,
+                   help="MAVLink 2 signing key file (mode 0600, 32 bytes or 64 hex chars): sign "
+                        "everything, reject unsigned, badly signed and replayed messages")
+    p.add_argument("--trusted-sysid", type=int, action="append", default=None, metavar="SYSID",
+                   help="obey arm / mode / takeoff / land only from these systems (repeatable; default any)")
     p.set_defaults(func=_run)
 
 
 def _run(args: argparse.Namespace) -> int:
     from companion.config.vehicle import load_vehicle
     from companion.config.yamlio import ConfigError
+    from companion.link.signing import SigningKeyError, fingerprint, load_signing_key
     from sim_bridge.autopilot.bridge import BridgeConfig, SimBridge
+    from sim_bridge.faults.schedule import load_faults
     from sim_bridge.scenario.config import load_sensors
 
     try:
         sensors = load_sensors(args.sensors) if args.sensors else None
-        cfg = BridgeConfig(load_vehicle(args.vehicle), dialect=args.dialect, sensors=sensors,
+        faults = load_faults(args.faults) if args.faults else None
+        key = load_signing_key(args.signing_key_file) if args.signing_key_file else None
+        cfg = BridgeConfig(load_vehicle(args.vehicle), dialect=args.dialect, sensors=sensors, faults=faults,
+                           signing_key=key,
+                           trusted_systems=tuple(args.trusted_sysid) if args.trusted_sysid else None,
                            mavlink_urls=tuple(args.mavlink or (
                                ("udpout:127.0.0.1:14540", "udpout:127.0.0.1:14550") if args.dialect == "px4"
                                else ("tcpin:127.0.0.1:5760", "udpout:127.0.0.1:14550"))),
                            arm_pty=args.arm_pty, speed=args.speed, lockstep=args.lockstep,
                            control_rate_hz=args.control_rate, log_path=args.log)
-    except (ValueError, ConfigError) as exc:  # ConfigError names file, key and line
+    except (ValueError, ConfigError, SigningKeyError) as exc:  # ConfigError names file, key and line
         print(f"error: {exc}", file=sys.stderr)
         return 2
 
@@ -56,13 +68,19 @@ def _run(args: argparse.Namespace) -> int:
         async with SimBridge(cfg) as br:
             print(f"sim-bridge: {cfg.dialect} on {', '.join(cfg.mavlink_urls)}"
                   + (f", arm on {cfg.arm_pty}" if cfg.arm_pty else "")
-                  + (" (lockstep)" if cfg.lockstep else f" at {cfg.speed:g}x"), flush=True)
+                  + (" (lockstep)" if cfg.lockstep else f" at {cfg.speed:g}x")
+                  + (f", faults {faults.name}" if faults else "")
+                  + (f", signed (key {fingerprint(key)})" if key else ""), flush=True)
             wall0 = time.monotonic()
             await br.run(duration_s=args.duration, stop=stop)
             wall = time.monotonic() - wall0
             print(f"sim-bridge: stopped at t={br.t:.2f} s after {wall:.2f} s wall "
                   f"({br.t / wall if wall > 0 else 0:.1f}x), {br.stats.messages_in} messages in, "
-                  f"{br.stats.bad_data} bad, counters {br.autopilot.counters}", flush=True)
+                  f"{br.stats.bad_data} bad, {br.stats.signing_rejects} signing rejects, "
+                  f"counters {br.autopilot.counters}", flush=True)
+            if br.faults is not None:
+                print(f"sim-bridge: faults {br.faults.events}, link {br.faults.link.counters}, "
+                      f"arm bus {br.bus.counters}", flush=True)
 
     from sim_bridge.autopilot.bridge import BridgeError
 

@@ -147,6 +147,13 @@ class ArduCopterAutopilot(AutopilotBase):
         self._enter(LAND if mode == RTL else mode)
         return self._ack(cmd, ACK)
 
+    def operator_mode(self, name: str, t: float) -> None:
+        for mode, n in MODE_NAMES.items():
+            if n == name:
+                self._enter(LAND if mode == RTL else mode)
+                return
+        raise ValueError(f"ArduCopter mode {name!r} is not one of {sorted(MODE_NAMES.values())}")
+
     def _enter(self, mode: int) -> None:
         if mode != self.mode:
             self.pos_mem = pos_memory()

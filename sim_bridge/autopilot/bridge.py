@@ -17,11 +17,13 @@ angles are what the client reads back (Present Position / Velocity).
 from __future__ import annotations
 
 import asyncio
+import heapq
+import itertools
 import logging
 import os
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 os.environ.setdefault("MAVLINK20", "1")  # before pymavlink is imported: MAVLink 2 framing
 
@@ -30,6 +32,7 @@ from pymavlink import mavutil  # noqa: E402
 from pymavlink.dialects.v20 import common as mavlink  # noqa: E402
 
 from companion.config.vehicle import VehicleConfig  # noqa: E402
+from companion.link.signing import enable_signing, signing_rejects  # noqa: E402
 from companion.model.frames import quat_wxyz_from_rpy, rpy_from_R  # noqa: E402
 from sim_bridge.armed_plant import TruthLog, step_with_arm  # noqa: E402
 from sim_bridge.autopilot.ardupilot import ArduCopterAutopilot  # noqa: E402
@@ -37,6 +40,8 @@ from sim_bridge.autopilot.inner_loop import Allocator  # noqa: E402
 from sim_bridge.autopilot.px4 import Px4Autopilot  # noqa: E402
 from sim_bridge.dxl.bus import VirtualDxlBus  # noqa: E402
 from sim_bridge.dxl.pty_server import PtyDxlServer  # noqa: E402
+from sim_bridge.faults.injector import FaultInjector  # noqa: E402
+from sim_bridge.faults.schedule import FaultSchedule  # noqa: E402
 from sim_bridge.plant.multibody import gravity_dir_frd  # noqa: E402
 from sim_bridge.plant.plant import PlantParams, initial_state, on_ground  # noqa: E402
 from sim_bridge.plant.rotors import mix  # noqa: E402
@@ -67,6 +72,15 @@ class BridgeConfig:
     lockstep_timeout_s: float = 10.0  # wall seconds without a setpoint before lockstep gives up
     #: sensor models applied to the vehicle telemetry (None: the plant's truth)
     sensors: SensorConfig | None = None
+    #: faults to inject (configs/faults/*.yaml), None: none
+    faults: FaultSchedule | None = None
+    #: MAVLink 2 signing key (32 bytes, from a 0600 key file); None: signing off
+    signing_key: bytes | None = field(default=None, repr=False)
+    #: systems whose arm / mode / takeoff / land commands are obeyed (None: any)
+    trusted_systems: tuple[int, ...] | None = None
+    #: lockstep: while a MAVLink fault is active, step anyway after this long (wall s) without
+    #: a setpoint (the lost one will not come)
+    lockstep_grace_s: float = 0.02
 
     def __post_init__(self):
         if self.dialect not in DIALECTS:
@@ -85,6 +99,8 @@ class BridgeStats:
     bad_data: int = 0
     messages_out: int = 0
     lockstep_waits: int = 0
+    lockstep_grace_steps: int = 0
+    signing_rejects: int = 0
 
 
 class SimBridge:
@@ -93,7 +109,11 @@ class SimBridge:
     def __init__(self, cfg: BridgeConfig, clock: Callable[[], float] = time.monotonic):
         self.cfg = cfg
         self.clock = clock
-        self.plant = PlantParams(cfg.vehicle, actuator_mode="rotors", joint_mode="servo", ground_z_ned_m=0.0)
+        k = cfg.vehicle.rotors.count
+        self.faults = (FaultInjector(cfg.faults, 1.0 / cfg.control_rate_hz, k)
+                       if cfg.faults is not None else None)
+        self.plant = PlantParams(cfg.vehicle, actuator_mode="rotors", joint_mode="servo", ground_z_ned_m=0.0,
+                                 **({"disturbances": self.faults.disturbances()} if self.faults else {}))
         self.state = initial_state(self.plant, cfg.start_pos_ned_m, 0.0, np.zeros(cfg.vehicle.arm.n_joints),
                                    hover=False)
         alloc = Allocator.for_rotors(self.plant.rotors)
@@ -105,6 +125,8 @@ class SimBridge:
             hover = self.plant.model(0.0).mass_total_kg * cfg.vehicle.gravity_m_s2 / alloc.max_thrust_n
             self.autopilot = ArduCopterAutopilot(alloc, cfg.vehicle.gravity_m_s2, sysid=cfg.sysid,
                                                  mav_type=mav_type, hover_thrust=hover)
+        if cfg.trusted_systems is not None:
+            self.autopilot.trusted_systems = frozenset(cfg.trusted_systems)
         self.bus = VirtualDxlBus.open_manipulator_x()
         self.t = 0.0
         self.stats = BridgeStats()
@@ -113,8 +135,13 @@ class SimBridge:
         self._next_due: dict[str, float] = {}  # name -> simulated time it was last due
         self._log: TruthLog | None = None
         self._sp_count_seen = 0
-        self._suite = SensorSuite(cfg.sensors, cfg.vehicle.gravity_m_s2) if cfg.sensors else None
+        sensors = cfg.sensors or (SensorConfig() if self.faults and self.faults.has_imu_faults else None)
+        self._suite = SensorSuite(sensors, cfg.vehicle.gravity_m_s2) if sensors else None
         self._meas = None  # this period's sensor sample (autopilot-side "EKF output")
+        # impaired MAVLink: (release time, seq, conn, message) in each direction
+        self._delayed_out: list = []
+        self._delayed_in: list = []
+        self._seq = itertools.count()
 
     # ------------------------------------------------------------------ lifecycle
     async def __aenter__(self) -> SimBridge:
@@ -125,8 +152,11 @@ class SimBridge:
                 if not port.isdigit() or not 0 < int(port) < 65536:
                     raise BridgeError(f"MAVLink endpoint {url!r}: port must be 1-65535")
             try:
-                self._conns.append(mavutil.mavlink_connection(url, source_system=self.cfg.sysid,
-                                                              source_component=1, autoreconnect=True))
+                conn = mavutil.mavlink_connection(url, source_system=self.cfg.sysid, source_component=1,
+                                                  autoreconnect=True)
+                if self.cfg.signing_key is not None:
+                    enable_signing(conn.mav, self.cfg.signing_key, link_id=len(self._conns))
+                self._conns.append(conn)
             except (OSError, OverflowError, ValueError) as exc:
                 for c in self._conns:
                     c.close()
@@ -148,6 +178,17 @@ class SimBridge:
 
     # ------------------------------------------------------------------ I/O
     def _send(self, conn, msg) -> None:
+        if self.faults is not None:
+            delays = self.faults.link.decide(self.t, "from_vehicle")
+            for d in delays:
+                if d > 0.0:
+                    heapq.heappush(self._delayed_out, (self.t + d, next(self._seq), conn, msg))
+                else:
+                    self._send_now(conn, msg)
+            return
+        self._send_now(conn, msg)
+
+    def _send_now(self, conn, msg) -> None:
         try:
             conn.mav.send(msg)
             self.stats.messages_out += 1
@@ -159,6 +200,12 @@ class SimBridge:
             self._send(c, msg)
 
     def _poll(self) -> None:
+        while self._delayed_out and self._delayed_out[0][0] <= self.t + 1e-9:
+            _, _, c, m = heapq.heappop(self._delayed_out)
+            self._send_now(c, m)
+        while self._delayed_in and self._delayed_in[0][0] <= self.t + 1e-9:
+            _, _, c, m = heapq.heappop(self._delayed_in)
+            self._handle(c, m)
         for c in self._conns:
             while True:
                 try:
@@ -173,8 +220,20 @@ class SimBridge:
                 self.stats.messages_in += 1
                 if m.get_srcSystem() == self.cfg.sysid and m.get_srcComponent() == 1:
                     continue  # our own echo on a broadcast link
-                for reply in self.autopilot.on_message(m, self.t):
-                    self._send(c, reply)
+                if self.faults is None:
+                    self._handle(c, m)
+                    continue
+                for d in self.faults.link.decide(self.t, "to_vehicle"):
+                    if d > 0.0:
+                        heapq.heappush(self._delayed_in, (self.t + d, next(self._seq), c, m))
+                    else:
+                        self._handle(c, m)
+        if self.cfg.signing_key is not None:
+            self.stats.signing_rejects = sum(signing_rejects(c.mav) for c in self._conns)
+
+    def _handle(self, conn, m) -> None:
+        for reply in self.autopilot.on_message(m, self.t):
+            self._send(conn, reply)
 
     # ------------------------------------------------------------------ telemetry
     def _telemetry(self, name: str):
@@ -256,14 +315,24 @@ class SimBridge:
         dt = 1.0 / cfg.physics_rate_hz
         div = int(round(cfg.physics_rate_hz / cfg.control_rate_hz))
         dt_c = dt * div
+        fi = self.faults
+        if fi is not None:
+            fi.tick(self.t)
+            fi.apply_bus(self.t, self.bus)
+            for mode in fi.mode_switches(self.t):
+                ap.operator_mode(mode, self.t)
         self._poll()
         ap.observe(self.state, on_ground(self.state, self.plant), self.t)
         thrust, torque = ap.control(self.t, self.state, dt_c)
         speeds = mix(self.plant.rotors, thrust, torque) if ap.armed else np.zeros(self.plant.rotors.count)
+        if fi is not None:
+            speeds = speeds * fi.rotor_speed_scale(self.t)
         self.state = step_with_arm(self.state, self.plant, self.bus, speeds, dt, div)
         self.t = self.state.t_s
         if self._suite is not None:
             self._meas = self._suite.sample(self.state)[0]
+            if fi is not None:
+                self._meas = fi.imu(self.t, self._meas)
         self._send_due_telemetry()
         if self._log is not None:
             self._log.write(self.state, thrust, torque, self.autopilot.armed, self.autopilot.mode_name)
@@ -278,13 +347,19 @@ class SimBridge:
             # Lockstep waits for the client's setpoint each period, except when the vehicle is
             # armed in an autonomous mode (AUTO.LAND / LOITER / TAKEOFF, a failsafe): nobody's
             # setpoint matters then, so it runs on, paced at --speed, until the client is back.
-            free = self.autopilot.armed and self.autopilot.runs_autonomously()
+            # An outage runs free too: nothing the client sends can arrive.
+            free = (self.autopilot.armed and self.autopilot.runs_autonomously()) or (
+                self.faults is not None and self.faults.link.outage(self.t))
             if self.cfg.lockstep and self.t > 0 and not free:
                 waited = self.clock()
+                impaired = self.faults is not None and self.faults.link.any_active(self.t)
                 while self.autopilot.counters["setpoints"] == self._sp_count_seen:
                     self._poll()
                     if self.autopilot.armed and self.autopilot.runs_autonomously():
                         break  # a command just handed the vehicle to the autopilot
+                    if impaired and self.clock() - waited > self.cfg.lockstep_grace_s:
+                        self.stats.lockstep_grace_steps += 1
+                        break  # the setpoint (or the state it answers) was lost on the link
                     now = self.clock()
                     if now - last_hb_wall > 0.5:
                         self._broadcast(self.autopilot.heartbeat())

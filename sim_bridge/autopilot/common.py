@@ -22,6 +22,10 @@ TEMP_REJECTED = mavlink.MAV_RESULT_TEMPORARILY_REJECTED
 DENIED = mavlink.MAV_RESULT_DENIED
 UNSUPPORTED = mavlink.MAV_RESULT_UNSUPPORTED
 FAILED = mavlink.MAV_RESULT_FAILED
+#: commands refused from a system that is not trusted (when a trust list is set)
+UNTRUSTED_REFUSED = frozenset((mavlink.MAV_CMD_COMPONENT_ARM_DISARM, mavlink.MAV_CMD_DO_SET_MODE,
+                               mavlink.MAV_CMD_NAV_TAKEOFF, mavlink.MAV_CMD_NAV_LAND,
+                               mavlink.MAV_CMD_NAV_RETURN_TO_LAUNCH))
 FORCE_MAGIC = 21196
 
 MSG_ID_TO_NAME = {mavlink.MAVLINK_MSG_ID_HEARTBEAT: "HEARTBEAT", mavlink.MAVLINK_MSG_ID_SYS_STATUS: "SYS_STATUS",
@@ -79,8 +83,13 @@ class AutopilotBase:
         self.default_rates_hz = dict(default_rates_hz)
         self.rates_hz = dict(default_rates_hz)
         self.counters = {"setpoints": 0, "setpoints_ignored_mode": 0, "setpoints_wrong_target": 0,
-                         "setpoints_invalid": 0, "commands": 0, "commands_unsupported": 0,
-                         "param_errors": 0, "handler_errors": 0}
+                         "setpoints_invalid": 0, "setpoints_foreign": 0, "commands": 0,
+                         "commands_unsupported": 0, "commands_untrusted": 0, "param_errors": 0,
+                         "handler_errors": 0}
+        #: systems whose arm / disarm / mode commands are obeyed (None: any)
+        self.trusted_systems: frozenset[int] | None = None
+        #: (sysid, compid) whose setpoints fly the vehicle while they are fresh (< 0.5 s)
+        self.setpoint_owner: tuple[int, int] | None = None
         self.last_thrust_norm = 0.0
         self.last_q_sp = np.array([1.0, 0.0, 0.0, 0.0])
         self.last_rates_sp = np.zeros(3)
@@ -176,6 +185,12 @@ class AutopilotBase:
         if not self._for_me(msg):
             self.counters["setpoints_wrong_target"] += 1
             return []
+        src = (msg.get_srcSystem(), msg.get_srcComponent())
+        if (self.setpoint_owner not in (None, src) and self.setpoint is not None
+                and t - self.setpoint.t_s < 0.5):
+            # another component streams while the owner's setpoints are fresh: not obeyed
+            self.counters["setpoints_foreign"] += 1
+            return []
         m = msg.type_mask
         q = None
         if not m & mavlink.ATTITUDE_TARGET_TYPEMASK_ATTITUDE_IGNORE:
@@ -196,6 +211,7 @@ class AutopilotBase:
             return [self._text(mavlink.MAV_SEVERITY_WARNING, "SET_ATTITUDE_TARGET: thrust not finite, dropped")]
         thrust = None if m & mavlink.ATTITUDE_TARGET_TYPEMASK_THROTTLE_IGNORE else float(np.clip(msg.thrust, 0.0, 1.0))
         self.setpoint = AttitudeSetpoint(t, q, rates, thrust)
+        self.setpoint_owner = src
         self.sp_times.append(t)
         self.counters["setpoints"] += 1
         if not self._setpoint_in_use():
@@ -217,6 +233,10 @@ class AutopilotBase:
             return []
         self.counters["commands"] += 1
         cmd = msg.command
+        if (self.trusted_systems is not None and cmd in UNTRUSTED_REFUSED
+                and msg.get_srcSystem() not in self.trusted_systems):
+            self.counters["commands_untrusted"] += 1
+            return self._ack(cmd, DENIED, f"command {cmd} from untrusted system {msg.get_srcSystem()}")
         if msg.get_type() == "COMMAND_INT":
             p = [msg.param1, msg.param2, msg.param3, msg.param4, msg.x, msg.y, msg.z]
         else:
@@ -240,6 +260,11 @@ class AutopilotBase:
             self.counters["commands_unsupported"] += 1
             return self._ack(cmd, UNSUPPORTED)
         return out
+
+    def operator_mode(self, name: str, t: float) -> None:
+        """A ground station or RC switch puts the vehicle in mode ``name`` (fault injection:
+        the operator takes over). Raises ValueError for a mode the dialect does not have."""
+        raise NotImplementedError
 
     def _arm_now(self) -> None:
         """The checks passed: arm, reset the loops, home and hold here."""

@@ -185,6 +185,14 @@ class Px4Autopilot(AutopilotBase):
         if mode == (AUTO, AUTO_TAKEOFF):
             self.takeoff_z = self.home[2] - self.params["MIS_TAKEOFF_ALT"]
 
+    def operator_mode(self, name: str, t: float) -> None:
+        for mode, n in MODE_NAMES.items():
+            if n == name:
+                self._enter(mode)
+                self.pending.append(self._text(mavlink.MAV_SEVERITY_INFO, f"Mode {name} (operator)"))
+                return
+        raise ValueError(f"PX4 mode {name!r} is not one of {sorted(MODE_NAMES.values())}")
+
     # ------------------------------------------------------------------ control
     def _offboard_lost(self, t: float) -> None:
         act = int(self.params["COM_OBL_RC_ACT"])

@@ -4,6 +4,7 @@ servos, with fault injection. Pure: ``handle(packet)`` returns the reply bytes; 
 
 from __future__ import annotations
 
+import random
 from collections.abc import Iterable
 from dataclasses import dataclass, field
 
@@ -21,6 +22,9 @@ class DxlFaults:
     extra_delay_s: float = 0.0  # added to every reply's return delay
     vanished_ids: set[int] = field(default_factory=set)  # servos that no longer answer
     oversize_next_replies: int = 0  # append junk params (declared length grows) to N replies
+    drop_percent: float = 0.0  # each status packet is swallowed with this probability (%)
+    corrupt_percent: float = 0.0  # each status packet gets a bad CRC with this probability (%)
+    rng: random.Random = field(default_factory=lambda: random.Random(0))
 
 
 @dataclass
@@ -73,17 +77,18 @@ class VirtualDxlBus:
 
     def _apply_faults(self, replies: list[bytes]) -> list[bytes]:
         out = []
+        f = self.faults
         for r in replies:
-            if self.faults.drop_next_replies > 0:
-                self.faults.drop_next_replies -= 1
+            if f.drop_next_replies > 0 or (f.drop_percent and f.rng.random() * 100 < f.drop_percent):
+                f.drop_next_replies = max(0, f.drop_next_replies - 1)
                 self.counters.dropped += 1
                 continue
             if self.faults.oversize_next_replies > 0:
                 self.faults.oversize_next_replies -= 1
                 body = r[7:-2] + bytes(300)
                 r = P.frame(r[4], body, do_stuff=False)
-            if self.faults.corrupt_next_replies > 0:
-                self.faults.corrupt_next_replies -= 1
+            if f.corrupt_next_replies > 0 or (f.corrupt_percent and f.rng.random() * 100 < f.corrupt_percent):
+                f.corrupt_next_replies = max(0, f.corrupt_next_replies - 1)
                 self.counters.corrupted += 1
                 r = r[:-1] + bytes(((r[-1] ^ 0x5A),))
             out.append(r)

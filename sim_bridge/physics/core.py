@@ -23,6 +23,8 @@ from companion.config.vehicle import VehicleConfig
 from companion.estimation.types import VehicleMeasurement
 from sim_bridge.armed_plant import step_with_arm
 from sim_bridge.dxl.bus import VirtualDxlBus
+from sim_bridge.faults.injector import PLANT_ONLY_KINDS, FaultInjector
+from sim_bridge.faults.schedule import FaultSchedule
 from sim_bridge.physics.airframes import MotorMap, motor_map
 from sim_bridge.plant.plant import PlantParams, PlantState, initial_state, on_ground
 from sim_bridge.plant.rotors import rotor_wrench_frd
@@ -51,8 +53,17 @@ class PhysicsConfig:
     #: 3.3 deg E, inclination 63.5 deg, 0.48 G). Change it with the origin, or the firmware's
     #: compass consistency checks against its own WMM table will fail.
     mag_ned_gauss: tuple[float, float, float] = (0.2137, 0.0123, 0.4296)
+    #: plant-side faults (configs/faults/*.yaml): Dynamixel, IMU, gusts, payload, rotor loss.
+    #: MAVLink and mode faults belong to the firmware's own links and are refused here.
+    faults: FaultSchedule | None = None
 
     def __post_init__(self):
+        if self.faults is not None:
+            bad = sorted({f.kind for f in self.faults.faults if f.kind not in PLANT_ONLY_KINDS})
+            if bad:
+                raise ValueError(f"{self.faults.source}: {bad} cannot be injected by the physics backend "
+                                 f"(the firmware owns its MAVLink links and modes); plant faults: "
+                                 f"{list(PLANT_ONLY_KINDS)}")
         if self.firmware not in FIRMWARES:
             raise ValueError(f"firmware must be one of {FIRMWARES}, got {self.firmware!r}")
         if not self.max_substep_s > 0:
@@ -68,8 +79,11 @@ class PhysicsStats:
 class PhysicsCore:
     def __init__(self, cfg: PhysicsConfig):
         self.cfg = cfg
+        k = cfg.vehicle.rotors.count
+        self.faults = FaultInjector(cfg.faults, cfg.max_substep_s, k) if cfg.faults is not None else None
         self.plant = PlantParams(cfg.vehicle, actuator_mode="rotors", joint_mode="servo",
-                                 ground_z_ned_m=0.0 if cfg.ground else None)
+                                 ground_z_ned_m=0.0 if cfg.ground else None,
+                                 **({"disturbances": self.faults.disturbances()} if self.faults else {}))
         self.motors: MotorMap = motor_map(cfg.firmware, self.plant.rotors)
         self.bus = VirtualDxlBus.open_manipulator_x()
         self.stats = PhysicsStats()
@@ -104,9 +118,16 @@ class PhysicsCore:
             raise ValueError(f"frame time must be > 0, got {dt_s}")
         self.throttle_plant = self.motors.to_plant(np.clip(np.nan_to_num(th, nan=0.0), 0.0, 1.0))
         speeds = self.throttle_plant * self.cfg.vehicle.rotors.max_speed_rad_s
+        fi = self.faults
+        if fi is not None:
+            fi.tick(self.t_s)
+            fi.apply_bus(self.t_s, self.bus)
+            speeds = speeds * fi.rotor_speed_scale(self.t_s)
         n = max(1, math.ceil(dt_s / self.cfg.max_substep_s - 1e-9))
         self.state = step_with_arm(self.state, self.plant, self.bus, speeds, dt_s / n, n)
         self.measurement = self._suite.sample(self.state)[0]
+        if fi is not None:
+            self.measurement = fi.imu(self.t_s, self.measurement)
         self.stats.frames += 1
         return self.measurement
 

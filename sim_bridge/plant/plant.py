@@ -58,6 +58,9 @@ class ServoGoals:
     q_goal_rad: np.ndarray
     dq_goal_rad_s: np.ndarray
     issued_t_s: float = 0.0
+    #: (n,) bool, joints whose servo has torque on (None: all); a servo with torque off (or
+    #: shut down by a hardware error) applies no torque and its joint swings freely
+    torque_on: np.ndarray | None = None
 
 
 @dataclass(frozen=True, eq=False)
@@ -174,6 +177,8 @@ def plant_step(state: PlantState, inputs: PlantInputs, params: PlantParams, dt_s
             raise TypeError("servo joints take ServoGoals")
         q_goal = joints.q_goal_rad + joints.dq_goal_rad_s * (t - joints.issued_t_s)
         tau_j = servo_torque(params.servo, q_goal, joints.dq_goal_rad_s, s.q_rad, s.dq_rad_s)
+        if joints.torque_on is not None:
+            tau_j = np.where(joints.torque_on, tau_j, 0.0)
         acc = accelerations(tm, s, wrench, tau_joints_nm=tau_j)
         nxt = integrate(tm, s, acc.dv, dt_s)
     if params.ground_z_ned_m is not None and nxt.q_pin[2] >= params.ground_z_ned_m:
