@@ -153,6 +153,12 @@ class OpenManipulatorX:
                 out[i] = HardwareError(hw)
         return out
 
+    async def hardware_error_poll(self) -> dict[int, HardwareError]:
+        """Hardware Error Status of every joint in one sync read (the flight loop's periodic
+        check: fast sync reads and sync writes carry no alert bit back)."""
+        blocks = await self.bus.sync_read(70, 1, self.config.joint_ids)
+        return {i: HardwareError(b[0]) for i, b in blocks.items() if b[0]}
+
     async def _refuse_if_faulted(self) -> None:
         faulted = set(self.bus.alerts) & set(self.all_ids)
         if faulted:

@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
-import csv
+import dataclasses
 import json
 import logging
 import math
@@ -42,10 +42,13 @@ from companion.control.setpoint import (
 from companion.control.types import ControllerFault, Reference
 from companion.estimation.estimator import estimate, estimator_initial_memory
 from companion.estimation.types import JointMeasurement
+from companion.flight_log import FlightLogWriter, Histogram
 from companion.link.mav import LinkError, MavLink, mavlink
+from companion.link.signing import SigningKeyError, fingerprint, load_signing_key
 from companion.link.state import StaleState, StateAssembler
 from companion.model.arm import build_vehicle_model
 from companion.model.frames import quat_wxyz_from_rpy
+from companion.supervisor import SupervisedMemory, Supervisor, saturate_attitude, saturate_rates
 
 log = logging.getLogger(__name__)
 
@@ -55,13 +58,15 @@ PX4_AUTO, PX4_AUTO_LAND = 4, 6
 AP_GUIDED_NOGPS, AP_LAND = 20, 9
 STATE_MSGS = (mavlink.MAVLINK_MSG_ID_ATTITUDE_QUATERNION, mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED,
               mavlink.MAVLINK_MSG_ID_HIGHRES_IMU)
-LOG_COLUMNS = ("t_ap_s", "t_mission_s", "phase", "x_m", "y_m", "z_m", "vx_m_s", "vy_m_s", "vz_m_s",
+LOG_COLUMNS = ("t_ap_s", "t_mission_s", "phase", "controller", "x_m", "y_m", "z_m", "vx_m_s", "vy_m_s", "vz_m_s",
                "roll_rad", "pitch_rad", "yaw_rad", "ref_x_m", "ref_y_m", "ref_z_m",
                "roll_d_rad", "pitch_d_rad", "yaw_d_rad", "thrust_n", "tau_x_nm", "tau_y_nm", "tau_z_nm",
                "thrust_norm", "p_sp_rad_s", "q_sp_rad_s", "r_sp_rad_s", "tau_dis_x_nm", "tau_dis_y_nm",
-               "tau_dis_z_nm", "nn_x", "nn_y", "nn_z", "nn_phi", "nn_theta", "nn_psi", "q1_rad", "q2_rad",
+               "tau_dis_z_nm", "nn_x", "nn_y", "nn_z", "nn_phi", "nn_theta", "nn_psi", "nn_weight_norm", "q1_rad", "q2_rad",
                "q3_rad", "q4_rad", "q1_goal_rad", "q2_goal_rad", "q3_goal_rad", "q4_goal_rad",
-               "hover_norm", "period_ms", "compute_ms")
+               "hover_norm", "saturated", "period_ms", "compute_ms")
+#: fault drills the companion can run on itself (``companion fly --drill KIND:T``)
+DRILLS = ("nn_nan", "arm_silent")
 
 
 class FlightAborted(RuntimeError):
@@ -86,31 +91,37 @@ class FlightSummary:
     stale_cycles: int = 0
     mission_start_ap_s: float | None = None
     mission_end_ap_s: float | None = None
-    period_ms: list = field(default_factory=list)  # autopilot-time period between cycles
-    wall_period_ms: list = field(default_factory=list)  # wall-clock period between cycles
-    compute_ms: list = field(default_factory=list)
+    period_ms: Histogram = field(default_factory=Histogram)  # autopilot-time period between cycles
+    wall_period_ms: Histogram = field(default_factory=Histogram)  # wall-clock period between cycles
+    compute_ms: Histogram = field(default_factory=Histogram)
     events: list = field(default_factory=list)
+    #: (autopilot time s, text) of the safety events, for the fault report
+    safety_events: list = field(default_factory=list)
+    saturated_cycles: int = 0
+    log_rows: int = 0
+    nn_weight_norm_max: float = 0.0
+    counters: dict = field(default_factory=dict)
 
     def as_dict(self) -> dict:
-        p = np.array(self.period_ms) if self.period_ms else np.zeros(1)
-        c = np.array(self.compute_ms) if self.compute_ms else np.zeros(1)
-        w = np.array(self.wall_period_ms) if self.wall_period_ms else np.zeros(1)
+        p, c, w = self.period_ms, self.compute_ms, self.wall_period_ms
         return {"controller": self.controller, "dialect": self.dialect, "outcome": self.outcome,
-                "cycles": self.cycles, "stale_cycles": self.stale_cycles,
+                "cycles": self.cycles, "stale_cycles": self.stale_cycles, "log_rows": self.log_rows,
+                "saturated_cycles": self.saturated_cycles, "nn_weight_norm_max": self.nn_weight_norm_max,
                 "mission_start_autopilot_s": self.mission_start_ap_s,
                 "mission_end_autopilot_s": self.mission_end_ap_s,
-                "loop_rate_hz_mean": float(1e3 / p.mean()) if p.mean() > 0 else None,
-                "period_ms_p50": float(np.percentile(p, 50)), "period_ms_p99": float(np.percentile(p, 99)),
-                "jitter_ms_p99": float(np.percentile(np.abs(p - np.median(p)), 99)),
-                "compute_ms_p50": float(np.percentile(c, 50)), "compute_ms_p99": float(np.percentile(c, 99)),
-                "wall_period_ms_p50": float(np.percentile(w, 50)), "wall_period_ms_p99": float(np.percentile(w, 99)),
-                "wall_jitter_ms_p99": float(np.percentile(np.abs(w - np.median(w)), 99)),
+                "loop_rate_hz_mean": float(1e3 / p.mean) if p.mean > 0 else None,
+                "period_ms_p50": p.percentile(50), "period_ms_p99": p.percentile(99),
+                "jitter_ms_p99": p.jitter_percentile(99),
+                "compute_ms_p50": c.percentile(50), "compute_ms_p99": c.percentile(99),
+                "wall_period_ms_p50": w.percentile(50), "wall_period_ms_p99": w.percentile(99),
+                "wall_jitter_ms_p99": w.jitter_percentile(99),
+                "safety_events": self.safety_events, "counters": self.counters,
                 "events": self.events}
 
 
 class OffboardApp:
     def __init__(self, cfg: CompanionConfig, mission: Mission, controller: str, out_dir: Path,
-                 clock=time.monotonic):
+                 clock=time.monotonic, drills: tuple[tuple[str, float], ...] = ()):
         #: "autopilot" = the baseline: the autopilot's own position hold flies, the companion only
         #: moves the arm and logs ("what the autopilot does alone"; PX4 dialect)
         self.baseline = controller == AUTOPILOT_BASELINE
@@ -118,17 +129,28 @@ class OffboardApp:
             raise ValueError(f"controller {controller!r} not in {sorted(cfg.controllers)} ({cfg.path})")
         if self.baseline and cfg.dialect != "px4":
             raise ValueError("the autopilot position-hold baseline is for the PX4 dialect")
+        if cfg.safety is None:
+            raise ValueError(f"{cfg.path}: the companion needs a safety section to fly")
+        for kind, _ in drills:
+            if kind not in DRILLS:
+                raise ValueError(f"unknown drill {kind!r} (known: {DRILLS})")
         self.cfg, self.mission, self.out = cfg, mission, Path(out_dir)
         self.clock = clock
+        self.drills = tuple(sorted(drills, key=lambda d: d[1]))
         self.model = build_vehicle_model(cfg.vehicle)
         first = next(iter(cfg.controllers))
-        self.controller = Controller(controller, cfg.controllers[first if self.baseline else controller], self.model)
+        self.controllers = {n: Controller(n, prm, self.model) for n, prm in cfg.controllers.items()}
+        self.supervisor = Supervisor(self.controllers, cfg.safety)
+        self.controller = self.controllers[first if self.baseline else controller]
         self.summary = FlightSummary(controller, cfg.dialect)
-        self.rows: list[list] = []
+        self.log: FlightLogWriter | None = None
         self.custom_mode = None
         self.timesync = {"samples": 0}
         self.hb_t = -1.0
         self.armed = False
+        self.link_stats = None
+        self._link: MavLink | None = None
+        self.assembler: StateAssembler | None = None
 
     # ------------------------------------------------------------------ helpers
     def _on_message(self, m, t: float) -> None:
@@ -147,6 +169,15 @@ class OffboardApp:
     def _event(self, text: str) -> None:
         log.info(text)
         self.summary.events.append(text)
+
+    def _safety(self, t_ap_s: float, text: str) -> None:
+        """A safety event: logged, kept with its autopilot time, sent to the ground station."""
+        log.warning(text)
+        self.summary.events.append(text)
+        self.summary.safety_events.append((round(t_ap_s, 4), text))
+        if self._link is not None:
+            self._link.send(self._link.mav.statustext_encode(mavlink.MAV_SEVERITY_WARNING,
+                                                             f"companion: {text}".encode()[:50]))
 
     async def _rate_model(self, link: MavLink) -> RateLoopModel:
         async def read(names):
@@ -186,18 +217,28 @@ class OffboardApp:
     # ------------------------------------------------------------------ flight
     async def run(self) -> FlightSummary:
         self.out.mkdir(parents=True, exist_ok=True)
+        self._link = None
+        key = None
         try:
-            async with MavLink(self.cfg.mavlink, clock=self.clock) as link:
-                link.add_listener(self._on_message)
-                try:
-                    await self._fly(link)
-                finally:
-                    self.timesync = link.stats.timesync_summary()
+            if self.cfg.safety.signing_key_file:
+                key = load_signing_key(self.cfg.safety.signing_key_file)
+                self._event(f"MAVLink signing on (key {fingerprint(key)})")
+            with FlightLogWriter(self.out / "flight_log.csv", LOG_COLUMNS) as self.log:
+                async with MavLink(self.cfg.mavlink, clock=self.clock, signing_key=key) as link:
+                    self._link = link
+                    link.add_listener(self._on_message)
+                    try:
+                        await self._fly(link)
+                    finally:
+                        self.timesync = link.stats.timesync_summary()
+                        self.link_stats = link.stats
         except (LinkError, FlightAborted, ControllerFault, TransportError, DxlError, ArmFaultError,
-                JointLimitError) as exc:
+                JointLimitError, SigningKeyError) as exc:
             self.summary.outcome = f"aborted: {exc}"
             self._event(self.summary.outcome)
         finally:
+            self._link = None
+            self.summary.log_rows = self.log.rows if self.log is not None else 0
             self._write()
         return self.summary
 
@@ -207,6 +248,7 @@ class OffboardApp:
         if hb.autopilot != want:
             raise FlightAborted(f"autopilot type {hb.autopilot}, config {self.cfg.path} says {self.cfg.dialect}")
         assembler = StateAssembler(self.cfg.state_timeout_s)
+        self.assembler = assembler
         link.add_listener(assembler.on_message)
         for mid in STATE_MSGS:
             await link.set_message_interval(mid, self.cfg.control_rate_hz)
@@ -229,19 +271,98 @@ class OffboardApp:
         from arm_driver.transport import SerialTransport
 
         tr = await stack.enter_async_context(SerialTransport(self.cfg.arm_port))
-        arm = OpenManipulatorX(DynamixelBus(tr, timeout_s=0.05, retries=2), clock=self.clock)
+        # short timeouts, one retry: a servo that stops answering must not starve the vehicle's loop
+        arm = OpenManipulatorX(DynamixelBus(tr, timeout_s=self.cfg.safety.arm_timeout_s, retries=1),
+                               clock=self.clock)
         await arm.configure_profiles()
         await arm.set_torque(True)
         self._event("arm: profiles set, torque on")
         return arm
 
+    async def _wait_state(self, link: MavLink, assembler: StateAssembler, n_seen: int, phase: str) -> str:
+        """Until a new ATTITUDE_QUATERNION: 'fresh'; or 'lost' once no state has come for
+        ``link_lost_s`` while the companion flies. Past ``link_stale_periods`` periods without
+        state nothing is sent (there is nothing fresh to compute it from)."""
+        sf = self.cfg.safety
+        stale_s = sf.link_stale_periods / self.cfg.control_rate_hz
+        t_wait = t_nudge = self.clock()
+        stale_said = False
+        while assembler.updates == n_seen:
+            now = self.clock()
+            since = now - (assembler.last_rx if assembler.last_rx >= 0 else t_wait)
+            if phase == "mission":
+                if since > stale_s and not stale_said:
+                    stale_said = True
+                    self.summary.stale_cycles += 1
+                    self._safety(assembler.autopilot_time_s(), f"state stale: none for {since * 1e3:.0f} ms, "
+                                 "no setpoint sent")
+                if since > sf.link_lost_s:
+                    return "lost"
+            elif now - t_wait > 5.0:
+                raise FlightAborted("no vehicle state for 5 s")
+            if phase == "stream" and now - t_nudge > 0.1:
+                # before offboard an idle setpoint is harmless, and a lockstep bridge
+                # waits for one before it produces the next state
+                t_nudge = now
+                _send_idle(link, 0.0)
+            link.new_message.clear()
+            with contextlib.suppress(TimeoutError):
+                await asyncio.wait_for(link.new_message.wait(), min(0.05, stale_s / 2))
+        if stale_said:
+            self._safety(assembler.autopilot_time_s(), "state fresh again")
+        return "fresh"
+
+    async def _after_link_loss(self) -> None:
+        """Control is given up for this flight. Watch (send nothing) until the autopilot's
+        failsafe shows in a heartbeat or 10 s pass, to report what took over."""
+        t0 = self.clock()
+        hb0 = self.hb_t
+        while self.clock() - t0 < 10.0:
+            if self.hb_t > hb0 and not self._in_control_mode():
+                mode = self.custom_mode
+                self.summary.outcome = f"link lost; autopilot failsafe (mode {mode})"
+                self._event(self.summary.outcome)
+                return
+            await asyncio.sleep(0.05)
+        self.summary.outcome = "link lost; no heartbeat since (the autopilot's failsafe has the vehicle)"
+        self._event(self.summary.outcome)
+
+    async def _arm_cycle(self, arm, goal_q: np.ndarray, tm: float, t_ap: float) -> tuple[object | None, str | None]:
+        """Command and read the arm. Returns (reading or None, failure reason or None)."""
+        try:
+            if self._drill_due("arm_silent", tm):
+                raise DxlError("drill: arm bus silent")
+            await arm.command(goal_q)
+            reading = await arm.read_state()
+        except (DxlError, TransportError, ArmFaultError, JointLimitError) as exc:
+            return None, f"{type(exc).__name__}: {exc}"
+        err = float(np.max(np.abs(reading.q_rad - goal_q)))
+        if err > self.cfg.safety.arm_tracking_limit_rad:
+            return reading, f"tracking error {err:.2f} rad (limit {self.cfg.safety.arm_tracking_limit_rad})"
+        self._arm_polls += 1
+        if self._arm_polls % max(1, int(self.cfg.control_rate_hz / 5)) == 0:  # 5 Hz
+            try:
+                errs = await arm.hardware_error_poll()
+            except (DxlError, TransportError) as exc:
+                return reading, f"hardware error poll: {exc}"
+            if errs:
+                return reading, "hardware error " + ", ".join(f"ID {i}: {e!r}" for i, e in errs.items())
+        return reading, None
+
+    def _drill_due(self, kind: str, tm: float) -> bool:
+        for k, (d, t) in enumerate(self.drills):
+            if d == kind and tm >= t and k not in self._drills_done:
+                self._drills_done.add(k)
+                return True
+        return False
+
     async def _control(self, link: MavLink, assembler: StateAssembler, rate_model: RateLoopModel, arm) -> None:
-        cfg, ms = self.cfg, self.mission
+        cfg, ms, sf = self.cfg, self.mission, self.cfg.safety
         m_model, g = self.model.mass_total_kg, self.model.gravity_m_s2
         rot = cfg.vehicle.rotors
         hover0 = m_model * g / (rot.count * rot.max_thrust_per_rotor_n)  # thrust model of the airframe
         hover = HoverThrustEstimate(hover0, hover0)
-        mem = self.controller.initial_memory()
+        smem = self.supervisor.initial(self.controller.name)
         emem = estimator_initial_memory(cfg.vehicle.arm.n_joints)
         period = 1.0 / cfg.control_rate_hz
         phase = "stream"
@@ -251,7 +372,12 @@ class OffboardApp:
         t_prev_wall = self.clock()
         t_phase = self.clock()
         type_mask = mavlink.ATTITUDE_TARGET_TYPEMASK_ATTITUDE_IGNORE  # body rates + thrust
-
+        self._arm_polls = 0
+        self._drills_done: set[int] = set()
+        arm_fails = 0
+        arm_frozen = False
+        last_reading = None
+        land_now = None  # reason to end the mission early and land
 
         # bootstrap: one setpoint so a lockstep bridge produces the first state
         _send_idle(link, 0.0)
@@ -261,19 +387,11 @@ class OffboardApp:
         t_stream0 = None
         while True:
             # ---- wait for fresh state
-            t_wait = self.clock()
-            t_nudge = t_wait
-            while assembler.updates == n_seen:
-                if self.clock() - t_wait > 5.0:
-                    raise FlightAborted("no vehicle state for 5 s")
-                if phase == "stream" and self.clock() - t_nudge > 0.1:
-                    # before offboard an idle setpoint is harmless, and a lockstep bridge
-                    # waits for one before it produces the next state
-                    t_nudge = self.clock()
-                    _send_idle(link, 0.0)
-                link.new_message.clear()
-                with contextlib.suppress(TimeoutError):
-                    await asyncio.wait_for(link.new_message.wait(), 0.05)
+            if await self._wait_state(link, assembler, n_seen, phase) == "lost":
+                self._safety(assembler.autopilot_time_s(),
+                             f"link lost: no state for {sf.link_lost_s} s; control given up for this flight")
+                await self._after_link_loss()
+                return
             n_seen = assembler.updates
             now = self.clock()
             try:
@@ -299,6 +417,7 @@ class OffboardApp:
                     r = await arm.read_state()
                     arm_ready = bool(np.all(np.abs(r.q_rad - q0) < 0.03))
                     if arm_ready:
+                        last_reading = r
                         self._event(f"arm at start pose {np.round(r.q_rad, 3).tolist()}")
                     elif meas.t_s - t_stream0 > 15.0:
                         raise FlightAborted(f"arm did not reach the start pose: at {np.round(r.q_rad, 3).tolist()}")
@@ -332,72 +451,103 @@ class OffboardApp:
                 self.summary.mission_start_ap_s = meas.t_s
                 self._event(f"mission start at autopilot t = {meas.t_s:.3f} s")
             tm = meas.t_s - self.summary.mission_start_ap_s
-            if tm >= ms.duration_s:
+            if tm >= ms.duration_s or land_now:
                 self.summary.mission_end_ap_s = meas.t_s
                 break
             # operator / GCS switched the mode away: hands off at once. Judged only on a
             # heartbeat newer than our own mode change (heartbeats come at 1 Hz).
             if not self.baseline and self.hb_t > t_phase and not self._in_control_mode():
                 self.summary.outcome = f"operator took control (mode {self.custom_mode})"
-                self._event(self.summary.outcome)
+                self._safety(meas.t_s, self.summary.outcome)
                 return
             # ---- arm
             goal = ms.arm_trajectory.sample(tm)
-            if arm is not None:
-                await arm.command(goal.q_rad)
-                reading = await arm.read_state()
-                jm = JointMeasurement(meas.t_s, reading.q_rad, reading.dq_rad_s)
+            goal_q = np.asarray(goal.q_rad)
+            if arm is not None and not arm_frozen:
+                reading, why = await self._arm_cycle(arm, goal_q, tm, meas.t_s)
+                if why is None:
+                    arm_fails, last_reading = 0, reading
+                else:
+                    arm_fails += 1
+                    if arm_fails >= sf.arm_fault_cycles or why.startswith(("hardware", "ArmFault")):
+                        arm_frozen = True
+                        before = smem.active
+                        if not self.baseline:
+                            smem = self.supervisor.without_feedforward(smem)
+                        self._safety(meas.t_s, f"arm fault ({why}): arm frozen at its last goal, "
+                                               f"controller {before} -> {smem.active}")
+                        if sf.on_arm_fault == "land":
+                            land_now = "arm fault"
+                if last_reading is not None:
+                    jm = JointMeasurement(meas.t_s, last_reading.q_rad,
+                                          np.zeros_like(goal_q) if arm_frozen else last_reading.dq_rad_s)
+                else:
+                    jm = JointMeasurement(meas.t_s, goal_q, goal.dq_rad_s)
+            elif arm is not None:  # frozen: the servos hold their last goal; nothing is sent
+                jm = JointMeasurement(meas.t_s, last_reading.q_rad, np.zeros_like(goal_q))
             else:
-                jm = JointMeasurement(meas.t_s, goal.q_rad, goal.dq_rad_s)
+                jm = JointMeasurement(meas.t_s, goal_q, goal.dq_rad_s)
             # ---- estimate, control, map
             dt = period if t_prev_cycle is None else max(1e-4, min(0.05, meas.t_s - t_prev_cycle))
             if self.baseline:  # log only: the autopilot flies
                 ref = self._reference(tm, start)
+                p_ms = (meas.t_s - t_prev_cycle) * 1e3 if t_prev_cycle is not None else 0.0
                 if t_prev_cycle is not None:
-                    self.summary.period_ms.append((meas.t_s - t_prev_cycle) * 1e3)
+                    self.summary.period_ms.add(p_ms)
                 t_prev_cycle = meas.t_s
                 self.summary.cycles += 1
                 z3 = (0.0, 0.0, 0.0)
-                self.rows.append([meas.t_s, tm, "autopilot", *meas.pos_ned_m, *meas.vel_ned_m_s, *meas.rpy_rad,
-                                  *ref.pos_ned_m, *z3, 0.0, *z3, 0.0, *z3, *z3, *([0.0] * 6), *jm.q_rad,
-                                  *goal.q_rad, hover.hover_norm, self.summary.period_ms[-1] if self.summary.period_ms else 0.0,
-                                  (self.clock() - t0) * 1e3])
+                self.log.write([meas.t_s, tm, "autopilot", "autopilot", *meas.pos_ned_m, *meas.vel_ned_m_s,
+                                *meas.rpy_rad, *ref.pos_ned_m, *z3, 0.0, *z3, 0.0, *z3, *z3, *([0.0] * 6), 0.0,
+                                *jm.q_rad, *goal_q, hover.hover_norm, 0, p_ms, (self.clock() - t0) * 1e3])
                 continue
             vs, emem = estimate(meas, jm, cfg.estimator, emem, dt)
             ref = self._reference(tm, start)
-            out, mem = self.controller.step(vs, ref, mem, dt)
+            if self._drill_due("nn_nan", tm) and hasattr(smem.mem, "W"):
+                # fault drill: poison the network's weights, as an overflow would
+                smem = SupervisedMemory(smem.active, dataclasses.replace(smem.mem, W=smem.mem.W * math.nan))
+            out, smem, events = self.supervisor.step(vs, ref, smem, dt)
+            for e in events:
+                self._safety(meas.t_s, e)
             tilt = math.acos(max(-1.0, min(1.0, math.cos(vs.rpy_rad[0]) * math.cos(vs.rpy_rad[1]))))
             thrust_norm = hover.normalised(out.thrust_n, m_model, g)
             if tm > ms.takeoff_time_s + 2.0:  # airborne and settled: learn the hover thrust
                 hover = hover.update(thrust_norm, float(vs.acc_ned_m_s2[2]), tilt, g, dt)
             rates_sp, ap_integ = rate_model.rates_for_torque(vs.rates_frd_rad_s, out.torque_frd_nm, ap_integ, dt)
-            if not (np.isfinite(rates_sp).all() and math.isfinite(thrust_norm)):
-                raise ControllerFault(f"non-finite setpoint at mission t = {tm:.3f} s")
+            if not (math.isfinite(float(rates_sp.sum())) and math.isfinite(thrust_norm)):
+                raise ControllerFault(f"non-finite setpoint after the rate mapping at mission t = {tm:.3f} s")
             if cfg.setpoint_mode == "attitude":
                 # the autopilot's own (measured) attitude, as its attitude loop will use it
                 q_sp = attitude_for_rates(quat_wxyz_from_rpy(meas.rpy_rad), rates_sp, self.att_p)
+                q_sp, thrust_norm, sat = saturate_attitude(q_sp, thrust_norm, sf)
                 link.send(link.mav.set_attitude_target_encode(
                     int(meas.t_s * 1000), link.target_system, link.target_component, 0b00000111,
                     q_sp.tolist(), 0.0, 0.0, 0.0, thrust_norm))
             else:
+                rates_sp, thrust_norm, sat = saturate_rates(rates_sp, thrust_norm, meas.rpy_rad, sf)
                 link.send(link.mav.set_attitude_target_encode(
                     int(meas.t_s * 1000), link.target_system, link.target_component, type_mask,
                     [1.0, 0, 0, 0], *rates_sp.tolist(), thrust_norm))
+            self.summary.saturated_cycles += int(sat)
             compute_ms = (self.clock() - t0) * 1e3
+            p_ms = (meas.t_s - t_prev_cycle) * 1e3 if t_prev_cycle is not None else 0.0
             if t_prev_cycle is not None:
-                self.summary.period_ms.append((meas.t_s - t_prev_cycle) * 1e3)
-                self.summary.wall_period_ms.append((now - t_prev_wall) * 1e3)
+                self.summary.period_ms.add(p_ms)
+                self.summary.wall_period_ms.add((now - t_prev_wall) * 1e3)
             t_prev_wall = now
-            self.summary.compute_ms.append(compute_ms)
+            self.summary.compute_ms.add(compute_ms)
             t_prev_cycle = meas.t_s
             self.summary.cycles += 1
+            wn = float(np.max(out.nn_weight_norm)) if out.nn_weight_norm is not None else 0.0
+            self.summary.nn_weight_norm_max = max(self.summary.nn_weight_norm_max, wn)
             cw = out.coupling
-            self.rows.append([
-                meas.t_s, tm, phase, *meas.pos_ned_m, *meas.vel_ned_m_s, *meas.rpy_rad, *ref.pos_ned_m,
+            self.log.write([
+                meas.t_s, tm, phase, smem.active, *meas.pos_ned_m, *meas.vel_ned_m_s, *meas.rpy_rad, *ref.pos_ned_m,
                 *out.rpy_desired_rad, out.thrust_n, *out.torque_frd_nm, thrust_norm, *rates_sp,
-                *(cw.torque_frd_nm if cw is not None else (0.0, 0.0, 0.0)), *out.nn_output, *jm.q_rad,
-                *goal.q_rad, hover.hover_norm, self.summary.period_ms[-1] if self.summary.period_ms else 0.0,
-                compute_ms])
+                *(cw.torque_frd_nm if cw is not None else (0.0, 0.0, 0.0)), *out.nn_output, wn, *jm.q_rad,
+                *goal_q, hover.hover_norm, int(sat), p_ms, compute_ms])
+        if land_now:
+            self._safety(meas.t_s, f"landing: {land_now}")
         await self._land(link)
 
     async def _land(self, link: MavLink) -> None:
@@ -418,14 +568,15 @@ class OffboardApp:
         self._event(self.summary.outcome)
 
     def _write(self) -> None:
-        with (self.out / "flight_log.csv").open("w", newline="") as f:
-            w = csv.writer(f)
-            w.writerow(LOG_COLUMNS)
-            for r in self.rows:
-                w.writerow([v if isinstance(v, str) else f"{v:.7g}" for v in r])
+        if self.link_stats is not None:
+            st = self.link_stats
+            self.summary.counters["mavlink"] = {"received": st.received, "bad_data": st.bad_data,
+                                                "foreign": st.foreign, "signing_rejects": st.signing_rejects,
+                                                "sent": st.sent, "retries": st.retries}
+        if self.assembler is not None:
+            self.summary.counters["state_rejected"] = dict(self.assembler.rejected)
         meta = self.summary.as_dict()
         meta["timesync"] = self.timesync
         meta.update({"config": self.cfg.path, "mission": self.mission.path,
                      "coupling_model": self.controller.coupling_model})
         (self.out / "flight.json").write_text(json.dumps(meta, indent=2) + "\n")
-

@@ -13,6 +13,7 @@ from companion.control.config import load_controller_params
 from companion.control.pid import PidParams
 from companion.estimation.estimator import EstimatorParams
 from companion.mission.trajectories import SineJointTrajectory, read_joint_trajectory
+from companion.supervisor import ON_ARM_FAULT, SafetyConfig
 
 DIALECTS = ("px4", "ardupilot")
 
@@ -31,6 +32,7 @@ class CompanionConfig:
     estimator: EstimatorParams
     set_guided_options: bool
     setpoint_mode: str = "rates"  # "rates" (body rates + thrust) | "attitude" (attitude + thrust)
+    safety: SafetyConfig | None = None
 
 
 @dataclass(frozen=True, eq=False)
@@ -52,7 +54,7 @@ def load_companion_config(path: str | Path) -> CompanionConfig:
         raise doc.error((), "expected a mapping at the top level")
     r.unknown_keys((), ("dialect", "mavlink", "arm_port", "vehicle", "controller", "controllers",
                         "control_rate_hz", "state_timeout_s", "estimator", "set_guided_options",
-                        "setpoint_mode"))
+                        "setpoint_mode", "safety"))
     base = Path(path).resolve().parent
     controllers = {n: load_controller_params(base / r.string(("controllers", n)))
                    for n in r.mapping(("controllers",))}
@@ -69,6 +71,7 @@ def load_companion_config(path: str | Path) -> CompanionConfig:
     sgo = r.get(("set_guided_options",)) if r.has(("set_guided_options",)) else False
     if not isinstance(sgo, bool):
         raise doc.error(("set_guided_options",), "expected true or false")
+    safety = _read_safety(r, base, tuple(controllers))
     return CompanionConfig(
         path=str(path), dialect=r.string(("dialect",), choices=DIALECTS), mavlink=r.string(("mavlink",)),
         arm_port=arm, vehicle=vehicle, controller=ctrl, controllers=controllers,
@@ -78,6 +81,43 @@ def load_companion_config(path: str | Path) -> CompanionConfig:
                                   gravity_m_s2=vehicle.gravity_m_s2, **est),
         set_guided_options=sgo,
         setpoint_mode=r.string(("setpoint_mode",), choices=("rates", "attitude")) if r.has(("setpoint_mode",)) else "rates",
+        safety=safety,
+    )
+
+
+_SAFETY_KEYS = ("link_stale_periods", "link_lost_s", "arm_fault_cycles", "arm_tracking_limit_rad",
+                "arm_timeout_s", "on_arm_fault", "arm_fault_controllers", "fallback_controller",
+                "max_tilt_rad", "max_rates_rad_s", "thrust_norm_range", "signing_key_file")
+
+
+def _read_safety(r: Reader, base: Path, controllers: tuple[str, ...]) -> SafetyConfig:
+    k = ("safety",)
+    r.unknown_keys(k, _SAFETY_KEYS)
+    for name in _SAFETY_KEYS:
+        r.get(k + (name,))  # every key is required: a missing one is named with its line
+    rates = r.array(k + ("max_rates_rad_s",), (3,))
+    thr = r.array(k + ("thrust_norm_range",), (2,))
+    if not 0.0 <= thr[0] < thr[1] <= 1.0:
+        raise r.doc.error(k + ("thrust_norm_range",), "need 0 <= min < max <= 1")
+    if not (rates > 0).all():
+        raise r.doc.error(k + ("max_rates_rad_s",), "rate limits must be > 0")
+    key_file = r.get(k + ("signing_key_file",))
+    if key_file is not None and not isinstance(key_file, str):
+        raise r.doc.error(k + ("signing_key_file",), "expected a path or null")
+    return SafetyConfig(
+        link_stale_periods=r.integer(k + ("link_stale_periods",), minimum=1),
+        link_lost_s=r.number(k + ("link_lost_s",), positive=True),
+        arm_fault_cycles=r.integer(k + ("arm_fault_cycles",), minimum=1),
+        arm_tracking_limit_rad=r.number(k + ("arm_tracking_limit_rad",), positive=True),
+        arm_timeout_s=r.number(k + ("arm_timeout_s",), positive=True, maximum=1.0),
+        on_arm_fault=r.string(k + ("on_arm_fault",), choices=ON_ARM_FAULT),
+        arm_fault_controllers={n: r.string(k + ("arm_fault_controllers", n), choices=controllers)
+                               for n in r.mapping(k + ("arm_fault_controllers",))},
+        fallback_controller=r.string(k + ("fallback_controller",), choices=controllers),
+        max_tilt_rad=r.number(k + ("max_tilt_rad",), positive=True, maximum=1.4),
+        max_rates_frd_rad_s=tuple(float(v) for v in rates),
+        thrust_norm_min=float(thr[0]), thrust_norm_max=float(thr[1]),
+        signing_key_file=str((base / key_file).resolve()) if key_file else None,
     )
 
 

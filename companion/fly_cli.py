@@ -25,6 +25,10 @@ def add_fly_parser(sub) -> None:
     p.add_argument("--no-arm", action="store_true", help="fly without the arm bus")
     p.add_argument("--truth-log", default=None, help="the bridge's --log CSV: write results.json/table.md")
     p.add_argument("--out", required=True, help="output directory")
+    p.add_argument("--drill", action="append", default=[], metavar="KIND:T",
+                   help="fault drill at mission time T s: nn_nan (poison the network's weights: the "
+                        "supervisor must fall back to PID) or arm_silent (the arm bus stops: the arm "
+                        "freezes); repeatable")
     p.set_defaults(func=_fly)
     t = sub.add_parser("sitl-table", help="one table from several `companion fly` output directories")
     t.add_argument("dirs", nargs="+")
@@ -35,10 +39,24 @@ def add_fly_parser(sub) -> None:
 def _fly(args: argparse.Namespace) -> int:
     from companion.app import OffboardApp
     from companion.app_config import load_companion_config, load_mission
+    from companion.config.yamlio import ConfigError
     from companion.flight_results import flight_metrics, write_results
 
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s: %(message)s")
-    cfg = load_companion_config(args.config)
+    drills = []
+    for d in args.drill:
+        kind, _, t = d.partition(":")
+        try:
+            drills.append((kind, float(t)))
+        except ValueError:
+            print(f"error: --drill {d!r}: expected KIND:T (mission time in s)", file=sys.stderr)
+            return 2
+    try:
+        cfg = load_companion_config(args.config)
+        mission = load_mission(args.mission, cfg.vehicle.arm.n_joints)
+    except ConfigError as exc:  # names the file, the line and the key
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
     changes = {}
     if args.mavlink:
         changes["mavlink"] = args.mavlink
@@ -47,13 +65,17 @@ def _fly(args: argparse.Namespace) -> int:
     if args.no_arm:
         changes["arm_port"] = None
     cfg = dataclasses.replace(cfg, **changes)
-    mission = load_mission(args.mission, cfg.vehicle.arm.n_joints)
     name = args.controller or cfg.controller
     if name not in cfg.controllers and name != "autopilot":
         print(f"error: {args.config}: no controller {name!r} (has {sorted(cfg.controllers)})", file=sys.stderr)
         return 2
     out = Path(args.out)
-    summary = asyncio.run(OffboardApp(cfg, mission, name, out).run())
+    try:
+        app = OffboardApp(cfg, mission, name, out, drills=tuple(drills))
+    except ValueError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    summary = asyncio.run(app.run())
     print(f"flight: {summary.outcome}; {summary.cycles} cycles, {summary.stale_cycles} stale")
     if args.truth_log and (summary.mission_start_ap_s is None or summary.cycles == 0):
         print(f"error: no results: the flight never started its mission ({summary.outcome})", file=sys.stderr)

@@ -50,6 +50,8 @@ class CommandTimeout(LinkError):
 class LinkStats:
     received: int = 0
     bad_data: int = 0
+    foreign: int = 0  # well-formed, but from another system or component: not listened to
+    signing_rejects: int = 0  # unsigned, wrongly signed or replayed (with a key configured)
     sent: int = 0
     retries: int = 0
     #: TIMESYNC round trips (s) and offsets (autopilot clock - ours, s), newest last
@@ -66,11 +68,13 @@ class LinkStats:
 
 class MavLink:
     def __init__(self, url: str, target_system: int = 1, target_component: int = 1,
-                 clock: Callable[[], float] = time.monotonic, heartbeat_hz: float = 1.0):
+                 clock: Callable[[], float] = time.monotonic, heartbeat_hz: float = 1.0,
+                 signing_key: bytes | None = None):
         self.url = url
         self.target_system, self.target_component = target_system, target_component
         self.clock = clock
         self.heartbeat_hz = heartbeat_hz
+        self._signing_key = signing_key
         self.conn = None
         self.latest: dict[str, tuple[float, object]] = {}  # type -> (receive time, message)
         self.statustexts: list[tuple[float, str]] = []
@@ -93,6 +97,10 @@ class MavLink:
                                                    source_component=COMPANION_COMPID, autoreconnect=True, **kw)
         except (OSError, OverflowError, ValueError) as exc:
             raise LinkError(f"cannot open MAVLink endpoint {self.url!r}: {exc}") from exc
+        if self._signing_key is not None:
+            from companion.link.signing import enable_signing
+
+            enable_signing(self.conn.mav, self._signing_key, link_id=1)
         self._tasks = [asyncio.create_task(self._reader(), name="mav-reader"),
                        asyncio.create_task(self._heartbeat(), name="mav-heartbeat"),
                        asyncio.create_task(self._timesync(), name="mav-timesync")]
@@ -134,8 +142,11 @@ class MavLink:
         kind = m.get_type()
         if kind == "BAD_DATA":
             self.stats.bad_data += 1
+            if self._signing_key is not None:
+                self.stats.signing_rejects = int(self.conn.mav.signing.reject_count)
             return
         if m.get_srcSystem() != self.target_system or m.get_srcComponent() != self.target_component:
+            self.stats.foreign += 1
             return  # only the autopilot we fly speaks to us here
         now = self.clock()
         self.stats.received += 1

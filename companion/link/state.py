@@ -31,19 +31,37 @@ class StateAssembler:
         self.max_age_s = max_age_s
         self.parts = {k: _Part() for k in self.PARTS}
         self.updates = 0
+        #: messages refused (non-finite value, non-unit quaternion, time going back), by type
+        self.rejected: dict[str, int] = dict.fromkeys(self.PARTS, 0)
+        self.last_rejection = ""
+        self.last_rx = -1.0  # receive time of the newest accepted ATTITUDE_QUATERNION
+
+    def _reject(self, kind: str, why: str) -> None:
+        self.rejected[kind] += 1
+        self.last_rejection = f"{kind}: {why}"
 
     def on_message(self, m, t_rx: float) -> None:
         kind = m.get_type()
+        if kind not in self.parts:
+            return
+        if kind == "HIGHRES_IMU":
+            t_ap, vals = m.time_usec / 1e6, (np.array([m.xacc, m.yacc, m.zacc]),)
+        elif kind == "ATTITUDE_QUATERNION":
+            t_ap = m.time_boot_ms / 1e3
+            vals = (np.array([m.q1, m.q2, m.q3, m.q4]), np.array([m.rollspeed, m.pitchspeed, m.yawspeed]))
+        else:
+            t_ap = m.time_boot_ms / 1e3
+            vals = (np.array([m.x, m.y, m.z]), np.array([m.vx, m.vy, m.vz]))
+        if not all(np.isfinite(v).all() for v in vals):
+            return self._reject(kind, "non-finite value")
+        if kind == "ATTITUDE_QUATERNION" and abs(float(np.linalg.norm(vals[0])) - 1.0) > 0.01:
+            return self._reject(kind, f"quaternion norm {float(np.linalg.norm(vals[0])):.3f}")
+        if t_ap < self.parts[kind].t_ap_s:
+            return self._reject(kind, f"time went back ({t_ap:.3f} < {self.parts[kind].t_ap_s:.3f} s)")
+        self.parts[kind] = _Part(t_rx, t_ap, vals)
         if kind == "ATTITUDE_QUATERNION":
-            self.parts[kind] = _Part(t_rx, m.time_boot_ms / 1e3,
-                                     (np.array([m.q1, m.q2, m.q3, m.q4]),
-                                      np.array([m.rollspeed, m.pitchspeed, m.yawspeed])))
             self.updates += 1
-        elif kind == "LOCAL_POSITION_NED":
-            self.parts[kind] = _Part(t_rx, m.time_boot_ms / 1e3,
-                                     (np.array([m.x, m.y, m.z]), np.array([m.vx, m.vy, m.vz])))
-        elif kind == "HIGHRES_IMU":
-            self.parts[kind] = _Part(t_rx, m.time_usec / 1e6, (np.array([m.xacc, m.yacc, m.zacc]),))
+            self.last_rx = t_rx
 
     def autopilot_time_s(self) -> float:
         return self.parts["ATTITUDE_QUATERNION"].t_ap_s

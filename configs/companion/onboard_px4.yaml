@@ -19,3 +19,16 @@ estimator:                            # companion/estimation/estimator.py
   gyro_diff_cutoff_hz: 15.0
   joint_bandwidth_rad_s: 30.0
 set_guided_options: false             # ArduPilot only
+safety:                               # companion/supervisor.py; every key required
+  link_stale_periods: 3               # control periods without fresh state: no setpoint is sent
+  link_lost_s: 0.3                    # s without state: control given up for this flight (below COM_OF_LOSS_T / GUID_TIMEOUT)
+  arm_fault_cycles: 3                 # consecutive failed arm cycles (bus error or tracking) = arm fault
+  arm_tracking_limit_rad: 0.3         # rad; |q - q_goal| past this is a failed cycle (a limp or blocked joint)
+  arm_timeout_s: 0.01                 # s per Dynamixel transaction (a 4-servo sync read takes ~1 ms at 1 Mbps)
+  on_arm_fault: land               # continue: hover on with the arm frozen | land
+  arm_fault_controllers: {annb: annb_noff, pid_ff: pid}   # twins without coupling feed-forward
+  fallback_controller: pid            # after a NaN / Inf anywhere in the controller
+  max_tilt_rad: 0.6                   # rad (34 deg); past it roll / pitch rates level the vehicle
+  max_rates_rad_s: [3.0, 3.0, 1.5]    # rad/s body roll, pitch, yaw
+  thrust_norm_range: [0.05, 0.95]     # normalised thrust sent
+  signing_key_file: /etc/companion/mavlink_signing.key             # MAVLink 2 signing key (mode 0600), null: unsigned
