@@ -23,6 +23,7 @@ import json
 import logging
 import math
 import time
+from collections import deque
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -55,6 +56,8 @@ log = logging.getLogger(__name__)
 AUTOPILOT_BASELINE = "autopilot"
 PX4_OFFBOARD = 6
 PX4_AUTO, PX4_AUTO_LAND = 4, 6
+PX4_MAIN_MODES = {1: "MANUAL", 2: "ALTCTL", 3: "POSCTL", 4: "AUTO", 5: "ACRO", 6: "OFFBOARD", 7: "STABILIZED"}
+PX4_AUTO_SUB = {1: "READY", 2: "TAKEOFF", 3: "LOITER", 4: "MISSION", 5: "RTL", 6: "LAND"}
 AP_GUIDED_NOGPS, AP_LAND = 20, 9
 STATE_MSGS = (mavlink.MAVLINK_MSG_ID_ATTITUDE_QUATERNION, mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED,
               mavlink.MAVLINK_MSG_ID_HIGHRES_IMU)
@@ -98,15 +101,19 @@ class FlightSummary:
     #: (autopilot time s, text) of the safety events, for the fault report
     safety_events: list = field(default_factory=list)
     saturated_cycles: int = 0
+    stale_episodes: int = 0  # times the state went stale (> link_stale_periods) in the mission
+    #: (autopilot time of the last state, ms without state when declared stale), newest 1000
+    stale_detections: deque = field(default_factory=lambda: deque(maxlen=1000))
     log_rows: int = 0
-    nn_weight_norm_max: float = 0.0
+    nn_weight_bound_ratio_max: float = 0.0  # max over cycles and channels of |W_c| / bound_c
     counters: dict = field(default_factory=dict)
 
     def as_dict(self) -> dict:
         p, c, w = self.period_ms, self.compute_ms, self.wall_period_ms
         return {"controller": self.controller, "dialect": self.dialect, "outcome": self.outcome,
                 "cycles": self.cycles, "stale_cycles": self.stale_cycles, "log_rows": self.log_rows,
-                "saturated_cycles": self.saturated_cycles, "nn_weight_norm_max": self.nn_weight_norm_max,
+                "saturated_cycles": self.saturated_cycles, "stale_episodes": self.stale_episodes,
+                "stale_detections": list(self.stale_detections), "nn_weight_bound_ratio_max": self.nn_weight_bound_ratio_max,
                 "mission_start_autopilot_s": self.mission_start_ap_s,
                 "mission_end_autopilot_s": self.mission_end_ap_s,
                 "loop_rate_hz_mean": float(1e3 / p.mean) if p.mean > 0 else None,
@@ -151,6 +158,7 @@ class OffboardApp:
         self.link_stats = None
         self._link: MavLink | None = None
         self.assembler: StateAssembler | None = None
+        self._stale_said_t = -math.inf
 
     # ------------------------------------------------------------------ helpers
     def _on_message(self, m, t: float) -> None:
@@ -165,6 +173,15 @@ class OffboardApp:
         if self.cfg.dialect == "px4":
             return (self.custom_mode >> 16) & 0xFF == PX4_OFFBOARD
         return self.custom_mode == AP_GUIDED_NOGPS
+
+    def _mode_name(self) -> str:
+        m = self.custom_mode
+        if m is None:
+            return "mode unknown"
+        if self.cfg.dialect == "px4":
+            main, sub = (m >> 16) & 0xFF, (m >> 24) & 0xFF
+            return f"PX4 {PX4_MAIN_MODES.get(main, main)}" + (f".{PX4_AUTO_SUB.get(sub, sub)}" if main == PX4_AUTO else "")
+        return f"ArduCopter mode {m}"
 
     def _event(self, text: str) -> None:
         log.info(text)
@@ -294,8 +311,13 @@ class OffboardApp:
                 if since > stale_s and not stale_said:
                     stale_said = True
                     self.summary.stale_cycles += 1
-                    self._safety(assembler.autopilot_time_s(), f"state stale: none for {since * 1e3:.0f} ms, "
-                                 "no setpoint sent")
+                    self.summary.stale_episodes += 1
+                    self.summary.stale_detections.append((round(assembler.autopilot_time_s(), 4),
+                                                          round(since * 1e3, 2)))
+                    if now - self._stale_said_t > 1.0:  # at most one report a second; all counted
+                        self._stale_said_t = now
+                        self._safety(assembler.autopilot_time_s(), f"state stale: none for {since * 1e3:.0f} ms, "
+                                     "no setpoint sent")
                 if since > sf.link_lost_s:
                     return "lost"
             elif now - t_wait > 5.0:
@@ -306,10 +328,12 @@ class OffboardApp:
                 t_nudge = now
                 _send_idle(link, 0.0)
             link.new_message.clear()
+            # wake at the next deadline (stale, lost) or in 50 ms, whichever is first
+            last = assembler.last_rx if assembler.last_rx >= 0 else t_wait
+            due = [last + stale_s - now] if not stale_said else []
+            due.append(last + sf.link_lost_s - now)
             with contextlib.suppress(TimeoutError):
-                await asyncio.wait_for(link.new_message.wait(), min(0.05, stale_s / 2))
-        if stale_said:
-            self._safety(assembler.autopilot_time_s(), "state fresh again")
+                await asyncio.wait_for(link.new_message.wait(), max(0.0005, min([0.05, *due])))
         return "fresh"
 
     async def _after_link_loss(self) -> None:
@@ -319,9 +343,9 @@ class OffboardApp:
         hb0 = self.hb_t
         while self.clock() - t0 < 10.0:
             if self.hb_t > hb0 and not self._in_control_mode():
-                mode = self.custom_mode
-                self.summary.outcome = f"link lost; autopilot failsafe (mode {mode})"
+                self.summary.outcome = f"link lost; autopilot failsafe ({self._mode_name()})"
                 self._event(self.summary.outcome)
+                await asyncio.sleep(3.0)  # keep the link up a while: the failsafe's flight is logged
                 return
             await asyncio.sleep(0.05)
         self.summary.outcome = "link lost; no heartbeat since (the autopilot's failsafe has the vehicle)"
@@ -457,7 +481,7 @@ class OffboardApp:
             # operator / GCS switched the mode away: hands off at once. Judged only on a
             # heartbeat newer than our own mode change (heartbeats come at 1 Hz).
             if not self.baseline and self.hb_t > t_phase and not self._in_control_mode():
-                self.summary.outcome = f"operator took control (mode {self.custom_mode})"
+                self.summary.outcome = f"operator took control ({self._mode_name()})"
                 self._safety(meas.t_s, self.summary.outcome)
                 return
             # ---- arm
@@ -538,8 +562,11 @@ class OffboardApp:
             self.summary.compute_ms.add(compute_ms)
             t_prev_cycle = meas.t_s
             self.summary.cycles += 1
-            wn = float(np.max(out.nn_weight_norm)) if out.nn_weight_norm is not None else 0.0
-            self.summary.nn_weight_norm_max = max(self.summary.nn_weight_norm_max, wn)
+            wn = float(np.max(out.nn_weight_norm))
+            w_max = getattr(self.controllers[smem.active].params, "w_max", None)
+            if w_max is not None:  # |W_c| / bound_c: <= 1 while the projection holds
+                ratio = float(np.max(out.nn_weight_norm / w_max))
+                self.summary.nn_weight_bound_ratio_max = max(self.summary.nn_weight_bound_ratio_max, ratio)
             cw = out.coupling
             self.log.write([
                 meas.t_s, tm, phase, smem.active, *meas.pos_ned_m, *meas.vel_ned_m_s, *meas.rpy_rad, *ref.pos_ned_m,

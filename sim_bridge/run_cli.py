@@ -77,6 +77,7 @@ def _run(args: argparse.Namespace) -> int:
             print(f"sim-bridge: stopped at t={br.t:.2f} s after {wall:.2f} s wall "
                   f"({br.t / wall if wall > 0 else 0:.1f}x), {br.stats.messages_in} messages in, "
                   f"{br.stats.bad_data} bad, {br.stats.signing_rejects} signing rejects, "
+                  f"truth rows {br._log.rows if br._log else 0} of {br.stats.control_periods} periods, "
                   f"counters {br.autopilot.counters}", flush=True)
             if br.faults is not None:
                 print(f"sim-bridge: faults {br.faults.events}, link {br.faults.link.counters}, "

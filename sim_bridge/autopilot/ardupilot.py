@@ -84,9 +84,6 @@ class ArduCopterAutopilot(AutopilotBase):
     def _setpoint_in_use(self) -> bool:
         return self.mode in GUIDED_MODES
 
-    def runs_autonomously(self) -> bool:
-        return self.mode in (LAND, LOITER, RTL)
-
     def _auto_disarm_due(self, t: float) -> bool:
         return self.mode == LAND and t - self.landed_since >= LAND_DISARM_DELAY_S
 

@@ -119,8 +119,9 @@ class AutopilotBase:
         return False
 
     def runs_autonomously(self) -> bool:
-        """In a mode that flies itself (land, loiter, takeoff): no client input matters."""
-        return False
+        """In a mode that flies without the client's setpoints (land, loiter, position hold,
+        a failsafe): nothing the client sends matters, so lockstep need not wait for it."""
+        return not self._setpoint_in_use()
 
     def _auto_disarm_due(self, t: float) -> bool:
         return False

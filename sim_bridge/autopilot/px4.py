@@ -76,9 +76,6 @@ class Px4Autopilot(AutopilotBase):
     def _setpoint_in_use(self) -> bool:
         return self.mode == (OFFBOARD, 0)
 
-    def runs_autonomously(self) -> bool:
-        return self.mode[0] == AUTO
-
     def _auto_disarm_due(self, t: float) -> bool:
         d = self.params["COM_DISARM_LAND"]
         return d >= 0 and self.mode == (AUTO, AUTO_LAND) and t - self.landed_since >= d
