@@ -269,6 +269,10 @@ class OffboardApp:
         link.add_listener(assembler.on_message)
         for mid in STATE_MSGS:
             await link.set_message_interval(mid, self.cfg.control_rate_hz)
+        try:  # a mode switch by the operator shows in the heartbeat: 10 Hz sees it in 0.1 s, not 1 s
+            await link.set_message_interval(mavlink.MAVLINK_MSG_ID_HEARTBEAT, 10.0)
+        except LinkError as exc:
+            self._event(f"heartbeat stays at the autopilot's rate ({exc})")
         rate_model = await self._rate_model(link)
         if self.cfg.dialect == "ardupilot" and self.cfg.set_guided_options:
             link.send(link.mav.param_set_encode(link.target_system, link.target_component, b"GUID_OPTIONS", 8,

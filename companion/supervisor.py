@@ -128,23 +128,28 @@ class Supervisor:
     def step(self, state: VehicleState, ref: Reference, smem: SupervisedMemory, dt_s: float
              ) -> tuple[ControlOutput, SupervisedMemory, list[str]]:
         events: list[str] = []
-        ctrl = self.controllers[smem.active]
         bad = _finite_memory(smem.mem)
         if bad is None:
-            out, mem = ctrl.step(state, ref, smem.mem, dt_s)
-            bad = _finite_output(out) or _finite_memory(mem)
+            out, mem, bad = self._checked(smem.active, state, ref, smem.mem, dt_s)
             if bad is None:
                 return out, SupervisedMemory(smem.active, mem), events
         fb = self.safety.fallback_controller
         if smem.active == fb:
-            raise ControllerFault(f"non-finite {bad} in the fallback controller {fb!r}")
-        events.append(f"controller fault: non-finite {bad} in {smem.active!r}; falling back to {fb!r}")
-        fresh = self.initial(fb)
-        out, mem = self.controllers[fb].step(state, ref, fresh.mem, dt_s)
-        bad = _finite_output(out) or _finite_memory(mem)
+            raise ControllerFault(f"{bad} in the fallback controller {fb!r}")
+        events.append(f"controller fault: {bad} in {smem.active!r}; falling back to {fb!r}")
+        out, mem, bad = self._checked(fb, state, ref, self.initial(fb).mem, dt_s)
         if bad is not None:
-            raise ControllerFault(f"non-finite {bad} in the fallback controller {fb!r}")
+            raise ControllerFault(f"{bad} in the fallback controller {fb!r}")
         return out, SupervisedMemory(fb, mem), events
+
+    def _checked(self, name: str, state, ref, mem, dt_s):
+        """(output, memory, None) or (None, None, what went wrong)."""
+        try:
+            out, new = self.controllers[name].step(state, ref, mem, dt_s)
+        except (ValueError, ArithmeticError, ControllerFault) as exc:  # the controllers' own checks
+            return None, None, f"{type(exc).__name__} ({exc})"
+        bad = _finite_output(out) or _finite_memory(new)
+        return (out, new, None) if bad is None else (None, None, f"non-finite {bad}")
 
 
 def saturate_rates(rates_sp: np.ndarray, thrust_norm: float, rpy_rad: np.ndarray, s: SafetyConfig

@@ -28,6 +28,8 @@ def add_run_parser(sub) -> None:
     p.add_argument("--sensors", default=None,
                    help="sensor models for the telemetry, e.g. configs/sensors/realistic.yaml (default: truth)")
     p.add_argument("--faults", default=None, help="faults to inject, configs/faults/*.yaml")
+    p.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
+                   help="set an autopilot parameter at boot (repeatable), e.g. COM_OF_LOSS_T=0.3")
     p.add_argument("--signing-key-file", default=None,
                    help="MAVLink 2 signing key file (mode 0600, 32 bytes or 64 hex chars): sign "
                         "everything, reject unsigned, badly signed and replayed messages")
@@ -48,8 +50,15 @@ def _run(args: argparse.Namespace) -> int:
         sensors = load_sensors(args.sensors) if args.sensors else None
         faults = load_faults(args.faults) if args.faults else None
         key = load_signing_key(args.signing_key_file) if args.signing_key_file else None
+        params = []
+        for item in args.param:
+            name, _, value = item.partition("=")
+            try:
+                params.append((name, float(value)))
+            except ValueError:
+                raise ValueError(f"--param {item!r}: expected NAME=VALUE with a number") from None
         cfg = BridgeConfig(load_vehicle(args.vehicle), dialect=args.dialect, sensors=sensors, faults=faults,
-                           signing_key=key,
+                           signing_key=key, params=tuple(params),
                            trusted_systems=tuple(args.trusted_sysid) if args.trusted_sysid else None,
                            mavlink_urls=tuple(args.mavlink or (
                                ("udpout:127.0.0.1:14540", "udpout:127.0.0.1:14550") if args.dialect == "px4"

@@ -37,6 +37,7 @@ from companion.model.frames import quat_wxyz_from_rpy, rpy_from_R  # noqa: E402
 from sim_bridge.armed_plant import TruthLog, step_with_arm  # noqa: E402
 from sim_bridge.autopilot.ardupilot import ArduCopterAutopilot  # noqa: E402
 from sim_bridge.autopilot.inner_loop import Allocator  # noqa: E402
+from sim_bridge.autopilot.params import ParamError  # noqa: E402
 from sim_bridge.autopilot.px4 import Px4Autopilot  # noqa: E402
 from sim_bridge.dxl.bus import VirtualDxlBus  # noqa: E402
 from sim_bridge.dxl.pty_server import PtyDxlServer  # noqa: E402
@@ -78,6 +79,8 @@ class BridgeConfig:
     signing_key: bytes | None = field(default=None, repr=False)
     #: systems whose arm / mode / takeoff / land commands are obeyed (None: any)
     trusted_systems: tuple[int, ...] | None = None
+    #: autopilot parameters set at boot, as a SITL parameter file would (name -> value)
+    params: tuple[tuple[str, float], ...] = ()
     #: lockstep: while a MAVLink fault is active, step anyway after this long (wall s) without
     #: a setpoint (the lost one will not come)
     lockstep_grace_s: float = 0.02
@@ -125,6 +128,11 @@ class SimBridge:
             hover = self.plant.model(0.0).mass_total_kg * cfg.vehicle.gravity_m_s2 / alloc.max_thrust_n
             self.autopilot = ArduCopterAutopilot(alloc, cfg.vehicle.gravity_m_s2, sysid=cfg.sysid,
                                                  mav_type=mav_type, hover_thrust=hover)
+        for name, value in cfg.params:
+            try:
+                self.autopilot.params.set(name, value)
+            except (KeyError, ParamError) as exc:
+                raise BridgeError(f"--param {name}={value}: {exc}") from None
         if cfg.trusted_systems is not None:
             self.autopilot.trusted_systems = frozenset(cfg.trusted_systems)
         self.bus = VirtualDxlBus.open_manipulator_x()

@@ -1,0 +1,214 @@
+"""Faults flown in SITL: the bridge and the companion as two processes (scripts/sitl_flight),
+lockstep, realistic sensors, real UDP and a pty, the 14 s mission. Each required behaviour of
+the fault matrix is asserted on the truth log and the companion's flight record. The three
+flights run in parallel once per module."""
+
+import asyncio
+import json
+import os
+import random
+import time
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+os.environ.setdefault("MAVLINK20", "1")
+from pymavlink import mavutil  # noqa: E402
+
+from companion.config.vehicle import load_vehicle  # noqa: E402
+from companion.link.signing import write_signing_key  # noqa: E402
+from scripts.fault_matrix import _read_csv, analyse, fault_start_s, fly  # noqa: E402
+from sim_bridge.autopilot.bridge import BridgeConfig, SimBridge  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[3]
+PERIOD_MS = 4.0
+#: name -> (fault file, companion options, bridge options). The outage flies with COM_OF_LOSS_T
+#: at 0.3 s (the README's advice): PX4's default 1 s flies the last rate setpoint open loop for a
+#: second, 2.6 m off with the arm swinging (scripts/faults shows both).
+FLIGHTS = {"outage": ("mavlink_outage", "", "--param COM_OF_LOSS_T=0.3"), "silent": ("dxl_silent", "", ""),
+           "nan": (None, "--drill nn_nan:8", "")}
+
+pytestmark = pytest.mark.sitl
+
+
+@pytest.fixture(scope="module")
+def flights(tmp_path_factory):
+    base = tmp_path_factory.mktemp("faults")
+
+    def one(item):
+        name, (fault, args, bridge_args) = item
+        out = base / name
+        fly(name, fault, args, out, 22000 + random.randrange(15000), bridge_args=bridge_args)
+        return name, out
+
+    with ThreadPoolExecutor(3) as ex:
+        return dict(ex.map(one, FLIGHTS.items()))
+
+
+def _meta(out: Path) -> dict:
+    return json.loads((out / "flight/flight.json").read_text())
+
+
+def test_outage_detected_within_three_periods_failsafe_taken_control_not_retaken(flights):
+    out = flights["outage"]
+    meta = _meta(out)
+    t_fault = fault_start_s("mavlink_outage")
+    r = analyse("mavlink_outage", out, t_fault, "stale")
+    assert r["outcome"] == "failsafe", meta["outcome"]
+    assert r["detect_ms"] is not None and r["detect_ms"] <= 3 * PERIOD_MS + 0.5, r
+    assert r["records_lost"] == 0
+    # nothing was computed after the state went stale: the companion's last cycle is before it
+    log = _read_csv(out / "flight/flight_log.csv")
+    assert log["t_ap_s"][-1] < t_fault + 1e-3
+    # the autopilot's failsafe flies from the offboard-loss timeout on, and keeps flying after
+    # the link came back (12 s): the companion did not re-take control
+    tr = _read_csv(out / "truth.csv")
+    after = tr["t_s"] > t_fault + 0.5
+    assert after.any() and set(tr["mode"][after]) <= {"POSCTL", "AUTO.LAND", "AUTO.LOITER"}, set(tr["mode"][after])
+    assert (tr["t_s"] > 12.5).any() and not (tr["mode"][tr["t_s"] > 12.5] == "OFFBOARD").any()
+    assert r["max_pos_err_m"] < 0.5  # position hold after the loss
+
+
+def test_arm_bus_failure_freezes_the_arm_drops_the_feedforward_and_holds_position(flights):
+    out = flights["silent"]
+    meta = _meta(out)
+    t_fault = fault_start_s("dxl_silent")
+    r = analyse("dxl_silent", out, t_fault, "arm fault")
+    assert meta["outcome"] == "landed and disarmed"
+    assert r["detect_ms"] is not None and r["detect_ms"] < 100, r  # 3 failed cycles
+    assert any("arm frozen" in e and "annb -> annb_noff" in e for _, e in meta["safety_events"])
+    log = _read_csv(out / "flight/flight_log.csv")
+    late = log["t_ap_s"] > t_fault + 0.1
+    assert set(log["controller"][late]) == {"annb_noff"}
+    # the joints the controller uses are frozen at the last good reading
+    assert np.ptp(log["q1_rad"][late]) == 0.0
+    assert r["max_pos_err_m"] < 0.1, r  # bounded: 10 cm with the arm stopped mid-swing (7.6 cm measured)
+    assert r["records_lost"] == 0
+
+
+def test_nan_in_the_network_falls_back_to_pid_and_keeps_flying(flights):
+    out = flights["nan"]
+    meta = _meta(out)
+    t0 = meta["mission_start_autopilot_s"]
+    r = analyse("nn_nan (drill)", out, None, "controller fault")
+    assert meta["outcome"] == "landed and disarmed"
+    ev = [e for _, e in meta["safety_events"] if e.startswith("controller fault")]
+    assert len(ev) == 1 and "NN weights" in ev[0] and "'pid'" in ev[0]
+    assert r["detect_ms"] is not None and r["detect_ms"] <= PERIOD_MS + 0.5  # the same cycle
+    log = _read_csv(out / "flight/flight_log.csv")
+    assert set(log["controller"][log["t_mission_s"] > 8.01]) == {"pid"}
+    assert set(log["controller"][(log["t_mission_s"] > 1.0) & (log["t_mission_s"] < 7.99)]) == {"annb"}
+    finite = np.isfinite(np.stack([log[c] for c in ("thrust_norm", "p_sp_rad_s", "q_sp_rad_s", "r_sp_rad_s")]))
+    assert finite.all()  # no setpoint carried the NaN
+    assert r["max_pos_err_m"] < 0.5, r  # PID from a fresh memory mid-swing (0.37 m measured; RMSE ~0.1 m)
+    assert r["records_lost"] == 0
+    assert t0 is not None
+
+
+def test_weights_stay_within_their_bound_under_every_fault(flights):
+    for name, out in flights.items():
+        ratio = _meta(out)["nn_weight_bound_ratio_max"]
+        assert ratio <= 1.0 + 1e-9, (name, ratio)
+
+
+# ---------------------------------------------------------------- signing and trust
+def _client(port: int, sysid: int, key: bytes | None, compid: int = 190):
+    c = mavutil.mavlink_connection(f"udpin:127.0.0.1:{port}", source_system=sysid, source_component=compid)
+    if key is not None:
+        from companion.link.signing import enable_signing
+
+        enable_signing(c.mav, key, link_id=sysid % 256)
+    return c
+
+
+async def _hello(c, timeout=3.0) -> None:
+    """udpin sends only to a peer it has heard: read until the bridge's telemetry arrives
+    (a client without the key reads it as BAD_DATA, which is enough)."""
+    t0 = time.monotonic()
+    while not c.clients:
+        assert time.monotonic() - t0 < timeout, "no telemetry from the bridge"
+        c.recv_msg()
+        await asyncio.sleep(0.005)
+
+
+async def _acks(c, cmd: int, timeout=1.5) -> list:
+    t0, out = time.monotonic(), []
+    while time.monotonic() - t0 < timeout:
+        m = c.recv_match(type="COMMAND_ACK", blocking=False)
+        if m is not None and m.command == cmd:
+            out.append(m.result)
+            if out:
+                break
+        await asyncio.sleep(0.005)
+    return out
+
+
+@pytest.mark.asyncio
+async def test_signed_bridge_rejects_unsigned_wrong_key_and_untrusted_arming(tmp_path):
+    key = write_signing_key(tmp_path / "k")
+    ports = [random.randint(20000, 40000) + i for i in range(4)]
+    cfg = BridgeConfig(load_vehicle(ROOT / "configs/vehicles/paper_hexa.yaml"),
+                       mavlink_urls=tuple(f"udpout:127.0.0.1:{p}" for p in ports),
+                       signing_key=key, trusted_systems=(255,))
+    good, untrusted = _client(ports[0], 255, key), _client(ports[1], 77, key)
+    unsigned, wrong = _client(ports[2], 255, None, 191), _client(ports[3], 255, os.urandom(32), 192)
+    async with SimBridge(cfg) as br:
+        stop = asyncio.Event()
+        task = asyncio.create_task(br.run(stop=stop))
+        try:
+            for c in (good, untrusted, unsigned, wrong):
+                await _hello(c)
+            arm = 400
+            untrusted.mav.command_long_send(1, 1, arm, 0, 1, 0, 0, 0, 0, 0, 0)
+            assert await _acks(untrusted, arm) == [2]  # MAV_RESULT_DENIED
+            assert br.autopilot.counters["commands_untrusted"] == 1 and not br.autopilot.armed
+            for c in (unsigned, wrong):
+                c.mav.command_long_send(1, 1, arm, 0, 1, 0, 0, 0, 0, 0, 0)
+                c.mav.set_attitude_target_send(0, 1, 1, 7, [1, 0, 0, 0], 0, 0, 0, 0.9)
+            await asyncio.sleep(0.3)
+            assert not br.autopilot.armed and br.autopilot.counters["setpoints"] == 0
+            assert br.stats.signing_rejects >= 4  # 2 x (command, setpoint), plus their heartbeats
+            good.mav.command_long_send(1, 1, arm, 0, 1, 0, 0, 0, 0, 0, 0)
+            assert await _acks(good, arm) == [0]  # ACCEPTED
+            assert br.autopilot.armed
+            # the bridge's own telemetry is signed
+            n0 = good.mav.signing.goodsig_count
+            for _ in range(200):
+                good.recv_msg()
+                await asyncio.sleep(0.005)
+            assert good.mav.signing.goodsig_count > n0  # the keyed client verifies the telemetry
+        finally:
+            stop.set()
+            await task
+            for c in (good, untrusted, unsigned, wrong):
+                c.close()
+
+
+@pytest.mark.asyncio
+async def test_setpoints_from_another_component_are_not_obeyed():
+    port = random.randint(20000, 40000)
+    cfg = BridgeConfig(load_vehicle(ROOT / "configs/vehicles/paper_hexa.yaml"),
+                       mavlink_urls=(f"udpout:127.0.0.1:{port}",))
+    owner = _client(port, 1, None, 191)
+    async with SimBridge(cfg) as br:
+        stop = asyncio.Event()
+        task = asyncio.create_task(br.run(stop=stop))
+        try:
+            await _hello(owner)
+            for _ in range(20):
+                owner.mav.set_attitude_target_send(0, 1, 1, 7, [1, 0, 0, 0], 0, 0, 0, 0.3)
+                await asyncio.sleep(0.01)
+            # the same socket, another component id: an intruder on the companion's link
+            owner.mav.srcComponent = 25
+            for _ in range(10):
+                owner.mav.set_attitude_target_send(0, 1, 1, 7, [1, 0, 0, 0], 0, 0, 0, 1.0)
+                await asyncio.sleep(0.01)
+            await asyncio.sleep(0.1)
+            assert br.autopilot.counters["setpoints_foreign"] == 10
+            assert br.autopilot.setpoint.thrust_norm == pytest.approx(0.3)
+        finally:
+            stop.set()
+            await task
+            owner.close()
