@@ -77,8 +77,8 @@ def fault_start_s(fault: str | None) -> float | None:
 
 
 def fly(name: str, fault: str | None, fly_args: str, out: Path, port: int, mission: str = MISSION,
-        bridge_args: str = "") -> int:
-    env = dict(os.environ, BRIDGE_ARGS=bridge_args)
+        bridge_args: str = "", env_extra: dict | None = None) -> int:
+    env = dict(os.environ, BRIDGE_ARGS=bridge_args, **(env_extra or {}))
     if fault:
         env["FAULTS"] = str(ROOT / f"configs/faults/{fault}.yaml") if not fault.startswith("/") else fault
     env["FLY_ARGS"] = fly_args

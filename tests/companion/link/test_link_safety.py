@@ -134,3 +134,22 @@ def test_state_assembler_refuses_bad_values_and_time_going_back():
     assert "time went back" in a.last_rejection or "non-finite" in a.last_rejection
     with pytest.raises(StaleState, match="old"):
         a.measurement(0.2)
+
+
+def test_link_counts_and_ignores_other_systems_and_malformed_bytes():
+    from companion.link.mav import MavLink
+
+    link = MavLink("udpin:127.0.0.1:0")  # the constructor opens nothing
+    heard = []
+    link.add_listener(lambda m, t: heard.append(m.get_type()))
+    rx = mavlink.MAVLink(None)
+    rx.robust_parsing = True
+    ours = mavlink.MAVLink(None, srcSystem=1, srcComponent=1)
+    other_sys = mavlink.MAVLink(None, srcSystem=42, srcComponent=1)
+    other_comp = mavlink.MAVLink(None, srcSystem=1, srcComponent=99)
+    data = b"".join(m.heartbeat_encode(2, 12, 0, 0, 4).pack(m) for m in (ours, other_sys, other_comp))
+    data += b"garbage-bytes" + ours.heartbeat_encode(2, 12, 0, 0, 4).pack(ours)
+    for m in rx.parse_buffer(data):
+        link._file(m)
+    assert heard == ["HEARTBEAT", "HEARTBEAT"]
+    assert link.stats.foreign == 2 and link.stats.bad_data >= 1 and link.stats.received == 2

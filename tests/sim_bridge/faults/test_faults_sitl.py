@@ -28,7 +28,7 @@ PERIOD_MS = 4.0
 #: at 0.3 s (the README's advice): PX4's default 1 s flies the last rate setpoint open loop for a
 #: second, 2.6 m off with the arm swinging (scripts/faults shows both).
 FLIGHTS = {"outage": ("mavlink_outage", "", "--param COM_OF_LOSS_T=0.3"), "silent": ("dxl_silent", "", ""),
-           "nan": (None, "--drill nn_nan:8", "")}
+           "nan": (None, "--drill nn_nan:8", ""), "signed": (None, "", "--signing-key-file {key}")}
 
 pytestmark = pytest.mark.sitl
 
@@ -36,14 +36,22 @@ pytestmark = pytest.mark.sitl
 @pytest.fixture(scope="module")
 def flights(tmp_path_factory):
     base = tmp_path_factory.mktemp("faults")
+    key = base / "mavlink.key"
+    write_signing_key(key)
+    # the companion's config with the same key file: a whole flight over a signed link
+    signed_cfg = base / "sitl_px4_signed.yaml"
+    text = (ROOT / "configs/companion/sitl_px4.yaml").read_text().replace("../", str(ROOT / "configs") + "/")
+    signed_cfg.write_text(text.replace("signing_key_file: null", f"signing_key_file: {key}"))
 
     def one(item):
         name, (fault, args, bridge_args) = item
         out = base / name
-        fly(name, fault, args, out, 22000 + random.randrange(15000), bridge_args=bridge_args)
+        env = {"COMPANION_CONFIG": str(signed_cfg)} if name == "signed" else None
+        fly(name, fault, args, out, 22000 + random.randrange(15000), bridge_args=bridge_args.format(key=key),
+            env_extra=env)
         return name, out
 
-    with ThreadPoolExecutor(3) as ex:
+    with ThreadPoolExecutor(4) as ex:
         return dict(ex.map(one, FLIGHTS.items()))
 
 
@@ -105,6 +113,19 @@ def test_nan_in_the_network_falls_back_to_pid_and_keeps_flying(flights):
     assert r["max_pos_err_m"] < 0.5, r  # PID from a fresh memory mid-swing (0.37 m measured; RMSE ~0.1 m)
     assert r["records_lost"] == 0
     assert t0 is not None
+
+
+def test_a_whole_flight_over_a_signed_link(flights):
+    out = flights["signed"]
+    meta = _meta(out)
+    assert meta["outcome"] == "landed and disarmed", meta["outcome"]
+    assert any(e.startswith("MAVLink signing on (key ") for e in meta["events"])
+    assert meta["counters"]["mavlink"]["signing_rejects"] == 0
+    bridge = (out / "bridge.txt").read_text()
+    assert "signed (key " in bridge and " 0 signing rejects" in bridge
+    key_hex = (out.parent / "mavlink.key").read_text().strip()
+    for f in ("fly.txt", "bridge.txt", "flight/flight.json", "flight/flight_log.csv"):
+        assert key_hex not in (out / f).read_text() and key_hex[:16] not in (out / f).read_text()
 
 
 def test_weights_stay_within_their_bound_under_every_fault(flights):
