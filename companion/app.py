@@ -310,7 +310,10 @@ class OffboardApp:
         stale_said = False
         while assembler.updates == n_seen:
             now = self.clock()
-            since = now - (assembler.last_rx if assembler.last_rx >= 0 else t_wait)
+            # age from the later of the last state and the start of this wait: our own compute
+            # time is not the link's fault (and in lockstep no state can come while we compute)
+            last = max(assembler.last_rx, t_wait)
+            since = now - last
             if phase == "mission":
                 if since > stale_s and not stale_said:
                     stale_said = True
@@ -333,7 +336,6 @@ class OffboardApp:
                 _send_idle(link, 0.0)
             link.new_message.clear()
             # wake at the next deadline (stale, lost) or in 50 ms, whichever is first
-            last = assembler.last_rx if assembler.last_rx >= 0 else t_wait
             due = [last + stale_s - now] if not stale_said else []
             due.append(last + sf.link_lost_s - now)
             with contextlib.suppress(TimeoutError):

@@ -81,9 +81,11 @@ class BridgeConfig:
     trusted_systems: tuple[int, ...] | None = None
     #: autopilot parameters set at boot, as a SITL parameter file would (name -> value)
     params: tuple[tuple[str, float], ...] = ()
-    #: lockstep: while a MAVLink fault is active, step anyway after this long (wall s) without
-    #: a setpoint (the lost one will not come)
-    lockstep_grace_s: float = 0.02
+    #: lockstep: step anyway after this long (wall s) without a setpoint - a lost datagram
+    #: (an injected fault, or the OS dropping UDP under load) must not deadlock both ends.
+    #: While a MAVLink fault is active the shorter ``lockstep_fault_grace_s`` applies.
+    lockstep_grace_s: float = 0.1
+    lockstep_fault_grace_s: float = 0.02
 
     def __post_init__(self):
         if self.dialect not in DIALECTS:
@@ -361,11 +363,12 @@ class SimBridge:
             if self.cfg.lockstep and self.t > 0 and not free:
                 waited = self.clock()
                 impaired = self.faults is not None and self.faults.link.any_active(self.t)
+                grace = self.cfg.lockstep_fault_grace_s if impaired else self.cfg.lockstep_grace_s
                 while self.autopilot.counters["setpoints"] == self._sp_count_seen:
                     self._poll()
                     if self.autopilot.armed and self.autopilot.runs_autonomously():
                         break  # a command just handed the vehicle to the autopilot
-                    if impaired and self.clock() - waited > self.cfg.lockstep_grace_s:
+                    if self.autopilot.armed and self.clock() - waited > grace:
                         self.stats.lockstep_grace_steps += 1
                         break  # the setpoint (or the state it answers) was lost on the link
                     now = self.clock()

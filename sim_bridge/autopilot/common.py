@@ -119,9 +119,10 @@ class AutopilotBase:
         return False
 
     def runs_autonomously(self) -> bool:
-        """In a mode that flies without the client's setpoints (land, loiter, position hold,
-        a failsafe): nothing the client sends matters, so lockstep need not wait for it."""
-        return not self._setpoint_in_use()
+        """In a mode that flies itself (land, loiter, takeoff, or a hold the autopilot or the
+        operator chose - a failsafe, a mode switch): nothing the client sends matters, so
+        lockstep need not wait for it."""
+        return False
 
     def _auto_disarm_due(self, t: float) -> bool:
         return False

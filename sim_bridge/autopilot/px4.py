@@ -76,6 +76,9 @@ class Px4Autopilot(AutopilotBase):
     def _setpoint_in_use(self) -> bool:
         return self.mode == (OFFBOARD, 0)
 
+    def runs_autonomously(self) -> bool:
+        return self.mode[0] == AUTO or (self.mode[0] in (POSCTL, ALTCTL) and self.failsafe is not None)
+
     def _auto_disarm_due(self, t: float) -> bool:
         d = self.params["COM_DISARM_LAND"]
         return d >= 0 and self.mode == (AUTO, AUTO_LAND) and t - self.landed_since >= d
@@ -186,6 +189,7 @@ class Px4Autopilot(AutopilotBase):
         for mode, n in MODE_NAMES.items():
             if n == name:
                 self._enter(mode)
+                self.failsafe = "operator"  # not a client's command: the vehicle is the operator's
                 self.pending.append(self._text(mavlink.MAV_SEVERITY_INFO, f"Mode {name} (operator)"))
                 return
         raise ValueError(f"PX4 mode {name!r} is not one of {sorted(MODE_NAMES.values())}")
