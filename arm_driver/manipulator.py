@@ -43,6 +43,10 @@ class ArmConfig:
     expected_operating_mode: int = 3
     max_return_delay_us: int = 0  # the default 500 us costs ~2 ms per 4-servo read
     use_fast_sync_read: bool = True
+    #: gripper servo goal, rad from its centre: open, and closed (past the object, so that in
+    #: current-based position mode it squeezes at its current limit). Chosen; check yours.
+    gripper_open_rad: float = 0.0
+    gripper_closed_rad: float = -0.8
 
     def __post_init__(self):
         n = len(self.joint_ids)
@@ -226,6 +230,16 @@ class OpenManipulatorX:
             await self.command(q)
             out.append(await self.read_state())
         return out
+
+    async def gripper(self, closed: bool) -> None:
+        """Open or close the gripper (torque on, then the goal position)."""
+        gid = self.config.gripper_id
+        if gid is None:
+            raise JointLimitError("this arm has no gripper configured")
+        await self._refuse_if_faulted()
+        rad = self.config.gripper_closed_rad if closed else self.config.gripper_open_rad
+        await self.bus.write(gid, 64, b"\x01")
+        await self.bus.write(gid, 116, CT.XM430["goal_position"].encode(CT.rad_to_ticks(rad)))
 
     async def set_torque(self, on: bool) -> None:
         if on:

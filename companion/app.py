@@ -32,7 +32,7 @@ import numpy as np
 from arm_driver.bus import DxlError
 from arm_driver.manipulator import ArmFaultError, JointLimitError
 from arm_driver.transport import TransportError
-from companion.app_config import CompanionConfig, Mission
+from companion.app_config import CompanionConfig
 from companion.control.controller import Controller
 from companion.control.setpoint import (
     HoverThrustEstimate,
@@ -43,10 +43,12 @@ from companion.control.setpoint import (
 from companion.control.types import ControllerFault, Reference
 from companion.estimation.estimator import estimate, estimator_initial_memory
 from companion.estimation.types import JointMeasurement
-from companion.flight_log import FlightLogWriter, Histogram
+from companion.flight_log import Histogram, ParquetFlightLog
 from companion.link.mav import LinkError, MavLink, mavlink
 from companion.link.signing import SigningKeyError, fingerprint, load_signing_key
 from companion.link.state import StaleState, StateAssembler
+from companion.mission.payload import with_payload
+from companion.mission.plan import MissionPlan, RunnerState, runner_step
 from companion.model.arm import build_vehicle_model
 from companion.model.frames import quat_wxyz_from_rpy
 from companion.supervisor import SupervisedMemory, Supervisor, saturate_attitude, saturate_rates
@@ -127,7 +129,7 @@ class FlightSummary:
 
 
 class OffboardApp:
-    def __init__(self, cfg: CompanionConfig, mission: Mission, controller: str, out_dir: Path,
+    def __init__(self, cfg: CompanionConfig, mission: MissionPlan, controller: str, out_dir: Path,
                  clock=time.monotonic, drills: tuple[tuple[str, float], ...] = ()):
         #: "autopilot" = the baseline: the autopilot's own position hold flies, the companion only
         #: moves the arm and logs ("what the autopilot does alone"; PX4 dialect)
@@ -148,9 +150,10 @@ class OffboardApp:
         first = next(iter(cfg.controllers))
         self.controllers = {n: Controller(n, prm, self.model) for n, prm in cfg.controllers.items()}
         self.supervisor = Supervisor(self.controllers, cfg.safety)
+        self._supervisors = {0.0: self.supervisor}  # one per declared payload (grasp steps)
         self.controller = self.controllers[first if self.baseline else controller]
         self.summary = FlightSummary(controller, cfg.dialect)
-        self.log: FlightLogWriter | None = None
+        self.log: ParquetFlightLog | None = None
         self.custom_mode = None
         self.timesync = {"samples": 0}
         self.hb_t = -1.0
@@ -173,6 +176,29 @@ class OffboardApp:
         if self.cfg.dialect == "px4":
             return (self.custom_mode >> 16) & 0xFF == PX4_OFFBOARD
         return self.custom_mode == AP_GUIDED_NOGPS
+
+    def _metadata(self) -> dict:
+        """What the flight log carries about its flight (Parquet key-value metadata)."""
+        import datetime
+        import hashlib
+        import subprocess
+
+        h = hashlib.sha256()
+        for f in sorted({self.cfg.path, self.cfg.vehicle.source, self.mission.path}):
+            try:
+                h.update(Path(f).read_bytes())
+            except OSError:
+                h.update(f.encode())
+        try:
+            rev = subprocess.run(["git", "rev-parse", "HEAD"], cwd=Path(__file__).resolve().parent,
+                                 capture_output=True, text=True, timeout=5).stdout.strip() or "unknown"
+        except (OSError, subprocess.SubprocessError):
+            rev = "unknown"
+        return {"config": self.cfg.path, "config_sha256": h.hexdigest(), "git_revision": rev,
+                "vehicle": self.cfg.vehicle.name, "controller": self.summary.controller,
+                "dialect": self.cfg.dialect, "mission": self.mission.name, "mission_file": self.mission.path,
+                "control_rate_hz": self.cfg.control_rate_hz, "setpoint_mode": self.cfg.setpoint_mode,
+                "started_utc": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds")}
 
     def _mode_name(self) -> str:
         m = self.custom_mode
@@ -225,11 +251,14 @@ class OffboardApp:
             self._event(f"attitude P from the autopilot: {self.att_p.tolist()}")
         return RateLoopModel(p, i, k, lim, torque_authority_frd_nm(self.cfg.vehicle.rotors), rmax)
 
-    def _reference(self, tm: float, start: np.ndarray) -> Reference:
-        pos = start.copy()
-        if tm >= self.mission.takeoff_time_s:
-            pos[2] = start[2] - self.mission.takeoff_altitude_m
-        return Reference.hold(pos, 0.0)
+    def _supervisor_for(self, payload_kg: float) -> Supervisor:
+        """The controllers with the companion's model carrying the declared payload."""
+        key = round(payload_kg, 6)
+        if key not in self._supervisors:
+            model = build_vehicle_model(with_payload(self.cfg.vehicle, key))
+            ctrls = {n: Controller(n, prm, model) for n, prm in self.cfg.controllers.items()}
+            self._supervisors[key] = Supervisor(ctrls, self.cfg.safety)
+        return self._supervisors[key]
 
     # ------------------------------------------------------------------ flight
     async def run(self) -> FlightSummary:
@@ -240,7 +269,8 @@ class OffboardApp:
             if self.cfg.safety.signing_key_file:
                 key = load_signing_key(self.cfg.safety.signing_key_file)
                 self._event(f"MAVLink signing on (key {fingerprint(key)})")
-            with FlightLogWriter(self.out / "flight_log.csv", LOG_COLUMNS) as self.log:
+            with ParquetFlightLog(self.out / "flight_log.parquet", LOG_COLUMNS, ("phase", "controller"),
+                                  self._metadata()) as self.log:
                 async with MavLink(self.cfg.mavlink, clock=self.clock, signing_key=key) as link:
                     self._link = link
                     link.add_listener(self._on_message)
@@ -310,10 +340,12 @@ class OffboardApp:
         stale_said = False
         while assembler.updates == n_seen:
             now = self.clock()
-            # age from the later of the last state and the start of this wait: our own compute
-            # time is not the link's fault (and in lockstep no state can come while we compute)
-            last = max(assembler.last_rx, t_wait)
+            # stale: age of the newest state. Lost: from the later of the newest state and the
+            # start of this wait - our own compute time is not the link's fault (in lockstep no
+            # state can come while we compute)
+            last = assembler.last_rx if assembler.last_rx >= 0 else t_wait
             since = now - last
+            since_lost = now - max(last, t_wait)
             if phase == "mission":
                 if since > stale_s and not stale_said:
                     stale_said = True
@@ -325,7 +357,7 @@ class OffboardApp:
                         self._stale_said_t = now
                         self._safety(assembler.autopilot_time_s(), f"state stale: none for {since * 1e3:.0f} ms, "
                                      "no setpoint sent")
-                if since > sf.link_lost_s:
+                if since_lost > sf.link_lost_s:
                     return "lost"
             elif now - t_wait > 5.0:
                 raise FlightAborted("no vehicle state for 5 s")
@@ -337,7 +369,7 @@ class OffboardApp:
             link.new_message.clear()
             # wake at the next deadline (stale, lost) or in 50 ms, whichever is first
             due = [last + stale_s - now] if not stale_said else []
-            due.append(last + sf.link_lost_s - now)
+            due.append(max(last, t_wait) + sf.link_lost_s - now)
             with contextlib.suppress(TimeoutError):
                 await asyncio.wait_for(link.new_message.wait(), max(0.0005, min([0.05, *due])))
         return "fresh"
@@ -374,8 +406,8 @@ class OffboardApp:
             try:
                 errs = await arm.hardware_error_poll()
             except (DxlError, TransportError) as exc:
-                return reading, f"hardware error poll: {exc}"
-            if errs:
+                return reading, f"bus error in the status poll: {exc}"  # counted like any failed cycle
+            if errs:  # the servo says it is faulted: no point waiting for more cycles
                 return reading, "hardware error " + ", ".join(f"ID {i}: {e!r}" for i, e in errs.items())
         return reading, None
 
@@ -403,6 +435,10 @@ class OffboardApp:
         t_phase = self.clock()
         type_mask = mavlink.ATTITUDE_TARGET_TYPEMASK_ATTITUDE_IGNORE  # body rates + thrust
         self._arm_polls = 0
+        rs = RunnerState()
+        payload = 0.0
+        # the hover-thrust estimate learns from 2 s after the take-off step ends
+        t_airborne = (ms.takeoff.t1_s if ms.takeoff is not None else 0.0) + 2.0
         self._drills_done: set[int] = set()
         arm_fails = 0
         arm_frozen = False
@@ -442,7 +478,7 @@ class OffboardApp:
                 # mission's start pose; a lockstep bridge advances on these setpoints
                 n_stream += 1
                 if arm is not None and not arm_ready:
-                    q0 = np.array(ms.arm_trajectory.sample(0.0).q_rad)
+                    q0 = np.array(ms.arm_start_q_rad)
                     await arm.command(q0)
                     r = await arm.read_state()
                     arm_ready = bool(np.all(np.abs(r.q_rad - q0) < 0.03))
@@ -452,10 +488,10 @@ class OffboardApp:
                     elif meas.t_s - t_stream0 > 15.0:
                         raise FlightAborted(f"arm did not reach the start pose: at {np.round(r.q_rad, 3).tolist()}")
                 if arm_ready and self.baseline:
+                    alt = float(-ms.takeoff.p1[2]) if ms.takeoff is not None else 1.0
                     link.send(link.mav.param_set_encode(link.target_system, link.target_component,
-                                                        b"MIS_TAKEOFF_ALT", ms.takeoff_altitude_m,
-                                                        mavlink.MAV_PARAM_TYPE_REAL32))
-                    if abs(await link.read_param("MIS_TAKEOFF_ALT") - ms.takeoff_altitude_m) > 1e-3:
+                                                        b"MIS_TAKEOFF_ALT", alt, mavlink.MAV_PARAM_TYPE_REAL32))
+                    if abs(await link.read_param("MIS_TAKEOFF_ALT") - alt) > 1e-3:
                         raise FlightAborted("MIS_TAKEOFF_ALT could not be set")
                     await link.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1)
                     await link.command(mavlink.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, math.nan, math.nan, math.nan, math.nan)
@@ -481,9 +517,26 @@ class OffboardApp:
                 self.summary.mission_start_ap_s = meas.t_s
                 self._event(f"mission start at autopilot t = {meas.t_s:.3f} s")
             tm = meas.t_s - self.summary.mission_start_ap_s
-            if tm >= ms.duration_s or land_now:
+            tilt_m = math.acos(max(-1.0, min(1.0, math.cos(meas.rpy_rad[0]) * math.cos(meas.rpy_rad[1]))))
+            plan_s, rs, pev = runner_step(ms, rs, tm, meas.pos_ned_m - start, meas.vel_ned_m_s, tilt_m)
+            for e in pev:
+                (self._safety(meas.t_s, e) if e.startswith("mission aborted") else self._event(e))
+            if rs.aborted and not land_now:
+                land_now = rs.aborted
+            if rs.done or land_now:
                 self.summary.mission_end_ap_s = meas.t_s
                 break
+            if plan_s.payload_kg != payload:  # a grasp or a release step began
+                closed = plan_s.payload_kg > payload
+                payload = plan_s.payload_kg
+                sup = self._supervisor_for(payload)
+                smem = sup.switch(SupervisedMemory(smem.active, smem.mem), smem.active)
+                self._event(f"{'grasp' if closed else 'release'}: model payload {payload:.3f} kg")
+                if arm is not None and not arm_frozen:
+                    try:
+                        await arm.gripper(closed)
+                    except (DxlError, TransportError, ArmFaultError, JointLimitError) as exc:
+                        self._safety(meas.t_s, f"gripper command failed: {exc}")
             # operator / GCS switched the mode away: hands off at once. Judged only on a
             # heartbeat newer than our own mode change (heartbeats come at 1 Hz).
             if not self.baseline and self.hb_t > t_phase and not self._in_control_mode():
@@ -491,8 +544,7 @@ class OffboardApp:
                 self._safety(meas.t_s, self.summary.outcome)
                 return
             # ---- arm
-            goal = ms.arm_trajectory.sample(tm)
-            goal_q = np.asarray(goal.q_rad)
+            goal_q, goal_dq = plan_s.q_rad, plan_s.dq_rad_s
             if arm is not None and not arm_frozen:
                 reading, why = await self._arm_cycle(arm, goal_q, tm, meas.t_s)
                 if why is None:
@@ -512,15 +564,15 @@ class OffboardApp:
                     jm = JointMeasurement(meas.t_s, last_reading.q_rad,
                                           np.zeros_like(goal_q) if arm_frozen else last_reading.dq_rad_s)
                 else:
-                    jm = JointMeasurement(meas.t_s, goal_q, goal.dq_rad_s)
+                    jm = JointMeasurement(meas.t_s, goal_q, goal_dq)
             elif arm is not None:  # frozen: the servos hold their last goal; nothing is sent
                 jm = JointMeasurement(meas.t_s, last_reading.q_rad, np.zeros_like(goal_q))
             else:
-                jm = JointMeasurement(meas.t_s, goal_q, goal.dq_rad_s)
+                jm = JointMeasurement(meas.t_s, goal_q, goal_dq)
             # ---- estimate, control, map
             dt = period if t_prev_cycle is None else max(1e-4, min(0.05, meas.t_s - t_prev_cycle))
+            ref = Reference(start + plan_s.pos_ned_m, plan_s.vel_ned_m_s, np.zeros(3), plan_s.yaw_rad, 0.0)
             if self.baseline:  # log only: the autopilot flies
-                ref = self._reference(tm, start)
                 p_ms = (meas.t_s - t_prev_cycle) * 1e3 if t_prev_cycle is not None else 0.0
                 if t_prev_cycle is not None:
                     self.summary.period_ms.add(p_ms)
@@ -532,16 +584,17 @@ class OffboardApp:
                                 *jm.q_rad, *goal_q, hover.hover_norm, 0, p_ms, (self.clock() - t0) * 1e3])
                 continue
             vs, emem = estimate(meas, jm, cfg.estimator, emem, dt)
-            ref = self._reference(tm, start)
             if self._drill_due("nn_nan", tm) and hasattr(smem.mem, "W"):
                 # fault drill: poison the network's weights, as an overflow would
                 smem = SupervisedMemory(smem.active, dataclasses.replace(smem.mem, W=smem.mem.W * math.nan))
-            out, smem, events = self.supervisor.step(vs, ref, smem, dt)
+            sup = self._supervisor_for(payload)
+            out, smem, events = sup.step(vs, ref, smem, dt)
             for e in events:
                 self._safety(meas.t_s, e)
             tilt = math.acos(max(-1.0, min(1.0, math.cos(vs.rpy_rad[0]) * math.cos(vs.rpy_rad[1]))))
-            thrust_norm = hover.normalised(out.thrust_n, m_model, g)
-            if tm > ms.takeoff_time_s + 2.0:  # airborne and settled: learn the hover thrust
+            m_now = m_model + payload
+            thrust_norm = hover.normalised(out.thrust_n, m_now, g)
+            if tm > t_airborne:  # airborne and settled: learn the hover thrust
                 hover = hover.update(thrust_norm, float(vs.acc_ned_m_s2[2]), tilt, g, dt)
             rates_sp, ap_integ = rate_model.rates_for_torque(vs.rates_frd_rad_s, out.torque_frd_nm, ap_integ, dt)
             if not (math.isfinite(float(rates_sp.sum())) and math.isfinite(thrust_norm)):

@@ -12,7 +12,6 @@ from companion.control.annb import AnnbParams
 from companion.control.config import load_controller_params
 from companion.control.pid import PidParams
 from companion.estimation.estimator import EstimatorParams
-from companion.mission.trajectories import SineJointTrajectory, read_joint_trajectory
 from companion.supervisor import ON_ARM_FAULT, SafetyConfig
 
 DIALECTS = ("px4", "ardupilot")
@@ -33,18 +32,6 @@ class CompanionConfig:
     set_guided_options: bool
     setpoint_mode: str = "rates"  # "rates" (body rates + thrust) | "attitude" (attitude + thrust)
     safety: SafetyConfig | None = None
-
-
-@dataclass(frozen=True, eq=False)
-class Mission:
-    path: str
-    name: str
-    takeoff_time_s: float
-    takeoff_altitude_m: float
-    duration_s: float
-    arm_trajectory: SineJointTrajectory
-    windows: dict[str, tuple[float, float]]
-    land: bool
 
 
 def load_companion_config(path: str | Path) -> CompanionConfig:
@@ -119,26 +106,3 @@ def _read_safety(r: Reader, base: Path, controllers: tuple[str, ...]) -> SafetyC
         thrust_norm_min=float(thr[0]), thrust_norm_max=float(thr[1]),
         signing_key_file=str((base / key_file).resolve()) if key_file else None,
     )
-
-
-def load_mission(path: str | Path, n_joints: int = 4) -> Mission:
-    doc = load_yaml(path)
-    r = Reader(doc)
-    if not isinstance(doc.data, dict):
-        raise doc.error((), "expected a mapping at the top level")
-    r.unknown_keys((), ("name", "takeoff", "duration_s", "arm_trajectory", "metrics_windows", "land"))
-    r.unknown_keys(("takeoff",), ("time_s", "altitude_m"))
-    traj = read_joint_trajectory(r, ("arm_trajectory",), n_joints)
-    windows = {}
-    for w in r.mapping(("metrics_windows",)):
-        a = r.array(("metrics_windows", w), (2,))
-        if not a[0] < a[1]:
-            raise doc.error(("metrics_windows", w), "start must be before end")
-        windows[w] = (float(a[0]), float(a[1]))
-    land = r.get(("land",)) if r.has(("land",)) else True
-    if not isinstance(land, bool):
-        raise doc.error(("land",), "expected true or false")
-    return Mission(str(path), r.string(("name",)), r.number(("takeoff", "time_s"), nonnegative=True),
-                   r.number(("takeoff", "altitude_m"), positive=True),
-                   r.number(("duration_s",), positive=True),
-                   traj, windows, land)

@@ -1,47 +1,15 @@
 """Flight log written as the flight goes, and loop statistics in bounded memory.
 
 A 30-minute flight at 250 Hz is 450 000 cycles: kept in lists, its rows and timings would grow
-the companion by hundreds of MB. Rows go to disk as they are produced (flushed every second of
-cycles, so a crash loses at most that); timings go into fixed-bin histograms.
+the companion by hundreds of MB. Rows go to disk as they are produced (a Parquet row group per
+1000 cycles, so a crash loses at most 4 s); timings go into fixed-bin histograms.
 """
 
 from __future__ import annotations
 
-import csv
 from pathlib import Path
 
 import numpy as np
-
-
-class FlightLogWriter:
-    """CSV rows, header first; ``rows`` counts what was written."""
-
-    def __init__(self, path: str | Path, columns: tuple[str, ...], flush_every: int = 250):
-        self.path = Path(path)
-        self.columns = columns
-        self.flush_every = flush_every
-        self.rows = 0
-        self._file = None
-        self._w = None
-
-    def __enter__(self) -> FlightLogWriter:
-        self._file = self.path.open("w", newline="")
-        self._w = csv.writer(self._file)
-        self._w.writerow(self.columns)
-        return self
-
-    def __exit__(self, *exc) -> None:
-        if self._file is not None:
-            self._file.close()
-            self._file = None
-
-    def write(self, row: list) -> None:
-        if len(row) != len(self.columns):
-            raise ValueError(f"flight log row has {len(row)} values for {len(self.columns)} columns")
-        self._w.writerow([v if isinstance(v, str) else f"{v:.7g}" for v in row])
-        self.rows += 1
-        if self.rows % self.flush_every == 0:
-            self._file.flush()
 
 
 class Histogram:
@@ -83,3 +51,101 @@ class Histogram:
         c = np.cumsum(self.counts[order])
         i = int(np.searchsorted(c, q / 100.0 * self.n))
         return float(dev[order[min(i, len(order) - 1)]])
+
+
+class ParquetFlightLog:
+    """The flight log as one Parquet file: a column per logged quantity, a row per control
+    cycle, row groups of ``batch_rows`` written as the flight goes (a crash loses at most one
+    batch), and the flight's metadata (config hash, git revision, vehicle, controller,
+    mission, ...) in the file's key-value metadata under ``companion.*``.
+
+    Why Parquet and not MCAP: the log is a table of numbers at one rate, read back as columns
+    (pandas ``read_parquet``, polars, DuckDB, PlotJuggler's Parquet loader); Parquet stores
+    exactly that, compressed per column, with a schema. MCAP suits many timestamped message
+    streams at mixed rates (ROS / Foxglove); here it would add a message schema for what is a
+    table. ``scripts/parquet_to_csv`` style conversion is one pandas call.
+    """
+
+    def __init__(self, path: str | Path, columns: tuple[str, ...], text_columns: tuple[str, ...] = (),
+                 metadata: dict | None = None, batch_rows: int = 1000):
+        self.path = Path(path)
+        self.columns = columns
+        self.text_idx = {columns.index(c) for c in text_columns}
+        if self.text_idx and max(self.text_idx) >= len(self.text_idx) + min(self.text_idx):
+            raise ValueError("text columns must be next to each other")
+        self._t0 = min(self.text_idx) if self.text_idx else 0
+        self._t1 = self._t0 + len(self.text_idx)
+        self.metadata = dict(metadata or {})
+        self.batch_rows = batch_rows
+        self.rows = 0
+        self._batch: list[list] = []  # rows as given; columns are built once per batch
+        self._writer = None
+        self._schema = None
+
+    def __enter__(self) -> ParquetFlightLog:
+        import json
+
+        import pyarrow as pa
+        import pyarrow.parquet as pq
+
+        fields = [pa.field(self.columns[i], pa.string() if i in self.text_idx else pa.float64())
+                  for i in range(len(self.columns))]
+        meta = {f"companion.{k}": (v if isinstance(v, str) else json.dumps(v)) for k, v in self.metadata.items()}
+        self._schema = pa.schema(fields, metadata=meta)
+        self._writer = pq.ParquetWriter(self.path, self._schema, compression="zstd", compression_level=1)
+        return self
+
+    def write(self, row: list) -> None:
+        """Per cycle: a length check and a list append (the columns are built per batch)."""
+        if len(row) != len(self.columns):
+            raise ValueError(f"flight log row has {len(row)} values for {len(self.columns)} columns")
+        self._batch.append(row)
+        self.rows += 1
+        if len(self._batch) >= self.batch_rows:
+            self._flush()
+
+    def _flush(self) -> None:
+        import pyarrow as pa
+
+        if not self._batch:
+            return
+        a, b = self._t0, self._t1
+        # one C-level conversion for all numbers of the batch
+        num = np.array([r[:a] + r[b:] for r in self._batch] if b > a else self._batch, dtype=np.float64)
+        num = np.ascontiguousarray(num.T)  # a column per row: Arrow wraps each without copying
+        arrays = []
+        for i in range(len(self.columns)):
+            if a <= i < b:
+                arrays.append(pa.array([r[i] for r in self._batch], type=pa.string()))
+            else:
+                arrays.append(pa.array(num[i if i < a else i - (b - a)]))
+        self._writer.write_table(pa.Table.from_arrays(arrays, schema=self._schema))
+        self._batch = []
+
+    def __exit__(self, *exc) -> None:
+        if self._writer is not None:
+            self._flush()
+            self._writer.close()
+            self._writer = None
+
+
+def read_flight_log(path: str | Path) -> tuple[dict[str, np.ndarray], dict]:
+    """(columns, metadata) of a Parquet flight log; metadata values decoded from JSON."""
+    import json
+
+    import pyarrow.parquet as pq
+
+    t = pq.read_table(path)
+    meta = {}
+    for k, v in (t.schema.metadata or {}).items():
+        k, v = k.decode(), v.decode()
+        if k.startswith("companion."):
+            try:
+                meta[k[len("companion."):]] = json.loads(v)
+            except json.JSONDecodeError:
+                meta[k[len("companion."):]] = v
+    cols = {}
+    for name in t.column_names:
+        col = t.column(name)
+        cols[name] = np.array(col.to_pylist()) if str(col.type) == "string" else col.to_numpy()
+    return cols, meta

@@ -11,6 +11,8 @@ from pathlib import Path
 
 import numpy as np
 
+from companion.flight_log import read_flight_log
+
 AXES = ("x", "y", "z", "phi", "theta", "psi")
 
 
@@ -27,24 +29,23 @@ def _read_csv(path: Path) -> dict[str, np.ndarray]:
     return out
 
 
-def flight_metrics(truth_csv: Path, flight_dir: Path, windows: dict[str, tuple[float, float]],
-                   takeoff_time_s: float, takeoff_alt_m: float) -> dict:
+def flight_metrics(truth_csv: Path, flight_dir: Path, windows: dict[str, tuple[float, float]]) -> dict:
+    """Errors of the truth against the reference the companion flew (its flight log: the
+    mission plan's position and the controller's desired attitude, nearest earlier cycle)."""
     meta = json.loads((flight_dir / "flight.json").read_text())
     t0 = meta["mission_start_autopilot_s"]
     if t0 is None:
         raise ValueError(f"{flight_dir}: the flight has no mission start (outcome {meta['outcome']!r})")
     tr = _read_csv(truth_csv)
-    fl = _read_csv(flight_dir / "flight_log.csv")
+    fl, _ = read_flight_log(flight_dir / "flight_log.parquet")
     if len(fl["t_ap_s"]) == 0:
         raise ValueError(f"{flight_dir}: the flight log is empty (outcome {meta['outcome']!r})")
     tm = tr["t_s"] - t0
     pos = np.stack([tr["x_ned_m"], tr["y_ned_m"], tr["z_ned_m"]], axis=1)
-    i0 = int(np.searchsorted(tm, 0.0))
-    start = pos[min(i0, len(pos) - 1)]
-    ref = np.repeat(start[None, :], len(pos), axis=0)
-    ref[tm >= takeoff_time_s, 2] = start[2] - takeoff_alt_m
-    # companion's desired attitude at each truth sample (nearest earlier flight-log row)
     k = np.clip(np.searchsorted(fl["t_ap_s"], tr["t_s"], side="right") - 1, 0, len(fl["t_ap_s"]) - 1)
+    ref = np.stack([fl["ref_x_m"][k], fl["ref_y_m"][k], fl["ref_z_m"][k]], axis=1)
+    if not windows:
+        windows = {"all": (0.0, float(fl["t_mission_s"][-1]))}
     att_d = np.stack([fl["roll_d_rad"][k], fl["pitch_d_rad"][k], fl["yaw_d_rad"][k]], axis=1)
     att = np.stack([tr["roll_rad"], tr["pitch_rad"], tr["yaw_rad"]], axis=1)
     e = np.hstack((pos - ref, (att - att_d + np.pi) % (2 * np.pi) - np.pi))

@@ -38,9 +38,11 @@ def add_fly_parser(sub) -> None:
 
 def _fly(args: argparse.Namespace) -> int:
     from companion.app import OffboardApp
-    from companion.app_config import load_companion_config, load_mission
+    from companion.app_config import load_companion_config
     from companion.config.yamlio import ConfigError
     from companion.flight_results import flight_metrics, write_results
+    from companion.mission.plan import load_plan
+    from companion.model.arm import build_vehicle_model
 
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s: %(message)s")
     drills = []
@@ -53,7 +55,7 @@ def _fly(args: argparse.Namespace) -> int:
             return 2
     try:
         cfg = load_companion_config(args.config)
-        mission = load_mission(args.mission, cfg.vehicle.arm.n_joints)
+        mission = load_plan(args.mission, build_vehicle_model(cfg.vehicle))
     except ConfigError as exc:  # names the file, the line and the key
         print(f"error: {exc}", file=sys.stderr)
         return 2
@@ -81,10 +83,9 @@ def _fly(args: argparse.Namespace) -> int:
         print(f"error: no results: the flight never started its mission ({summary.outcome})", file=sys.stderr)
         return 1
     if args.truth_log:
-        m = flight_metrics(Path(args.truth_log), out, mission.windows, mission.takeoff_time_s,
-                           mission.takeoff_altitude_m)
+        m = flight_metrics(Path(args.truth_log), out, mission.windows)
         m["controller"] = name
-        window = next(iter(mission.windows))
+        window = next(iter(mission.windows), "all")
         print(write_results(out, mission.name, m, window))
     return 0 if summary.outcome.startswith(("landed", "mission done")) else 1
 

@@ -86,8 +86,9 @@ def fly(name: str, fault: str | None, fly_args: str, out: Path, port: int, missi
                            cwd=ROOT, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
 
 
-def analyse(name: str, out: Path, t_fault: float | None, detect: str | None, takeoff_alt_m: float = 1.0,
-            takeoff_time_s: float = 1.0) -> dict:
+def analyse(name: str, out: Path, t_fault: float | None, detect: str | None) -> dict:
+    from companion.flight_log import read_flight_log
+
     meta = json.loads((out / "flight/flight.json").read_text())
     tr = _read_csv(out / "truth.csv")
     t0 = meta["mission_start_autopilot_s"]
@@ -106,18 +107,16 @@ def analyse(name: str, out: Path, t_fault: float | None, detect: str | None, tak
     else:
         kind = outcome
     err_max = None
-    if t0 is not None and len(tr["t_s"]):
+    fl, _ = read_flight_log(out / "flight/flight_log.parquet")
+    if t0 is not None and len(tr["t_s"]) and len(fl["t_ap_s"]):
         pos = np.stack([tr["x_ned_m"], tr["y_ned_m"], tr["z_ned_m"]], axis=1)
-        i0 = int(np.searchsorted(tr["t_s"], t0))
-        start = pos[min(i0, len(pos) - 1)].copy()
-        ref = np.repeat(start[None], len(pos), axis=0)
-        ref[tr["t_s"] - t0 >= takeoff_time_s, 2] = start[2] - takeoff_alt_m
+        # the reference the companion flew; after its last cycle (a failsafe, an operator) the last one
+        k = np.clip(np.searchsorted(fl["t_ap_s"], tr["t_s"], side="right") - 1, 0, len(fl["t_ap_s"]) - 1)
+        ref = np.stack([fl["ref_x_m"][k], fl["ref_y_m"][k], fl["ref_z_m"][k]], axis=1)
         a = t_fault if t_fault is not None else t0 + 5.0  # no fault: after the take-off transient
         end = meta["mission_end_autopilot_s"] or tr["t_s"][-1]
-        # while the companion or the failsafe holds the vehicle: up to the mission end or the log end
         m = (tr["t_s"] >= a) & (tr["t_s"] <= (end if kind.startswith(("recovered", "landed")) else tr["t_s"][-1]))
-        airborne = tr["z_ned_m"] < start[2] - 0.2
-        m &= airborne
+        m &= tr["z_ned_m"] < pos[0, 2] - 0.2  # airborne
         if m.any():
             err_max = float(np.linalg.norm(pos[m] - ref[m], axis=1).max())
     detect_ms = None
@@ -174,11 +173,15 @@ def soak(minutes: float, out: Path, seed: int = 7) -> dict:
     fpath.write_text(yaml.safe_dump({"name": f"soak_{minutes:g}min", "seed": seed, "faults": faults}))
     mission = out / "soak_mission.yaml"
     mission.write_text(yaml.safe_dump({
-        "name": f"soak_{minutes:g}min", "takeoff": {"time_s": 1.0, "altitude_m": 1.0}, "duration_s": dur,
-        "arm_trajectory": {"base_q_rad": [0.0, 0.0, -1.5707963267948966, 0.0],
-                           "sines": [{"joint": 1, "amplitude_rad": 0.8, "period_s": 20.0, "start_s": 6.0},
-                                     {"joint": 2, "amplitude_rad": 0.6, "period_s": 15.0, "start_s": 6.0}]},
-        "metrics_windows": {"soak": [6.0, dur]}, "land": True}))
+        "name": f"soak_{minutes:g}min",
+        "arm_start_q_rad": [0.0, 0.0, -1.5707963267948966, 0.0],
+        "metrics_windows": {"soak": [6.0, dur]},
+        "steps": [{"step": "takeoff", "alt_m": 1.0, "at_s": 1.0},
+                  {"step": "hover", "duration_s": 5.0},
+                  {"step": "arm_joints", "duration_s": dur - 6.0,
+                   "sines": [{"joint": 1, "amplitude_rad": 0.8, "period_s": 20.0},
+                             {"joint": 2, "amplitude_rad": 0.6, "period_s": 15.0}]},
+                  {"step": "land"}]}))
     env = dict(os.environ, FAULTS=str(fpath), FLY_ARGS="")
     port = 20000 + rng.randrange(20000)
     proc = subprocess.Popen([str(ROOT / "scripts/sitl_flight"), "px4", "annb", str(mission), str(out / "flight"),

@@ -28,6 +28,8 @@ def add_run_parser(sub) -> None:
     p.add_argument("--sensors", default=None,
                    help="sensor models for the telemetry, e.g. configs/sensors/realistic.yaml (default: truth)")
     p.add_argument("--faults", default=None, help="faults to inject, configs/faults/*.yaml")
+    p.add_argument("--object-kg", type=float, default=0.0,
+                   help="an object of this mass within reach: carried while the gripper (ID 15) is closed")
     p.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
                    help="set an autopilot parameter at boot (repeatable), e.g. COM_OF_LOSS_T=0.3")
     p.add_argument("--signing-key-file", default=None,
@@ -58,7 +60,7 @@ def _run(args: argparse.Namespace) -> int:
             except ValueError:
                 raise ValueError(f"--param {item!r}: expected NAME=VALUE with a number") from None
         cfg = BridgeConfig(load_vehicle(args.vehicle), dialect=args.dialect, sensors=sensors, faults=faults,
-                           signing_key=key, params=tuple(params),
+                           signing_key=key, params=tuple(params), object_kg=args.object_kg,
                            trusted_systems=tuple(args.trusted_sysid) if args.trusted_sysid else None,
                            mavlink_urls=tuple(args.mavlink or (
                                ("udpout:127.0.0.1:14540", "udpout:127.0.0.1:14550") if args.dialect == "px4"

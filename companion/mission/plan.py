@@ -197,6 +197,7 @@ def load_plan(path: str | Path, model=None) -> MissionPlan:
                                  f"[{lo[k]:.3f}, {hi[k]:.3f}]")
 
     check_q(("arm_start_q_rad",), q)
+    q_start = q.copy()
     t, pos, yaw, payload = 0.0, np.zeros(3), 0.0, 0.0
     segs: list[Segment] = []
     land = False
@@ -307,7 +308,7 @@ def load_plan(path: str | Path, model=None) -> MissionPlan:
         t += dur
     if segs[0].kind != "takeoff":
         raise ConfigError(doc.path, "steps[0].step", "a mission starts with takeoff", segs[0].line)
-    return MissionPlan(str(path), name, tuple(segs), windows, q, land)
+    return MissionPlan(str(path), name, tuple(segs), windows, q_start, land)
 
 
 def timeline_text(plan: MissionPlan) -> str:
@@ -333,3 +334,57 @@ def timeline_text(plan: MissionPlan) -> str:
             det += f"; abort if {s.abort}"
         lines.append(f"{s.index + 1:>2} {s.line or '-':>4} {s.kind:<10} {s.t0_s:8.2f} {s.t1_s:8.2f} {s.timeout_s:9.2f}  {det}")
     return "\n".join(lines)
+
+
+@dataclass(frozen=True)
+class RunnerState:
+    """Where the flight is in the plan: the step, and the mission time it started."""
+
+    seg: int = 0
+    seg_t0_s: float = 0.0
+    done: bool = False
+    aborted: str | None = None
+
+
+def runner_step(plan: MissionPlan, rs: RunnerState, tm_s: float, pos_rel_ned_m: np.ndarray,
+                vel_ned_m_s: np.ndarray, tilt_rad: float) -> tuple[PlanSample, RunnerState, list[str]]:
+    """The plan for this cycle of the flight (pure). Steps end at their nominal length, a
+    ``wait_for`` on its condition; a step past its ``timeout_s`` or its ``abort`` condition
+    aborts the mission (the caller lands). A ``land`` step sets ``done``."""
+    events: list[str] = []
+    while True:
+        seg = plan.segments[rs.seg]
+        tau = tm_s - rs.seg_t0_s
+        sample = segment_sample(seg, tau)
+        if rs.done or rs.aborted:
+            return sample, rs, events
+        err = float(np.linalg.norm(pos_rel_ned_m - sample.pos_ned_m))
+        ab = seg.abort
+        if "pos_err_above_m" in ab and err > ab["pos_err_above_m"]:
+            why = f"step {seg.index + 1} ({seg.kind}, line {seg.line}): position error {err:.3f} m > {ab['pos_err_above_m']} m"
+            return sample, dataclasses_replace(rs, aborted=why), events + [f"mission aborted: {why}"]
+        if "tilt_above_rad" in ab and tilt_rad > ab["tilt_above_rad"]:
+            why = f"step {seg.index + 1} ({seg.kind}, line {seg.line}): tilt {tilt_rad:.3f} rad > {ab['tilt_above_rad']} rad"
+            return sample, dataclasses_replace(rs, aborted=why), events + [f"mission aborted: {why}"]
+        if seg.kind == "land":
+            return sample, dataclasses_replace(rs, done=True), events + [f"step {seg.index + 1}: land"]
+        if seg.kind == "wait_for":
+            met = all((k == "pos_err_below_m" and err < v) or (k == "speed_below_m_s" and float(np.linalg.norm(vel_ned_m_s)) < v)
+                      for k, v in seg.condition.items())
+            if not met:
+                if tau > seg.timeout_s:
+                    why = f"step {seg.index + 1} (wait_for, line {seg.line}): {seg.condition} not met in {seg.timeout_s} s"
+                    return sample, dataclasses_replace(rs, aborted=why), events + [f"mission aborted: {why}"]
+                return sample, rs, events
+        elif tau < seg.duration_s:
+            return sample, rs, events
+        if rs.seg + 1 >= len(plan.segments):
+            return sample, dataclasses_replace(rs, done=True), events + ["mission complete"]
+        events.append(f"step {rs.seg + 2}: {plan.segments[rs.seg + 1].kind} at mission t = {tm_s:.2f} s")
+        rs = RunnerState(rs.seg + 1, rs.seg_t0_s + (tau if seg.kind == "wait_for" else seg.duration_s))
+
+
+def dataclasses_replace(obj, **kw):
+    import dataclasses
+
+    return dataclasses.replace(obj, **kw)

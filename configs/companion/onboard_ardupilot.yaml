@@ -1,7 +1,7 @@
 # Companion on the onboard computer of a real ArduCopter vehicle: MAVLink on the flight controller's TELEM2
-# UART, the arm on a U2D2 (udev: scripts/99-u2d2.rules -> /dev/u2d2). See README "Real flight".
+# UART, the arm on a U2D2 (udev: deploy/99-companion.rules -> /dev/u2d2, /dev/flight_controller). See README "Real flight".
 dialect: ardupilot
-mavlink: serial:/dev/ttyAMA0:921600   # SERIAL2 (SERIAL2_PROTOCOL = 2, SERIAL2_BAUD = 921)
+mavlink: serial:/dev/flight_controller:921600   # SERIAL2 (SERIAL2_PROTOCOL = 2, SERIAL2_BAUD = 921)
 arm_port: /dev/u2d2                   # U2D2 (latency timer 1 ms: scripts/set_latency_timer.sh)
 vehicle: ../vehicles/paper_hexa.yaml  # the companion's own model of the vehicle
 controller: annb

@@ -20,10 +20,11 @@ import asyncio
 import heapq
 import itertools
 import logging
+import math
 import os
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 os.environ.setdefault("MAVLINK20", "1")  # before pymavlink is imported: MAVLink 2 framing
 
@@ -31,6 +32,7 @@ import numpy as np  # noqa: E402
 from pymavlink import mavutil  # noqa: E402
 from pymavlink.dialects.v20 import common as mavlink  # noqa: E402
 
+from arm_driver import control_table as CT  # noqa: E402
 from companion.config.vehicle import VehicleConfig  # noqa: E402
 from companion.link.signing import enable_signing, signing_rejects  # noqa: E402
 from companion.model.frames import quat_wxyz_from_rpy, rpy_from_R  # noqa: E402
@@ -43,6 +45,7 @@ from sim_bridge.dxl.bus import VirtualDxlBus  # noqa: E402
 from sim_bridge.dxl.pty_server import PtyDxlServer  # noqa: E402
 from sim_bridge.faults.injector import FaultInjector  # noqa: E402
 from sim_bridge.faults.schedule import FaultSchedule  # noqa: E402
+from sim_bridge.plant.disturbances import PayloadGrasp  # noqa: E402
 from sim_bridge.plant.multibody import gravity_dir_frd  # noqa: E402
 from sim_bridge.plant.plant import PlantParams, initial_state, on_ground  # noqa: E402
 from sim_bridge.plant.rotors import mix  # noqa: E402
@@ -51,6 +54,9 @@ from sim_bridge.plant.sensors import SensorConfig, SensorSuite  # noqa: E402
 log = logging.getLogger(__name__)
 
 DIALECTS = ("px4", "ardupilot")
+GRIPPER_ID = 15
+#: gripper goal below this (rad, servo angle from its centre) counts as closed on an object
+GRIPPER_CLOSED_RAD = -0.4
 
 
 class BridgeError(RuntimeError):
@@ -79,6 +85,9 @@ class BridgeConfig:
     signing_key: bytes | None = field(default=None, repr=False)
     #: systems whose arm / mode / takeoff / land commands are obeyed (None: any)
     trusted_systems: tuple[int, ...] | None = None
+    #: an object of this mass (kg) within the gripper's reach: the plant carries it while the
+    #: gripper servo (ID 15) is closed (goal below GRIPPER_CLOSED_RAD); 0: nothing to pick
+    object_kg: float = 0.0
     #: autopilot parameters set at boot, as a SITL parameter file would (name -> value)
     params: tuple[tuple[str, float], ...] = ()
     #: lockstep: step anyway after this long (wall s) without a setpoint - a lost datagram
@@ -325,6 +334,8 @@ class SimBridge:
         dt = 1.0 / cfg.physics_rate_hz
         div = int(round(cfg.physics_rate_hz / cfg.control_rate_hz))
         dt_c = dt * div
+        if self.cfg.object_kg > 0:
+            self._gripper()
         fi = self.faults
         if fi is not None:
             fi.tick(self.t)
@@ -347,6 +358,20 @@ class SimBridge:
         if self._log is not None:
             self._log.write(self.state, thrust, torque, self.autopilot.armed, self.autopilot.mode_name)
         self.stats.control_periods += 1
+
+    def _gripper(self) -> None:
+        """Attach the object when the gripper closes, drop it when it opens (plant payload)."""
+        g = self.bus.servos.get(GRIPPER_ID)
+        closed = g is not None and g.torque_on and CT.ticks_to_rad(g.get("goal_position")) < GRIPPER_CLOSED_RAD
+        d = self.plant.disturbances
+        holding = bool(d.payloads) and d.payloads[-1].end_s == math.inf and d.payloads[-1].mass_kg == self.cfg.object_kg
+        if closed and not holding:
+            self.plant.disturbances = replace(d, payloads=d.payloads + (PayloadGrasp(self.cfg.object_kg, self.t),))
+            log.info("gripper closed at t=%.2f s: carrying %.3f kg", self.t, self.cfg.object_kg)
+        elif holding and not closed:
+            last = d.payloads[-1]
+            self.plant.disturbances = replace(d, payloads=d.payloads[:-1] + (replace(last, end_s=self.t),))
+            log.info("gripper opened at t=%.2f s: object released", self.t)
 
     async def run(self, duration_s: float | None = None, stop: asyncio.Event | None = None) -> None:
         """Fly until ``duration_s`` of simulated time or ``stop`` is set."""

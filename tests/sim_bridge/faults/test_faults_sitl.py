@@ -18,6 +18,7 @@ os.environ.setdefault("MAVLINK20", "1")
 from pymavlink import mavutil  # noqa: E402
 
 from companion.config.vehicle import load_vehicle  # noqa: E402
+from companion.flight_log import read_flight_log  # noqa: E402
 from companion.link.signing import write_signing_key  # noqa: E402
 from scripts.fault_matrix import _read_csv, analyse, fault_start_s, fly  # noqa: E402
 from sim_bridge.autopilot.bridge import BridgeConfig, SimBridge  # noqa: E402
@@ -68,7 +69,7 @@ def test_outage_detected_within_three_periods_failsafe_taken_control_not_retaken
     assert r["detect_ms"] is not None and r["detect_ms"] <= 3 * PERIOD_MS + 0.5, r
     assert r["records_lost"] == 0
     # nothing was computed after the state went stale: the companion's last cycle is before it
-    log = _read_csv(out / "flight/flight_log.csv")
+    log, _ = read_flight_log(out / "flight/flight_log.parquet")
     assert log["t_ap_s"][-1] < t_fault + 1e-3
     # the autopilot's failsafe flies from the offboard-loss timeout on, and keeps flying after
     # the link came back (12 s): the companion did not re-take control
@@ -87,7 +88,7 @@ def test_arm_bus_failure_freezes_the_arm_drops_the_feedforward_and_holds_positio
     assert meta["outcome"] == "landed and disarmed"
     assert r["detect_ms"] is not None and r["detect_ms"] < 100, r  # 3 failed cycles
     assert any("arm frozen" in e and "annb -> annb_noff" in e for _, e in meta["safety_events"])
-    log = _read_csv(out / "flight/flight_log.csv")
+    log, _ = read_flight_log(out / "flight/flight_log.parquet")
     late = log["t_ap_s"] > t_fault + 0.1
     assert set(log["controller"][late]) == {"annb_noff"}
     # the joints the controller uses are frozen at the last good reading
@@ -105,7 +106,7 @@ def test_nan_in_the_network_falls_back_to_pid_and_keeps_flying(flights):
     ev = [e for _, e in meta["safety_events"] if e.startswith("controller fault")]
     assert len(ev) == 1 and "NN weights" in ev[0] and "'pid'" in ev[0]
     assert r["detect_ms"] is not None and r["detect_ms"] <= PERIOD_MS + 0.5  # the same cycle
-    log = _read_csv(out / "flight/flight_log.csv")
+    log, _ = read_flight_log(out / "flight/flight_log.parquet")
     assert set(log["controller"][log["t_mission_s"] > 8.01]) == {"pid"}
     assert set(log["controller"][(log["t_mission_s"] > 1.0) & (log["t_mission_s"] < 7.99)]) == {"annb"}
     finite = np.isfinite(np.stack([log[c] for c in ("thrust_norm", "p_sp_rad_s", "q_sp_rad_s", "r_sp_rad_s")]))
@@ -124,8 +125,9 @@ def test_a_whole_flight_over_a_signed_link(flights):
     bridge = (out / "bridge.txt").read_text()
     assert "signed (key " in bridge and " 0 signing rejects" in bridge
     key_hex = (out.parent / "mavlink.key").read_text().strip()
-    for f in ("fly.txt", "bridge.txt", "flight/flight.json", "flight/flight_log.csv"):
-        assert key_hex not in (out / f).read_text() and key_hex[:16] not in (out / f).read_text()
+    for f in ("fly.txt", "bridge.txt", "flight/flight.json", "flight/flight_log.parquet"):
+        data = (out / f).read_bytes()
+        assert key_hex.encode() not in data and bytes.fromhex(key_hex) not in data and key_hex[:16].encode() not in data
 
 
 def test_weights_stay_within_their_bound_under_every_fault(flights):

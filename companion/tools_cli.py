@@ -1,0 +1,108 @@
+"""``companion mission check|plot``, ``companion preflight``, ``companion report``,
+``companion sweep``: the bench-day tools around ``companion fly``."""
+
+from __future__ import annotations
+
+import asyncio
+import sys
+from pathlib import Path
+
+DEFAULT_VEHICLE = Path(__file__).resolve().parents[1] / "configs/vehicles/paper_hexa.yaml"
+
+
+def add_tools_parsers(sub) -> None:
+    m = sub.add_parser("mission", help="validate a mission file and show or plot its timeline")
+    msub = m.add_subparsers(dest="mission_cmd", required=True)
+    c = msub.add_parser("check", help="validate (schema, joint limits, IK) and print the timeline")
+    c.add_argument("file")
+    c.add_argument("--vehicle", default=str(DEFAULT_VEHICLE), help="vehicle file (IK and joint limits)")
+    c.set_defaults(func=_mission_check)
+    p = msub.add_parser("plot", help="draw the planned position and joint trajectories (PNG)")
+    p.add_argument("file")
+    p.add_argument("--vehicle", default=str(DEFAULT_VEHICLE))
+    p.add_argument("--out", default=None, help="PNG path (default: next to the mission, .png)")
+    p.set_defaults(func=_mission_plot)
+
+    f = sub.add_parser("preflight", help="check link, parameters, time sync, arm and disk; pass/fail table")
+    f.add_argument("--config", required=True, help="configs/companion/*.yaml")
+    f.add_argument("--mavlink", default=None, help="override the config's MAVLink endpoint")
+    f.add_argument("--arm-port", default=None, help="override the config's arm port")
+    f.add_argument("--log-dir", default=".", help="where flight logs are written (disk-space check)")
+    f.add_argument("--timeout", type=float, default=10.0, help="s to wait for the heartbeat")
+    f.set_defaults(func=_preflight)
+
+    r = sub.add_parser("report", help="a self-contained HTML report of a flight (companion fly --out DIR)")
+    r.add_argument("log", help="flight_log.parquet, or the flight directory")
+    r.add_argument("--out", default=None, help="HTML path (default: report.html beside the log)")
+    r.set_defaults(func=_report)
+
+    s = sub.add_parser("sweep", help="many in-process simulations in parallel: one table, one plot")
+    s.add_argument("--scenario", required=True, help="configs/scenarios/*.yaml")
+    g = s.add_mutually_exclusive_group(required=True)
+    g.add_argument("--grid", help="sweep spec (YAML): every combination of the listed values")
+    g.add_argument("--random", help="sweep spec (YAML): `samples` draws from the listed ranges")
+    s.add_argument("--workers", type=int, default=None, help="processes (default: all cores)")
+    s.add_argument("--ray", default=None, metavar="ADDRESS", help="run on a Ray cluster (pip install ray)")
+    s.add_argument("--out", required=True, help="output directory (sweep.csv, sweep.parquet, sweep.png)")
+    s.add_argument("--duration", type=float, default=None, help="shorten every run to this many s")
+    s.set_defaults(func=_sweep)
+
+
+def _load_plan(args):
+    from companion.config.vehicle import load_vehicle
+    from companion.mission.plan import load_plan
+    from companion.model.arm import build_vehicle_model
+
+    return load_plan(args.file, build_vehicle_model(load_vehicle(args.vehicle)))
+
+
+def _mission_check(args) -> int:
+    from companion.mission.plan import timeline_text
+
+    print(timeline_text(_load_plan(args)))  # a ConfigError (file:line: key reason) exits 2
+    return 0
+
+
+def _mission_plot(args) -> int:
+    from companion.mission.figures import plot_plan
+
+    plan = _load_plan(args)
+    out = Path(args.out) if args.out else Path(args.file).with_suffix(".png")
+    plot_plan(plan, out)
+    print(f"wrote {out}")
+    return 0
+
+
+def _preflight(args) -> int:
+    import dataclasses
+
+    from companion.app_config import load_companion_config
+    from companion.preflight import preflight, table
+
+    cfg = load_companion_config(args.config)
+    changes = {k: v for k, v in (("mavlink", args.mavlink), ("arm_port", args.arm_port)) if v}
+    cfg = dataclasses.replace(cfg, **changes)
+    checks = asyncio.run(preflight(cfg, Path(args.log_dir), args.timeout))
+    print(table(checks))
+    return 0 if all(c.ok for c in checks) else 1
+
+
+def _report(args) -> int:
+    from companion.report import write_report
+
+    log = Path(args.log)
+    if log.is_dir():
+        log = log / "flight_log.parquet"
+    if not log.exists():
+        print(f"error: no flight log at {log}", file=sys.stderr)
+        return 2
+    out = Path(args.out) if args.out else log.with_name("report.html")
+    write_report(log, out)
+    print(f"wrote {out}")
+    return 0
+
+
+def _sweep(args) -> int:
+    from companion.sweep import run_sweep
+
+    return run_sweep(args)
