@@ -13,6 +13,7 @@ def build_parser() -> argparse.ArgumentParser:
     from companion.fly_cli import add_fly_parser
     from companion.model_cli import add_model_parser
     from companion.sim_cli import add_sim_parser
+    from companion.tools_cli import add_tools_parsers
 
     parser = argparse.ArgumentParser(
         prog="companion",
@@ -23,6 +24,7 @@ def build_parser() -> argparse.ArgumentParser:
     add_arm_parser(sub)
     add_sim_parser(sub)
     add_fly_parser(sub)
+    add_tools_parsers(sub)
     return parser
 
 

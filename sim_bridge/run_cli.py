@@ -90,6 +90,8 @@ def _run(args: argparse.Namespace) -> int:
                   f"{br.stats.bad_data} bad, {br.stats.signing_rejects} signing rejects, "
                   f"truth rows {br._log.rows if br._log else 0} of {br.stats.control_periods} periods, "
                   f"counters {br.autopilot.counters}", flush=True)
+            if cfg.object_kg > 0:
+                print(f"sim-bridge: object {cfg.object_kg} kg, gripper {br.stats.gripper_events}", flush=True)
             if br.faults is not None:
                 print(f"sim-bridge: faults {br.faults.events}, link {br.faults.link.counters}, "
                       f"arm bus {br.bus.counters}", flush=True)

@@ -115,6 +115,7 @@ class BridgeStats:
     lockstep_waits: int = 0
     lockstep_grace_steps: int = 0
     signing_rejects: int = 0
+    gripper_events: list = field(default_factory=list)  # (t_s, "closed" | "opened"), object carried
 
 
 class SimBridge:
@@ -367,11 +368,11 @@ class SimBridge:
         holding = bool(d.payloads) and d.payloads[-1].end_s == math.inf and d.payloads[-1].mass_kg == self.cfg.object_kg
         if closed and not holding:
             self.plant.disturbances = replace(d, payloads=d.payloads + (PayloadGrasp(self.cfg.object_kg, self.t),))
-            log.info("gripper closed at t=%.2f s: carrying %.3f kg", self.t, self.cfg.object_kg)
+            self.stats.gripper_events.append((round(self.t, 3), "closed"))
         elif holding and not closed:
             last = d.payloads[-1]
             self.plant.disturbances = replace(d, payloads=d.payloads[:-1] + (replace(last, end_s=self.t),))
-            log.info("gripper opened at t=%.2f s: object released", self.t)
+            self.stats.gripper_events.append((round(self.t, 3), "opened"))
 
     async def run(self, duration_s: float | None = None, stop: asyncio.Event | None = None) -> None:
         """Fly until ``duration_s`` of simulated time or ``stop`` is set."""

@@ -1,0 +1,120 @@
+"""Missions flown against the bridge (lockstep, two processes, real UDP and pty): every step
+kind in one flight with a real object in the gripper; the Parquet log round-trips and opens in
+pandas; the report builds from it; preflight against the emulated autopilot and servos."""
+
+import asyncio
+import dataclasses
+import json
+import random
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from numpy.testing import assert_allclose
+
+from companion.app import LOG_COLUMNS
+from companion.app_config import load_companion_config
+from companion.config.vehicle import load_vehicle
+from companion.flight_log import read_flight_log
+from companion.mission.plan import load_plan
+from companion.model.arm import build_vehicle_model
+from companion.preflight import preflight, table
+from scripts.fault_matrix import _read_csv, fly
+from sim_bridge.autopilot.bridge import BridgeConfig, SimBridge
+
+ROOT = Path(__file__).resolve().parents[3]
+MISSION = ROOT / "configs/missions/all_steps_short.yaml"
+pytestmark = pytest.mark.sitl
+
+
+@pytest.fixture(scope="module")
+def flight(tmp_path_factory):
+    out = tmp_path_factory.mktemp("mission") / "all_steps"
+    fly("all_steps", None, "", out, 22000 + random.randrange(15000), mission=str(MISSION),
+        bridge_args="--object-kg 0.1")
+    return out
+
+
+def test_every_step_flies_in_order_and_the_plant_carries_the_object(flight):
+    meta = json.loads((flight / "flight/flight.json").read_text())
+    assert meta["outcome"] == "landed and disarmed", (meta["outcome"], meta["events"][-5:])
+    kinds = [re.match(r"step (\d+): (\w+)", e) for e in meta["events"]]
+    seen = [(int(m.group(1)), m.group(2)) for m in kinds if m]
+    assert [k for _, k in seen][:9] == ["hover", "goto", "wait_for", "arm_pose", "grasp", "arm_joints",
+                                       "arm_joints", "release", "land"], seen
+    assert any(e == "grasp: model payload 0.100 kg" for e in meta["events"])
+    assert any(e.startswith("release: model payload 0.000") for e in meta["events"])
+    bridge = (flight / "bridge.txt").read_text()
+    ev = re.search(r"gripper \[(.*)\]", bridge).group(1)
+    assert "'closed'" in ev and "'opened'" in ev  # the plant picked the object up and let it go
+    # the vehicle reached the goto point and the arm the IK pose (truth)
+    log, _ = read_flight_log(flight / "flight/flight_log.parquet")
+    tr = _read_csv(flight / "truth.csv")
+    t0 = meta["mission_start_autopilot_s"]
+    plan = load_plan(MISSION, build_vehicle_model(load_vehicle(ROOT / "configs/vehicles/paper_hexa.yaml")))
+    wait_end = next(float(re.search(r"t = ([\d.]+)", e).group(1)) for e in meta["events"] if e.startswith("step 5:"))
+    i = int(np.searchsorted(tr["t_s"], t0 + wait_end))
+    start = np.array([log["ref_x_m"][0], log["ref_y_m"][0], log["ref_z_m"][0]])
+    here = np.array([tr["x_ned_m"][i], tr["y_ned_m"][i], tr["z_ned_m"][i]]) - start
+    assert np.linalg.norm(here - [0.5, 0.0, -1.0]) < 0.05, here  # wait_for: within 5 cm
+    pose_end = wait_end + plan.segments[4].duration_s
+    j = int(np.searchsorted(tr["t_s"], t0 + pose_end + 0.3))
+    q = np.array([tr[f"q{k}_rad"][j] for k in range(1, 5)])
+    assert_allclose(q, plan.segments[4].q1, atol=0.05)  # servo droop under the arm's weight
+
+
+def test_flight_log_round_trips_and_opens_in_pandas(flight):
+    import pandas as pd
+
+    path = flight / "flight/flight_log.parquet"
+    meta = json.loads((flight / "flight/flight.json").read_text())
+    df = pd.read_parquet(path)
+    cols, md = read_flight_log(path)
+    assert list(df.columns) == list(LOG_COLUMNS) and len(df) == meta["cycles"] == meta["log_rows"]
+    assert_allclose(df["x_m"].to_numpy(), cols["x_m"])
+    assert set(df["controller"]) == {"annb"} and (df["t_ap_s"].diff().dropna() > 0).all()
+    for k in ("config_sha256", "git_revision", "vehicle", "controller", "mission", "dialect", "started_utc"):
+        assert k in md, k
+    assert md["mission"] == "all_steps_short" and md["controller"] == "annb" and len(md["config_sha256"]) == 64
+
+
+def test_report_builds_from_the_flight(flight):
+    out = flight / "flight" / "report.html"
+    r = subprocess.run([sys.executable, "-m", "companion.cli", "report", str(flight / "flight")],
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    text = out.read_text()
+    assert text.count("data:image/png;base64,") >= 4  # self-contained figures
+    for section in ("Position and attitude", "Errors against the truth", "Loop timing", "Link", "NN weight norms",
+                    "Safety events", "Events"):
+        assert section in text, section
+
+
+@pytest.mark.asyncio
+async def test_preflight_table_against_the_emulated_autopilot_and_servos(tmp_path):
+    port = random.randint(20000, 40000)
+    pty = tmp_path / "omx"
+    cc = load_companion_config(ROOT / "configs/companion/sitl_px4.yaml")
+    cc = dataclasses.replace(cc, mavlink=f"udpin:127.0.0.1:{port}", arm_port=str(pty))
+    for params, want_fail in (((), {"COM_OF_LOSS_T", "arm servos"}), ((("COM_OF_LOSS_T", 0.3),), set())):
+        cfg = BridgeConfig(load_vehicle(ROOT / "configs/vehicles/paper_hexa.yaml"),
+                           mavlink_urls=(f"udpout:127.0.0.1:{port}",), arm_pty=str(pty), params=params)
+        async with SimBridge(cfg) as br:
+            if not want_fail:  # a configured arm: Return Delay Time 0 (factory default 500 us)
+                for s in br.bus.servos.values():
+                    s.preset("return_delay_time", 0)
+            stop = asyncio.Event()
+            task = asyncio.create_task(br.run(stop=stop))
+            try:
+                checks = await preflight(cc, tmp_path, 5.0)
+            finally:
+                stop.set()
+                await task
+        failed = {c.name for c in checks if not c.ok}
+        assert failed == want_fail, table(checks)
+        names = [c.name for c in checks]
+        assert names[:3] == ["heartbeat", "autopilot type", "rate-loop gains"] and "disk space" in names
+        assert ("preflight: PASS" in table(checks)) == (not want_fail)

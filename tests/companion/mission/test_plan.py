@@ -1,0 +1,160 @@
+"""Mission files: schema errors with their line, IK within 1 mm or a refusal, the plan's
+timeline and the runner's step logic, against independent computations."""
+
+import math
+import textwrap
+from pathlib import Path
+
+import numpy as np
+import pytest
+from numpy.testing import assert_allclose
+
+from companion.config.vehicle import load_vehicle
+from companion.config.yamlio import ConfigError
+from companion.mission.ik import IKError, solve_ik, tool_pose
+from companion.mission.payload import with_payload
+from companion.mission.plan import (
+    RunnerState,
+    load_plan,
+    plan_reference,
+    runner_step,
+    timeline_text,
+)
+from companion.model.arm import build_vehicle_model, end_effector_frd_m
+
+ROOT = Path(__file__).resolve().parents[3]
+HEAD = "name: t\narm_start_q_rad: [0.0, 0.0, -1.5707963267948966, 0.0]\nsteps:\n"
+
+
+@pytest.fixture(scope="module")
+def model():
+    return build_vehicle_model(load_vehicle(ROOT / "configs/vehicles/paper_hexa.yaml"))
+
+
+def _plan(tmp_path, steps: str, model):
+    p = tmp_path / "m.yaml"
+    p.write_text(HEAD + textwrap.dedent(steps))
+    return load_plan(p, model)
+
+
+def test_every_shipped_mission_loads(model):
+    files = sorted((ROOT / "configs/missions").glob("*.yaml"))
+    assert {f.stem for f in files} >= {"paper_sim", "paper_experiment", "pick_and_place", "all_steps_short"}
+    for f in files:
+        plan = load_plan(f, model)
+        assert plan.segments[0].kind == "takeoff" and plan.land
+        assert f.stem in timeline_text(plan) or plan.name in timeline_text(plan)
+
+
+@pytest.mark.parametrize("steps,line,key,why", [
+    ("  - {step: takeof, alt_m: 1}\n", 4, "step", "not one of"),
+    ("  - {step: takeoff, alt_m: 1}\n  - {step: hover}\n", 5, "duration_s", "missing"),
+    ("  - {step: takeoff, alt_m: 1}\n  - {step: hover, duration_s: 2, speed: 3}\n", 5, "speed", "unknown key"),
+    ("  - {step: takeoff, alt_m: -1}\n", 4, "alt_m", "> 0"),
+    ("  - {step: takeoff, alt_m: 1}\n  - {step: goto, position_ned_m: [1, 0], speed_m_s: 1}\n", 5,
+     "position_ned_m", "shape"),
+    ("  - {step: takeoff, alt_m: 1}\n  - {step: arm_pose, ee_pos_frd_m: [1.0, 0.0, 0.5], duration_s: 2}\n", 5,
+     "ee_pos_frd_m", "IK cannot reach"),
+    ("  - {step: takeoff, alt_m: 1}\n  - {step: arm_joints, waypoints: [{t_s: 1, q_rad: [0, 2.5, 0, 0]}]}\n", 5,
+     "q_rad", "outside its limits"),
+    ("  - {step: takeoff, alt_m: 1}\n  - {step: arm_joints, duration_s: 10, sines: [{joint: 2, amplitude_rad: 2.0, period_s: 4}]}\n",
+     5, "sines", "outside its limits"),
+    ("  - {step: takeoff, alt_m: 1}\n  - {step: release}\n", 5, "steps[1]", "without a grasp"),
+    ("  - {step: takeoff, alt_m: 1}\n  - {step: land}\n  - {step: hover, duration_s: 1}\n", 6, "steps[2]", "follow land"),
+    ("  - {step: hover, duration_s: 1}\n", 4, "steps[0]", "starts with takeoff"),
+    ("  - {step: takeoff, alt_m: 1}\n  - {step: wait_for, condition: {pos_err_below_m: 0.1, temp: 3}, timeout_s: 5}\n",
+     5, "temp", "unknown key"),
+    ("  - {step: takeoff, alt_m: 1}\n  - {step: hover, duration_s: 5, timeout_s: 2}\n", 5, "timeout_s", "shorter"),
+])
+def test_invalid_missions_are_rejected_with_the_line_and_key(tmp_path, model, steps, line, key, why):
+    with pytest.raises(ConfigError) as ei:
+        _plan(tmp_path, steps, model)
+    msg = str(ei.value)
+    assert f":{line}:" in msg and key in msg and why in msg, msg
+
+
+def test_ik_reaches_within_a_millimetre_or_refuses(model):
+    rng = np.random.default_rng(7)
+    arm = model.vehicle.arm
+    for _ in range(40):
+        q = rng.uniform(arm.q_min_rad, arm.q_max_rad)
+        # the target from the project's own forward kinematics (end_effector_frd_m, a
+        # different code path from the solver's Jacobian)
+        p = end_effector_frd_m(model, q)
+        sol = solve_ik(model, p)
+        assert np.linalg.norm(end_effector_frd_m(model, sol.q_rad) - p) <= 1e-3
+        assert np.all(sol.q_rad >= arm.q_min_rad - 1e-12) and np.all(sol.q_rad <= arm.q_max_rad + 1e-12)
+    for far in ([0.6, 0.0, 0.0], [0.0, 0.0, -0.6], [2.0, 1.0, 0.3]):
+        with pytest.raises(IKError, match="cannot reach"):
+            solve_ik(model, far)
+    # with the tool pitch fixed: both the position and the pitch are met
+    q = np.array([0.3, -0.4, 0.8, -1.2])
+    p, pitch = tool_pose(model, q)
+    sol = solve_ik(model, p, pitch_rad=pitch)
+    p2, pitch2 = tool_pose(model, sol.q_rad)
+    assert np.linalg.norm(p2 - p) <= 1e-3 and abs(pitch2 - pitch) <= 1e-3
+
+
+def test_plan_timeline_and_reference(tmp_path, model):
+    plan = _plan(tmp_path, """\
+      - {step: takeoff, alt_m: 1.0, climb_m_s: 0.5}
+      - {step: goto, position_ned_m: [1.0, 0.0, -1.0], speed_m_s: 0.5, yaw_rad: 0.5}
+      - {step: arm_joints, duration_s: 4, sines: [{joint: 1, amplitude_rad: 0.3, period_s: 2.0}]}
+      - {step: grasp, mass_kg: 0.2}
+      - {step: land}
+    """, model)
+    to, go, aj, gr, _ = plan.segments
+    assert_allclose([to.t1_s, go.t0_s], [2.0, 2.0])  # 1 m at 0.5 m/s
+    assert_allclose(go.duration_s, 1.0 / 0.5 * 1.875)  # a min-jerk move peaks at 1.875x its mean speed
+    mid = plan_reference(plan, go.t0_s + go.duration_s / 2)
+    assert_allclose(mid.pos_ned_m, [0.5, 0.0, -1.0], atol=1e-12)
+    assert_allclose(np.linalg.norm(mid.vel_ned_m_s), 0.5, rtol=1e-9)  # peak speed = speed_m_s
+    assert_allclose(mid.yaw_rad, 0.25)
+    s = plan_reference(plan, aj.t0_s + 0.5)  # a quarter period: q1 = base + A
+    assert_allclose(s.q_rad[0], 0.3, atol=1e-12) and assert_allclose(s.dq_rad_s[0], 0.0, atol=1e-12)
+    assert plan_reference(plan, gr.t0_s + 0.1).payload_kg == 0.2
+    assert plan_reference(plan, aj.t0_s + 0.1).payload_kg == 0.0
+
+
+def test_runner_waits_for_its_condition_aborts_and_times_out(tmp_path, model):
+    plan = _plan(tmp_path, """\
+      - {step: takeoff, alt_m: 1.0, at_s: 0.0}
+      - {step: wait_for, condition: {pos_err_below_m: 0.05}, timeout_s: 3.0}
+      - {step: hover, duration_s: 2.0, abort: {pos_err_above_m: 0.3}}
+      - {step: land}
+    """, model)
+    rs = RunnerState()
+    at = np.array([0.0, 0.0, -1.0])
+    _, rs, _ = runner_step(plan, rs, 0.0, np.zeros(3), np.zeros(3), 0.0)
+    assert rs.seg == 1  # the step take-off is instant
+    _, rs, _ = runner_step(plan, rs, 0.5, at + [0.2, 0, 0], np.zeros(3), 0.0)
+    assert rs.seg == 1  # 0.2 m off: still waiting
+    _, rs, ev = runner_step(plan, rs, 0.7, at + [0.01, 0, 0], np.zeros(3), 0.0)
+    assert rs.seg == 2 and rs.seg_t0_s == pytest.approx(0.7) and ev
+    _, rs2, ev = runner_step(plan, rs, 1.0, at + [0.5, 0, 0], np.zeros(3), 0.0)
+    assert rs2.aborted and "position error 0.500 m" in rs2.aborted and "line 6" in rs2.aborted
+    _, rs3, _ = runner_step(plan, rs, 2.71, at, np.zeros(3), 0.0)
+    assert rs3.done and not rs3.aborted  # the hover's 2 s from 0.7 s, then land
+    rs4 = RunnerState(1, 0.0)
+    _, rs4, ev = runner_step(plan, rs4, 3.5, at + [0.2, 0, 0], np.zeros(3), 0.0)
+    assert rs4.aborted and "not met in 3.0 s" in rs4.aborted
+
+
+def test_payload_model_adds_the_mass_at_the_tool(model):
+    v = model.vehicle
+    v2 = with_payload(v, 0.2)
+    assert_allclose(v2.total_mass_kg, v.total_mass_kg + 0.2)
+    m2 = build_vehicle_model(v2)
+    q = np.array([0.2, -0.3, 0.5, -0.4])
+    # the arm's centre of mass moves towards the tool by 0.2 / (m_arm + 0.2) of the way
+    def com(mdl):
+        from companion.model.arm import link_kinematics
+        from companion.model.types import ArmJointState
+
+        k = link_kinematics(mdl, ArmJointState.still(q))
+        return (mdl.link_mass_kg[:, None] * k.pos_frd_m).sum(axis=0) / mdl.link_mass_kg.sum()
+    c1, c2 = com(model), com(m2)
+    tool = end_effector_frd_m(model, q)
+    w = 0.2 / (v.arm.mass_kg + 0.2)
+    assert_allclose(c2, c1 + w * (tool - c1), atol=1e-9)
+    assert math.isclose(with_payload(v, 0.0).total_mass_kg, v.total_mass_kg)
