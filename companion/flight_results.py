@@ -73,14 +73,18 @@ def write_results(out_dir: Path, name: str, summary: dict, window: str) -> str:
 def table_md(name: str, controllers: dict[str, dict], window: str) -> str:
     from sim_bridge.scenario.report import PAPER_SIM_TABLE
 
-    lines = [f"## {name}: |error| per axis, window '{window}' (SITL, truth log)", "",
-             "| axis: controller | Mean | Max | RMSE | paper RMSE (whole paper run) |", "|---|---|---|---|---|"]
+    paper = PAPER_SIM_TABLE if name.startswith("paper_sim") else {}  # the paper's numbers are for its mission
+    lines = [f"## {name}: |error| per axis, window '{window}' (SITL, truth log)", ""]
+    lines += (["| axis: controller | Mean | Max | RMSE | paper RMSE (whole paper run) |", "|---|---|---|---|---|"]
+              if paper else ["| axis: controller | Mean | Max | RMSE |", "|---|---|---|---|"])
     for ax in AXES:
         for c, s in controllers.items():
             m = s["metrics"].get(window, {}).get(ax)
             if m is None:
                 continue
-            p = PAPER_SIM_TABLE.get(c, {}).get(ax)
-            lines.append(f"| {ax}: {c} | {m['mean']:.6f} | {m['max']:.6f} | {m['rmse']:.6f} | "
-                         f"{p[2]:.6f} |" if p else f"| {ax}: {c} | {m['mean']:.6f} | {m['max']:.6f} | {m['rmse']:.6f} | - |")
+            row = f"| {ax}: {c} | {m['mean']:.6f} | {m['max']:.6f} | {m['rmse']:.6f} |"
+            if paper:
+                p = paper.get(c, {}).get(ax)
+                row += f" {p[2]:.6f} |" if p else " - |"
+            lines.append(row)
     return "\n".join(lines) + "\n"

@@ -301,6 +301,41 @@ def physics_figures(frames: int = 2000) -> dict:
     return out
 
 
+def log_and_sweep_figures() -> dict:
+    """Flight-log cost per control cycle (the app's row: build + ParquetFlightLog.write, batch
+    conversion and compression amortised), and sweep throughput with every core."""
+    import os
+    import tempfile
+
+    from companion.app import LOG_COLUMNS
+    from companion.flight_log import ParquetFlightLog
+    from companion.sweep import SweepSpec, run_runs
+
+    n_num = len(LOG_COLUMNS) - 4  # after t_ap_s, t_mission_s, phase, controller
+    out = {}
+    with tempfile.TemporaryDirectory() as d:
+        path = Path(d) / "log.parquet"
+        with ParquetFlightLog(path, LOG_COLUMNS, ("phase", "controller")) as w:
+            base = [0.1 * i for i in range(n_num)]
+            for k in range(2000):  # warm-up: pyarrow's first conversions and the first row group
+                w.write([k * 0.004, k * 0.004, "mission", "annb", *base])
+            n = 100_000
+            t0 = time.perf_counter()
+            for k in range(n):
+                w.write([k * 0.004, k * 0.004, "mission", "annb", *base])
+            wall = time.perf_counter() - t0
+        out["log_write_us_per_cycle"] = round(wall / n * 1e6, 2)
+        out["log_bytes_per_cycle"] = round(path.stat().st_size / (n + 2000), 1)
+    workers = os.cpu_count() or 1
+    spec = SweepSpec("bench", "annb", 10.0, None, tuple({"payload_kg": 0.05 * i} for i in range(2 * workers)))
+    t0 = time.perf_counter()
+    rows = run_runs(spec, str(ROOT / "configs/scenarios/paper_sim_realistic.yaml"), workers, progress=False)
+    wall = time.perf_counter() - t0
+    out["sweep"] = {"runs": len(rows), "workers": workers, "sim_s": sum(r["sim_s"] for r in rows),
+                    "wall_s": round(wall, 2), "sim_s_per_wall_s": round(sum(r["sim_s"] for r in rows) / wall, 2)}
+    return out
+
+
 def main() -> int:
     figures = {
         "machine": {"python": sys.version.split()[0], "platform": platform.platform(),
@@ -311,6 +346,7 @@ def main() -> int:
         "control_and_sim": control_figures(),
         "bridge": bridge_figures(),
         "physics_backends": physics_figures(),
+        "log_and_sweep": log_and_sweep_figures(),
         "end_to_end": e2e_figures(),
     }
     json.dump(figures, sys.stdout, indent=2)
