@@ -30,7 +30,8 @@ SCHED_MS = 8.0  # allowance for the OS waking the companion late on a loaded 2-c
 #: at 0.3 s (the README's advice): PX4's default 1 s flies the last rate setpoint open loop for a
 #: second, 2.6 m off with the arm swinging (scripts/faults shows both).
 FLIGHTS = {"outage": ("mavlink_outage", "", "--param COM_OF_LOSS_T=0.3"), "silent": ("dxl_silent", "", ""),
-           "nan": (None, "--drill nn_nan:8", ""), "signed": (None, "", "--signing-key-file {key}")}
+           "nan": (None, "--drill nn_nan:8", ""), "signed": (None, "", "--signing-key-file {key}"),
+           "silent_land": ("dxl_silent", "", "")}
 
 pytestmark = pytest.mark.sitl
 
@@ -45,10 +46,15 @@ def flights(tmp_path_factory):
     text = (ROOT / "configs/companion/sitl_px4.yaml").read_text().replace("../", str(ROOT / "configs") + "/")
     signed_cfg.write_text(text.replace("signing_key_file: null", f"signing_key_file: {key}"))
 
+    # and one with on_arm_fault: land (the onboard configs' choice)
+    land_cfg = base / "sitl_px4_land.yaml"
+    land_cfg.write_text(text.replace("on_arm_fault: continue", "on_arm_fault: land"))
+    configs = {"signed": signed_cfg, "silent_land": land_cfg}
+
     def one(item):
         name, (fault, args, bridge_args) = item
         out = base / name
-        env = {"COMPANION_CONFIG": str(signed_cfg)} if name == "signed" else None
+        env = {"COMPANION_CONFIG": str(configs[name])} if name in configs else None
         fly(name, fault, args, out, 22000 + random.randrange(15000), bridge_args=bridge_args.format(key=key),
             env_extra=env)
         return name, out
@@ -103,6 +109,20 @@ def test_arm_bus_failure_freezes_the_arm_drops_the_feedforward_and_holds_positio
     assert np.ptp(log["q1_rad"][late]) == 0.0
     assert r["max_pos_err_m"] < 0.1, r  # bounded: 10 cm with the arm stopped mid-swing (7.6 cm measured)
     assert r["records_lost"] == 0
+
+
+def test_arm_fault_lands_when_so_configured(flights):
+    out = flights["silent_land"]
+    meta = _meta(out)
+    t_fault = fault_start_s("dxl_silent")
+    assert meta["outcome"] == "landed and disarmed"
+    ev = [(t, e) for t, e in meta["safety_events"]]
+    t_arm = next(t for t, e in ev if e.startswith("arm fault"))
+    t_land = next(t for t, e in ev if e == "landing: arm fault")
+    assert t_fault <= t_arm <= t_land < t_fault + 0.2  # lands at once, not at the mission's end
+    assert meta["mission_end_autopilot_s"] < meta["mission_start_autopilot_s"] + 14.0 - 1.0
+    tr = _read_csv(out / "truth.csv")
+    assert tr["z_ned_m"][-1] > -0.05 and tr["armed"][-1] == 0  # on the ground, disarmed
 
 
 def test_nan_in_the_network_falls_back_to_pid_and_keeps_flying(flights):
