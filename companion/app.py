@@ -22,6 +22,7 @@ import dataclasses
 import json
 import logging
 import math
+import os
 import time
 from collections import deque
 from dataclasses import dataclass, field
@@ -513,6 +514,11 @@ class OffboardApp:
                 _send_idle(link, meas.t_s)
                 continue
             if start is None:
+                if os.environ.get("COMPANION_TRACEMALLOC"):  # diagnosis: what grows during the mission
+                    import tracemalloc
+
+                    tracemalloc.start(4)
+                    self._tm_snap = None
                 start = meas.pos_ned_m.copy()
                 self.summary.mission_start_ap_s = meas.t_s
                 self._event(f"mission start at autopilot t = {meas.t_s:.3f} s")
@@ -632,9 +638,21 @@ class OffboardApp:
                 *out.rpy_desired_rad, out.thrust_n, *out.torque_frd_nm, thrust_norm, *rates_sp,
                 *(cw.torque_frd_nm if cw is not None else (0.0, 0.0, 0.0)), *out.nn_output, wn, *jm.q_rad,
                 *goal_q, hover.hover_norm, int(sat), p_ms, compute_ms])
+        self._tracemalloc_report()
         if land_now:
             self._safety(meas.t_s, f"landing: {land_now}")
         await self._land(link)
+
+    def _tracemalloc_report(self) -> None:
+        import tracemalloc
+
+        if not tracemalloc.is_tracing():
+            return
+        snap = tracemalloc.take_snapshot()
+        top = snap.statistics("traceback")[:15]
+        lines = [f"{st.size / 1e6:8.2f} MB {st.count:8d} blocks\n" + "\n".join(st.traceback.format()[-6:]) for st in top]
+        (self.out / "tracemalloc.txt").write_text("\n\n".join(lines) + "\n")
+        tracemalloc.stop()
 
     async def _land(self, link: MavLink) -> None:
         if not self.mission.land:

@@ -92,7 +92,10 @@ class ParquetFlightLog:
                   for i in range(len(self.columns))]
         meta = {f"companion.{k}": (v if isinstance(v, str) else json.dumps(v)) for k, v in self.metadata.items()}
         self._schema = pa.schema(fields, metadata=meta)
-        self._writer = pq.ParquetWriter(self.path, self._schema, compression="zstd", compression_level=1)
+        # no per-row-group statistics: they are footer metadata held in memory until close (12 MB
+        # per 300k cycles measured), and nothing here needs predicate push-down
+        self._writer = pq.ParquetWriter(self.path, self._schema, compression="zstd", compression_level=1,
+                                        write_statistics=False)
         return self
 
     def write(self, row: list) -> None:

@@ -21,7 +21,8 @@ set_guided_options: false             # ArduPilot only
 setpoint_mode: rates                  # rates | attitude: what SET_ATTITUDE_TARGET carries
 safety:                               # companion/supervisor.py; every key required
   link_stale_periods: 3               # control periods without fresh state: no setpoint is sent
-  link_lost_s: 0.3                    # s without state: control given up for this flight (below COM_OF_LOSS_T / GUID_TIMEOUT)
+  link_lost_s: 1.0                    # s without state: control given up. SITL: lockstep stops the simulated clock while a starved
+                                      # process waits, so a wall-clock gap on a loaded machine is not a link loss (onboard: 0.3 s)
   arm_fault_cycles: 3                 # consecutive failed arm cycles (bus error or tracking) = arm fault
   arm_tracking_limit_rad: 0.3         # rad; |q - q_goal| past this is a failed cycle (a limp or blocked joint)
   arm_timeout_s: 0.01                 # s per Dynamixel transaction (a 4-servo sync read takes ~1 ms at 1 Mbps)

@@ -84,8 +84,14 @@ class PtyDxlServer:
             if delay <= 0:
                 self._send(payload)
             else:
-                h = self._loop.call_later(delay, self._send, payload)
+                h = self._loop.call_later(delay, self._send_later, payload)
                 self._pending.add(h)
+
+    def _send_later(self, payload: bytes) -> None:
+        # forget the handles that have fired (kept only so that exit can cancel the rest): a
+        # set of every reply's handle grew by two per control cycle, 120 MB in a 20-min soak
+        self._pending = {h for h in self._pending if not h.cancelled() and h.when() > self._loop.time()}
+        self._send(payload)
 
     def _send(self, payload: bytes) -> None:
         if self._master is None:

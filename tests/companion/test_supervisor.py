@@ -109,7 +109,7 @@ def test_safety_section_errors_name_the_key_and_line(tmp_path):
         "  max_tilt_rad: 0.6": ("  max_tilt_rad: -1", "max_tilt_rad"),
         "  on_arm_fault: continue": ("  on_arm_fault: panic", "on_arm_fault"),
         "  thrust_norm_range: [0.05, 0.95]": ("  thrust_norm_range: [0.9, 0.1]", "thrust_norm_range"),
-        "  link_lost_s: 0.3": ("", "link_lost_s"),
+        "  link_lost_s: 1.0": ("", "link_lost_s"),
         "  fallback_controller: pid": ("  fallback_controller: nope", "fallback_controller"),
     }
     for old, (new, key) in cases.items():
