@@ -5,7 +5,6 @@ the attitude the companion's controller asked for (its flight log, nearest earli
 
 from __future__ import annotations
 
-import csv
 import json
 from pathlib import Path
 
@@ -17,15 +16,15 @@ AXES = ("x", "y", "z", "phi", "theta", "psi")
 
 
 def _read_csv(path: Path) -> dict[str, np.ndarray]:
-    with path.open() as f:
-        rows = list(csv.reader(f))
-    head, body = rows[0], rows[1:]
+    """A truth CSV as columns. pyarrow's reader: a 30-minute truth log is 450 000 rows, which
+    Python lists of floats would blow up to hundreds of MB after the flight."""
+    import pyarrow.csv as pacsv
+
+    t = pacsv.read_csv(path)
     out = {}
-    for j, name in enumerate(head):
-        try:
-            out[name] = np.array([float(r[j]) for r in body])
-        except ValueError:
-            out[name] = np.array([r[j] for r in body])
+    for name in t.column_names:
+        col = t.column(name)
+        out[name] = col.to_numpy() if col.type != "string" else np.array(col.to_pylist())
     return out
 
 
