@@ -18,9 +18,15 @@ AXES = ("x", "y", "z", "phi", "theta", "psi")
 def _read_csv(path: Path) -> dict[str, np.ndarray]:
     """A truth CSV as columns. pyarrow's reader: a 30-minute truth log is 450 000 rows, which
     Python lists of floats would blow up to hundreds of MB after the flight."""
+    import pyarrow as pa
     import pyarrow.csv as pacsv
 
-    t = pacsv.read_csv(path)
+    with path.open() as f:
+        names = f.readline().strip().split(",")
+    # typed from the header, not inferred from the first block: a column that starts as "0"
+    # (a thrust before arming) would be read as integers and fail at its first decimal
+    types = {n: (pa.string() if n == "mode" else pa.float64()) for n in names}
+    t = pacsv.read_csv(path, convert_options=pacsv.ConvertOptions(column_types=types))
     out = {}
     for name in t.column_names:
         col = t.column(name)
