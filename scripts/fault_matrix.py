@@ -17,7 +17,6 @@ of the bridge's periods (must be 0).
 from __future__ import annotations
 
 import argparse
-import csv
 import json
 import os
 import random
@@ -29,6 +28,8 @@ from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import numpy as np
+
+from companion.flight_results import _read_csv  # the truth CSV, read as columns
 
 ROOT = Path(__file__).resolve().parents[1]
 MISSION = "configs/missions/paper_sim_short.yaml"
@@ -54,18 +55,6 @@ MATRIX = [
     ("nn_nan (drill)", None, "--drill nn_nan:8", "controller fault"),
 ]
 DRILL_START_MISSION_S = 8.0
-
-
-def _read_csv(path: Path) -> dict[str, np.ndarray]:
-    with path.open() as f:
-        rows = list(csv.reader(f))
-    out = {}
-    for j, name in enumerate(rows[0]):
-        try:
-            out[name] = np.array([float(r[j]) for r in rows[1:]])
-        except ValueError:
-            out[name] = np.array([r[j] for r in rows[1:]])
-    return out
 
 
 def fault_start_s(fault: str | None) -> float | None:

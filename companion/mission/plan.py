@@ -31,7 +31,7 @@ Errors name the file, the line and the key (:class:`~companion.config.yamlio.Con
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -362,29 +362,24 @@ def runner_step(plan: MissionPlan, rs: RunnerState, tm_s: float, pos_rel_ned_m: 
         ab = seg.abort
         if "pos_err_above_m" in ab and err > ab["pos_err_above_m"]:
             why = f"step {seg.index + 1} ({seg.kind}, line {seg.line}): position error {err:.3f} m > {ab['pos_err_above_m']} m"
-            return sample, dataclasses_replace(rs, aborted=why), events + [f"mission aborted: {why}"]
+            return sample, replace(rs, aborted=why), events + [f"mission aborted: {why}"]
         if "tilt_above_rad" in ab and tilt_rad > ab["tilt_above_rad"]:
             why = f"step {seg.index + 1} ({seg.kind}, line {seg.line}): tilt {tilt_rad:.3f} rad > {ab['tilt_above_rad']} rad"
-            return sample, dataclasses_replace(rs, aborted=why), events + [f"mission aborted: {why}"]
+            return sample, replace(rs, aborted=why), events + [f"mission aborted: {why}"]
         if seg.kind == "land":
-            return sample, dataclasses_replace(rs, done=True), events + [f"step {seg.index + 1}: land"]
+            return sample, replace(rs, done=True), events + [f"step {seg.index + 1}: land"]
         if seg.kind == "wait_for":
             met = all((k == "pos_err_below_m" and err < v) or (k == "speed_below_m_s" and float(np.linalg.norm(vel_ned_m_s)) < v)
                       for k, v in seg.condition.items())
             if not met:
                 if tau > seg.timeout_s:
                     why = f"step {seg.index + 1} (wait_for, line {seg.line}): {seg.condition} not met in {seg.timeout_s} s"
-                    return sample, dataclasses_replace(rs, aborted=why), events + [f"mission aborted: {why}"]
+                    return sample, replace(rs, aborted=why), events + [f"mission aborted: {why}"]
                 return sample, rs, events
         elif tau < seg.duration_s:
             return sample, rs, events
         if rs.seg + 1 >= len(plan.segments):
-            return sample, dataclasses_replace(rs, done=True), events + ["mission complete"]
+            return sample, replace(rs, done=True), events + ["mission complete"]
         events.append(f"step {rs.seg + 2}: {plan.segments[rs.seg + 1].kind} at mission t = {tm_s:.2f} s")
         rs = RunnerState(rs.seg + 1, rs.seg_t0_s + (tau if seg.kind == "wait_for" else seg.duration_s))
 
-
-def dataclasses_replace(obj, **kw):
-    import dataclasses
-
-    return dataclasses.replace(obj, **kw)

@@ -69,7 +69,6 @@ class ArduCopterAutopilot(AutopilotBase):
         if hover_thrust is not None:
             self.params.set("MOT_THST_HOVER", hover_thrust)
         self.mode = STABILIZE
-        self._operator = False  # in a mode the operator chose (fault injection)
         self.takeoff_z: float | None = None
         self.vz_hold_i = 0.0
 
@@ -86,7 +85,7 @@ class ArduCopterAutopilot(AutopilotBase):
         return self.mode in GUIDED_MODES
 
     def runs_autonomously(self) -> bool:
-        return self.mode in (LAND, LOITER, RTL) or (self.mode == ALT_HOLD and self._operator)
+        return self.mode in (LAND, LOITER, RTL) or (self.mode == ALT_HOLD and self.failsafe is not None)
 
     def _auto_disarm_due(self, t: float) -> bool:
         return self.mode == LAND and t - self.landed_since >= LAND_DISARM_DELAY_S
@@ -152,12 +151,12 @@ class ArduCopterAutopilot(AutopilotBase):
         for mode, n in MODE_NAMES.items():
             if n == name:
                 self._enter(LAND if mode == RTL else mode)
-                self._operator = True
+                self.failsafe = "operator"  # not a client's command: the vehicle is the operator's
                 return
         raise ValueError(f"ArduCopter mode {name!r} is not one of {sorted(MODE_NAMES.values())}")
 
     def _enter(self, mode: int) -> None:
-        self._operator = False
+        self.failsafe = None
         if mode != self.mode:
             self.pos_mem = pos_memory()
             self.vz_hold_i = 0.0

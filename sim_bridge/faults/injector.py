@@ -19,9 +19,6 @@ from sim_bridge.faults.link import LinkImpairment
 from sim_bridge.faults.schedule import FaultSchedule
 from sim_bridge.plant.disturbances import Disturbances, PayloadGrasp, WindGust
 
-_HW_BITS = {"input_voltage": HardwareError.INPUT_VOLTAGE, "overheating": HardwareError.OVERHEATING,
-            "motor_encoder": HardwareError.MOTOR_ENCODER, "electrical_shock": HardwareError.ELECTRICAL_SHOCK,
-            "overload": HardwareError.OVERLOAD}
 PLANT_ONLY_KINDS = ("dxl_drop", "dxl_corrupt", "dxl_silent", "dxl_hardware_error", "imu_noise",
                     "imu_bias_step", "wind_gust", "payload_mismatch", "rotor_loss")
 
@@ -37,7 +34,7 @@ class FaultInjector:
                 raise ValueError(f"{schedule.source}: rotor_loss rotor {int(f['rotor'])}, the airframe has {n_rotors}")
         self.events: list[tuple[float, str, str]] = []
         self._state: dict[int, bool] = {}
-        self._hw_done: set[int] = set()
+        self._fired: set[int] = set()  # indices of one-shot faults (hardware error, mode switch) done
 
     @property
     def has_imu_faults(self) -> bool:
@@ -65,11 +62,11 @@ class FaultInjector:
         bf.corrupt_percent = sum(f["percent"] for f in self.schedule.active(t_s, "dxl_corrupt"))
         bf.vanished_ids = {i for f in self.schedule.active(t_s, "dxl_silent") for i in f["ids"]}
         for k, f in enumerate(self.schedule.faults):
-            if f.kind == "dxl_hardware_error" and f.active(t_s) and k not in self._hw_done:
-                self._hw_done.add(k)  # latched in the servo until a reboot, as on the XM430
+            if f.kind == "dxl_hardware_error" and f.active(t_s) and k not in self._fired:
+                self._fired.add(k)  # latched in the servo until a reboot, as on the XM430
                 for i in f["ids"]:
                     if i in bus.servos:
-                        bus.servos[i].inject_hardware_error(_HW_BITS[f["error"]])
+                        bus.servos[i].inject_hardware_error(HardwareError[f["error"].upper()])
 
     def rotor_speed_scale(self, t_s: float) -> np.ndarray:
         """(k,) multipliers on the rotor speed commands: a rotor at thrust fraction c turns at
@@ -96,7 +93,7 @@ class FaultInjector:
         """Operator mode switches that start at this step (each fires once)."""
         out = []
         for k, f in enumerate(self.schedule.faults):
-            if f.kind == "mode_switch" and f.active(t_s) and k not in self._hw_done:
-                self._hw_done.add(k)
+            if f.kind == "mode_switch" and f.active(t_s) and k not in self._fired:
+                self._fired.add(k)
                 out.append(f["mode"])
         return out

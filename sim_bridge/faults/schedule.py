@@ -24,6 +24,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from types import MappingProxyType
 
+from arm_driver.protocol import HardwareError
 from companion.config.yamlio import ConfigError, Reader, load_yaml
 
 #: kind -> {parameter: kind of value}; "num" a number, "pct" 0..100, "vec3" three numbers,
@@ -51,7 +52,8 @@ KINDS = MappingProxyType({
     "mode_switch": {"mode": "str"},
 })
 _OPTIONAL = {"direction": ("both", "to_vehicle", "from_vehicle")}
-HARDWARE_ERRORS = ("input_voltage", "overheating", "motor_encoder", "electrical_shock", "overload")
+#: the Hardware Error Status bits, by name (arm_driver.protocol.HardwareError)
+HARDWARE_ERRORS = tuple(e.name.lower() for e in HardwareError if e.value)
 
 
 @dataclass(frozen=True)
