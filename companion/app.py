@@ -52,7 +52,13 @@ from companion.mission.payload import with_payload
 from companion.mission.plan import MissionPlan, RunnerState, runner_step
 from companion.model.arm import build_vehicle_model
 from companion.model.frames import quat_wxyz_from_rpy
-from companion.supervisor import SupervisedMemory, Supervisor, saturate_attitude, saturate_rates
+from companion.supervisor import (
+    Saturation,
+    SupervisedMemory,
+    Supervisor,
+    saturate_attitude,
+    saturate_rates,
+)
 
 log = logging.getLogger(__name__)
 
@@ -70,9 +76,13 @@ LOG_COLUMNS = ("t_ap_s", "t_mission_s", "phase", "controller", "x_m", "y_m", "z_
                "thrust_norm", "p_sp_rad_s", "q_sp_rad_s", "r_sp_rad_s", "tau_dis_x_nm", "tau_dis_y_nm",
                "tau_dis_z_nm", "nn_x", "nn_y", "nn_z", "nn_phi", "nn_theta", "nn_psi", "nn_weight_norm", "q1_rad", "q2_rad",
                "q3_rad", "q4_rad", "q1_goal_rad", "q2_goal_rad", "q3_goal_rad", "q4_goal_rad",
-               "hover_norm", "saturated", "period_ms", "compute_ms")
+               "hover_norm", "saturation", "period_ms", "compute_ms")
 #: fault drills the companion can run on itself (``companion fly --drill KIND:T``)
 DRILLS = ("nn_nan", "arm_silent")
+#: asyncio's epoll wait takes whole milliseconds, rounded up (selectors.EpollSelector), so a wake-up
+#: comes up to 1 ms after its deadline: the stale deadline is set that much early, so that stale
+#: state is declared within ``link_stale_periods`` periods and not one millisecond after
+WAKE_RESOLUTION_S = 1e-3
 
 
 class FlightAborted(RuntimeError):
@@ -103,7 +113,9 @@ class FlightSummary:
     events: list = field(default_factory=list)
     #: (autopilot time s, text) of the safety events, for the fault report
     safety_events: list = field(default_factory=list)
-    saturated_cycles: int = 0
+    saturated_cycles: int = 0  # cycles with any limit hit
+    #: cycles each limit was hit in (a cycle can hit several)
+    saturation_cycles: dict = field(default_factory=lambda: {b.name.lower(): 0 for b in Saturation if b})
     stale_episodes: int = 0  # times the state went stale (> link_stale_periods) in the mission
     #: (autopilot time of the last state, ms without state when declared stale), newest 1000
     stale_detections: deque = field(default_factory=lambda: deque(maxlen=1000))
@@ -115,7 +127,8 @@ class FlightSummary:
         p, c, w = self.period_ms, self.compute_ms, self.wall_period_ms
         return {"controller": self.controller, "dialect": self.dialect, "outcome": self.outcome,
                 "cycles": self.cycles, "stale_cycles": self.stale_cycles, "log_rows": self.log_rows,
-                "saturated_cycles": self.saturated_cycles, "stale_episodes": self.stale_episodes,
+                "saturated_cycles": self.saturated_cycles, "saturation_cycles": dict(self.saturation_cycles),
+                "stale_episodes": self.stale_episodes,
                 "stale_detections": list(self.stale_detections), "nn_weight_bound_ratio_max": self.nn_weight_bound_ratio_max,
                 "mission_start_autopilot_s": self.mission_start_ap_s,
                 "mission_end_autopilot_s": self.mission_end_ap_s,
@@ -336,7 +349,8 @@ class OffboardApp:
         ``link_lost_s`` while the companion flies. Past ``link_stale_periods`` periods without
         state nothing is sent (there is nothing fresh to compute it from)."""
         sf = self.cfg.safety
-        stale_s = sf.link_stale_periods / self.cfg.control_rate_hz
+        period_s = 1.0 / self.cfg.control_rate_hz
+        stale_s = max(sf.link_stale_periods * period_s - WAKE_RESOLUTION_S, 0.5 * sf.link_stale_periods * period_s)
         t_wait = t_nudge = self.clock()
         stale_said = False
         while assembler.updates == n_seen:
@@ -617,7 +631,11 @@ class OffboardApp:
                 link.send(link.mav.set_attitude_target_encode(
                     int(meas.t_s * 1000), link.target_system, link.target_component, type_mask,
                     [1.0, 0, 0, 0], *rates_sp.tolist(), thrust_norm))
-            self.summary.saturated_cycles += int(sat)
+            if sat:
+                self.summary.saturated_cycles += 1
+                for b in Saturation:
+                    if b and b in sat:
+                        self.summary.saturation_cycles[b.name.lower()] += 1
             compute_ms = (self.clock() - t0) * 1e3
             p_ms = (meas.t_s - t_prev_cycle) * 1e3 if t_prev_cycle is not None else 0.0
             if t_prev_cycle is not None:

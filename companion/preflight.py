@@ -8,6 +8,10 @@ Checks, in order (each independent; one failing does not hide the others):
   flown open loop for a second, 2.6 m off with the arm swinging) and ``COM_OBL_RC_ACT`` a
   hold or a landing; ArduPilot ``GUID_TIMEOUT`` <= 3 s and ``GUID_OPTIONS`` bit 3 (thrust) or
   the companion allowed to set it;
+* the companion's rate limits (``safety.max_rates_rad_s``) within the autopilot's own
+  (PX4 ``MC_*RATE_MAX``, ArduPilot ``ATC_RATE_*_MAX``, 0 = none): its attitude loop flies
+  with them after a failsafe and in attitude-setpoint mode, and they are the envelope the
+  vehicle was tuned for;
 * time sync: TIMESYNC round trips, RTT below 10 ms;
 * MAVLink signing, when configured: the key file is private and the autopilot's messages
   verify;
@@ -19,6 +23,7 @@ Checks, in order (each independent; one failing does not hide the others):
 from __future__ import annotations
 
 import asyncio
+import math
 import os
 import shutil
 from dataclasses import dataclass
@@ -35,6 +40,25 @@ class Check:
     name: str
     ok: bool
     detail: str
+
+
+def rate_limit_check(companion_rad_s: tuple[float, float, float] | None,
+                     autopilot_deg_s: list[float | None], names: list[str]) -> Check:
+    """Each companion body-rate limit (roll, pitch, yaw; rad/s) within the autopilot's (deg/s,
+    0 = no limit). A parameter that could not be read fails the check."""
+    if companion_rad_s is None:
+        return Check("rate limits", True, "no safety section: the companion sets no rate limits")
+    missing = [n for n, v in zip(names, autopilot_deg_s) if v is None]
+    if missing:
+        return Check("rate limits", False, f"could not read {', '.join(missing)}")
+    over = []
+    for axis, mine, name, theirs in zip(("roll", "pitch", "yaw"), companion_rad_s, names, autopilot_deg_s):
+        if theirs > 0 and mine > math.radians(theirs) * (1 + 1e-6):
+            over.append(f"{axis} {mine:.2f} rad/s > {name} {theirs:.0f} deg/s ({math.radians(theirs):.2f} rad/s)")
+    limits = "/".join("none" if v == 0 else f"{math.radians(v):.2f}" for v in autopilot_deg_s)
+    mine = "/".join(f"{v:.2f}" for v in companion_rad_s)
+    return Check("rate limits", not over, "; ".join(over) if over else
+                 f"companion {mine} rad/s within the autopilot's {limits} rad/s (roll/pitch/yaw)")
 
 
 def latency_timer_ms(device: str) -> int | None:
@@ -83,11 +107,14 @@ async def _link_checks(cfg: CompanionConfig, timeout_s: float) -> list[Check]:
                     out.append(Check(f"param {name}", False, str(exc)))
                     return None
 
+            limits = cfg.safety.max_rates_frd_rad_s if cfg.safety is not None else None
             if cfg.dialect == "px4":
                 names = [f"MC_{a}RATE_{g}" for a in ("ROLL", "PITCH", "YAW") for g in ("P", "I", "K")]
                 vals = [await param(n) for n in names]
                 out.append(Check("rate-loop gains", all(v is not None for v in vals),
                                  f"{len([v for v in vals if v is not None])}/{len(names)} MC_*RATE_* read"))
+                names = [f"MC_{a}RATE_MAX" for a in ("ROLL", "PITCH", "YAW")]
+                out.append(rate_limit_check(limits, [await param(n) for n in names], names))
                 t = await param("COM_OF_LOSS_T")
                 if t is not None:
                     out.append(Check("COM_OF_LOSS_T", t <= 0.5, f"{t:.2f} s (want <= 0.5 s: the last rate setpoint "
@@ -101,6 +128,8 @@ async def _link_checks(cfg: CompanionConfig, timeout_s: float) -> list[Check]:
                 vals = [await param(n) for n in names]
                 out.append(Check("rate-loop gains", all(v is not None for v in vals),
                                  f"{len([v for v in vals if v is not None])}/{len(names)} ATC_RAT_* read"))
+                names = [f"ATC_RATE_{a}_MAX" for a in "RPY"]
+                out.append(rate_limit_check(limits, [await param(n) for n in names], names))
                 t = await param("GUID_TIMEOUT")
                 if t is not None:
                     out.append(Check("GUID_TIMEOUT", t <= 3.0, f"{t:.1f} s (want <= 3 s)"))

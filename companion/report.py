@@ -111,6 +111,8 @@ def write_report(log_path: Path, out: Path) -> None:
         stats = [[k, flight.get(k)] for k in ("loop_rate_hz_mean", "period_ms_p50", "period_ms_p99", "jitter_ms_p99",
                                              "compute_ms_p50", "compute_ms_p99", "wall_jitter_ms_p99",
                                              "stale_episodes", "saturated_cycles") if k in flight]
+        stats += [[f"cycles at the {k.replace('_', ' ')} limit", v]
+                  for k, v in flight.get("saturation_cycles", {}).items()]
         parts.append("<h2>Loop timing</h2>" + _png(fig) + _table(["", ""], stats))
 
         fig, ax = plt.subplots(figsize=(12, 3))

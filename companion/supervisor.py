@@ -17,6 +17,7 @@ nothing here does I/O or reads a clock.
 
 from __future__ import annotations
 
+import enum
 import math
 from dataclasses import dataclass
 
@@ -152,35 +153,60 @@ class Supervisor:
         return (out, new, None) if bad is None else (None, None, f"non-finite {bad}")
 
 
+class Saturation(enum.IntFlag):
+    """Which limits a setpoint hit; logged per cycle as the ``saturation`` column's bits."""
+
+    NONE = 0
+    ROLL_RATE = 1
+    PITCH_RATE = 2
+    YAW_RATE = 4
+    TILT = 8  # rates: levelling took over roll / pitch; attitude: the tilt was scaled back
+    THRUST_LOW = 16
+    THRUST_HIGH = 32
+
+
+_RATE_BITS = (Saturation.ROLL_RATE, Saturation.PITCH_RATE, Saturation.YAW_RATE)
+
+
+def _thrust_limited(thrust_norm: float, s: SafetyConfig) -> tuple[float, Saturation]:
+    if thrust_norm < s.thrust_norm_min:
+        return s.thrust_norm_min, Saturation.THRUST_LOW
+    if thrust_norm > s.thrust_norm_max:
+        return s.thrust_norm_max, Saturation.THRUST_HIGH
+    return thrust_norm, Saturation.NONE
+
+
 def saturate_rates(rates_sp: np.ndarray, thrust_norm: float, rpy_rad: np.ndarray, s: SafetyConfig
-                   ) -> tuple[np.ndarray, float, bool]:
-    """Body rates + normalised thrust within the limits; returns (rates, thrust, saturated)."""
+                   ) -> tuple[np.ndarray, float, Saturation]:
+    """Body rates (3,) FRD rad/s + normalised thrust within the limits; returns (rates, thrust,
+    the limits hit)."""
     r = np.array(rates_sp, dtype=float)
     tilt = math.acos(max(-1.0, min(1.0, math.cos(rpy_rad[0]) * math.cos(rpy_rad[1]))))
-    sat = False
+    sat = Saturation.NONE
     if tilt > s.max_tilt_rad:
         # past the envelope the controller's roll and pitch rates are not trusted: level
         r[0], r[1] = -LEVELLING_GAIN_1_S * rpy_rad[0], -LEVELLING_GAIN_1_S * rpy_rad[1]
-        sat = True
-    lim = np.array(s.max_rates_frd_rad_s)
-    if np.any(np.abs(r) > lim):
-        r = np.clip(r, -lim, lim)
-        sat = True
-    t = min(max(thrust_norm, s.thrust_norm_min), s.thrust_norm_max)
-    return r, t, sat or t != thrust_norm
+        sat |= Saturation.TILT
+    for i, bit in enumerate(_RATE_BITS):
+        lim = s.max_rates_frd_rad_s[i]
+        if abs(r[i]) > lim:
+            r[i] = math.copysign(lim, r[i])
+            sat |= bit
+    t, t_sat = _thrust_limited(thrust_norm, s)
+    return r, t, sat | t_sat
 
 
 def saturate_attitude(q_sp_wxyz: np.ndarray, thrust_norm: float, s: SafetyConfig
-                      ) -> tuple[np.ndarray, float, bool]:
+                      ) -> tuple[np.ndarray, float, Saturation]:
     """Attitude + normalised thrust within the limits: a tilt beyond ``max_tilt_rad`` is scaled
     back to about the limit (roll and pitch scaled alike, heading kept)."""
     rpy = rpy_from_R(R_from_quat_wxyz(q_sp_wxyz))
     tilt = math.acos(max(-1.0, min(1.0, math.cos(rpy[0]) * math.cos(rpy[1]))))
-    sat = False
+    sat = Saturation.NONE
     q = np.asarray(q_sp_wxyz, dtype=float)
     if tilt > s.max_tilt_rad:
         k = s.max_tilt_rad / tilt
         q = quat_wxyz_from_rpy(np.array([rpy[0] * k, rpy[1] * k, rpy[2]]))
-        sat = True
-    t = min(max(thrust_norm, s.thrust_norm_min), s.thrust_norm_max)
-    return q, t, sat or t != thrust_norm
+        sat = Saturation.TILT
+    t, t_sat = _thrust_limited(thrust_norm, s)
+    return q, t, sat | t_sat

@@ -50,7 +50,9 @@ def _gains(p: ParamStore) -> tuple[InnerGains, PosGains]:
     v = lambda fmt: np.array([p[fmt.format(a)] for a in ax])  # noqa: E731
     inner = InnerGains(att_p=v("ATC_ANG_{}_P"), rate_p=v("ATC_RAT_{}_P"), rate_i=v("ATC_RAT_{}_I"),
                        rate_d=v("ATC_RAT_{}_D"), rate_k=np.ones(3), int_lim=v("ATC_RAT_{}_IMAX"),
-                       rate_max_rad_s=np.radians([360.0, 360.0, 200.0]))
+                       rate_max_rad_s=np.array([math.radians(r) if r > 0 else math.inf
+                                                for r in (p["ATC_RATE_R_MAX"], p["ATC_RATE_P_MAX"],
+                                                          p["ATC_RATE_Y_MAX"])]))
     xyz = lambda xy, z: np.array([p[xy], p[xy], p[z]])  # noqa: E731
     pos = PosGains(xyz("PSC_POSXY_P", "PSC_POSZ_P"), xyz("PSC_VELXY_P", "PSC_VELZ_P"),
                    xyz("PSC_VELXY_I", "PSC_VELZ_I"), np.array([p["PSC_VELXY_D"], p["PSC_VELXY_D"], 0.0]),

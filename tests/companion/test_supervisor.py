@@ -16,7 +16,13 @@ from companion.control.types import ControllerFault, Reference, VehicleState
 from companion.model.arm import build_vehicle_model
 from companion.model.frames import R_from_quat_wxyz, quat_wxyz_from_rpy
 from companion.model.types import ArmJointState
-from companion.supervisor import SupervisedMemory, Supervisor, saturate_attitude, saturate_rates
+from companion.supervisor import (
+    Saturation,
+    SupervisedMemory,
+    Supervisor,
+    saturate_attitude,
+    saturate_rates,
+)
 
 ROOT = Path(__file__).resolve().parents[2]
 CFG = ROOT / "configs/companion/sitl_px4.yaml"
@@ -76,18 +82,22 @@ def test_saturation_bounds_rates_thrust_and_tilt(sup):
     _, cfg = sup
     sf = cfg.safety
     r, t, sat = saturate_rates(np.array([10.0, -0.5, -9.0]), 1.3, np.array([0.1, 0.0, 0.0]), sf)
-    assert sat and t == sf.thrust_norm_max
+    assert t == sf.thrust_norm_max
+    assert sat == Saturation.ROLL_RATE | Saturation.YAW_RATE | Saturation.THRUST_HIGH
     assert_allclose(r, [sf.max_rates_frd_rad_s[0], -0.5, -sf.max_rates_frd_rad_s[2]])
     r, t, sat = saturate_rates(np.array([0.1, 0.1, 0.0]), 0.5, np.array([0.0, 0.0, 1.0]), sf)
-    assert not sat and t == 0.5
+    assert sat == Saturation.NONE and not sat and t == 0.5
+    r, t, sat = saturate_rates(np.array([0.0, -2.0 * sf.max_rates_frd_rad_s[1], 0.0]), -0.2, np.zeros(3), sf)
+    assert sat == Saturation.PITCH_RATE | Saturation.THRUST_LOW and t == sf.thrust_norm_min
+    assert r[1] == -sf.max_rates_frd_rad_s[1]
     # past the tilt limit the roll / pitch rates level the vehicle, whatever was asked
     r, t, sat = saturate_rates(np.array([2.0, 2.0, 0.3]), 0.5, np.array([0.7, -0.2, 0.0]), sf)
-    assert sat and r[0] < 0 and r[1] > 0 and r[2] == 0.3
+    assert Saturation.TILT in sat and r[0] < 0 and r[1] > 0 and r[2] == 0.3
     # attitude: a 60 deg roll request comes back near the 0.6 rad envelope, heading kept
     q, t, sat = saturate_attitude(quat_wxyz_from_rpy(np.array([math.radians(60), 0.1, 1.0])), 0.0, sf)
     R = R_from_quat_wxyz(q)
     tilt = math.acos(R[2, 2])  # angle between body z and NED down
-    assert sat and t == sf.thrust_norm_min
+    assert sat == Saturation.TILT | Saturation.THRUST_LOW and t == sf.thrust_norm_min
     assert tilt <= sf.max_tilt_rad + 0.02 and tilt > sf.max_tilt_rad - 0.05
     assert_allclose(math.atan2(R[1, 0], R[0, 0]), 1.0, atol=1e-9)
 

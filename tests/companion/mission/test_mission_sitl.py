@@ -79,6 +79,11 @@ def test_flight_log_round_trips_and_opens_in_pandas(flight):
     for k in ("config_sha256", "git_revision", "vehicle", "controller", "mission", "dialect", "started_utc"):
         assert k in md, k
     assert md["mission"] == "all_steps_short" and md["controller"] == "annb" and len(md["config_sha256"]) == 64
+    # the saturation column's bits, counted here, are the summary's per-limit counts
+    bits = df["saturation"].to_numpy().astype(np.int64)
+    want = {"roll_rate": 1, "pitch_rate": 2, "yaw_rate": 4, "tilt": 8, "thrust_low": 16, "thrust_high": 32}
+    assert meta["saturation_cycles"] == {k: int(((bits & b) != 0).sum()) for k, b in want.items()}
+    assert meta["saturated_cycles"] == int((bits != 0).sum()) and not (bits & ~63).any()
 
 
 def test_report_builds_from_the_flight(flight):
@@ -91,6 +96,7 @@ def test_report_builds_from_the_flight(flight):
     for section in ("Position and attitude", "Errors against the truth", "Loop timing", "Link", "NN weight norms",
                     "Safety events", "Events"):
         assert section in text, section
+    assert "cycles at the yaw rate limit" in text
 
 
 @pytest.mark.asyncio
@@ -99,11 +105,13 @@ async def test_preflight_table_against_the_emulated_autopilot_and_servos(tmp_pat
     pty = tmp_path / "omx"
     cc = load_companion_config(ROOT / "configs/companion/sitl_px4.yaml")
     cc = dataclasses.replace(cc, mavlink=f"udpin:127.0.0.1:{port}", arm_port=str(pty))
-    for params, want_fail in (((), {"COM_OF_LOSS_T", "arm servos"}), ((("COM_OF_LOSS_T", 0.3),), set())):
+    for params, want_fail in (((), {"COM_OF_LOSS_T", "arm servos"}), ((("COM_OF_LOSS_T", 0.3),), set()),
+                              # a yaw-rate limit of 60 deg/s (1.05 rad/s) is below the companion's 1.5
+                              ((("COM_OF_LOSS_T", 0.3), ("MC_YAWRATE_MAX", 60.0)), {"rate limits"})):
         cfg = BridgeConfig(load_vehicle(ROOT / "configs/vehicles/paper_hexa.yaml"),
                            mavlink_urls=(f"udpout:127.0.0.1:{port}",), arm_pty=str(pty), params=params)
         async with SimBridge(cfg) as br:
-            if not want_fail:  # a configured arm: Return Delay Time 0 (factory default 500 us)
+            if "arm servos" not in want_fail:  # a configured arm: Return Delay Time 0 (factory default 500 us)
                 for s in br.bus.servos.values():
                     s.preset("return_delay_time", 0)
             stop = asyncio.Event()
@@ -118,3 +126,26 @@ async def test_preflight_table_against_the_emulated_autopilot_and_servos(tmp_pat
         names = [c.name for c in checks]
         assert names[:3] == ["heartbeat", "autopilot type", "rate-loop gains"] and "disk space" in names
         assert ("preflight: PASS" in table(checks)) == (not want_fail)
+
+
+@pytest.mark.asyncio
+async def test_preflight_reads_arducopters_rate_limits_zero_is_none(tmp_path):
+    port = random.randint(20000, 40000)
+    cc = load_companion_config(ROOT / "configs/companion/sitl_ardupilot.yaml")
+    cc = dataclasses.replace(cc, mavlink=f"udpin:127.0.0.1:{port}", arm_port=None)
+    for params, ok in (((), True), ((("ATC_RATE_Y_MAX", 45.0),), False)):
+        cfg = BridgeConfig(load_vehicle(ROOT / "configs/vehicles/paper_hexa.yaml"), dialect="ardupilot",
+                           mavlink_urls=(f"udpout:127.0.0.1:{port}",), params=params)
+        async with SimBridge(cfg) as br:
+            stop = asyncio.Event()
+            task = asyncio.create_task(br.run(stop=stop))
+            try:
+                checks = await preflight(cc, tmp_path, 5.0)
+            finally:
+                stop.set()
+                await task
+        c = {c.name: c for c in checks}["rate limits"]
+        assert c.ok == ok, c
+        # 45 deg/s = 0.785 rad/s, below the configured 1.5 rad/s yaw limit
+        assert ok or "ATC_RATE_Y_MAX 45 deg/s (0.79 rad/s)" in c.detail
+        assert {x.name for x in checks if not x.ok} == (set() if ok else {"rate limits"}), table(checks)
