@@ -80,9 +80,9 @@ LOG_COLUMNS = ("t_ap_s", "t_mission_s", "phase", "controller", "x_m", "y_m", "z_
 #: fault drills the companion can run on itself (``companion fly --drill KIND:T``)
 DRILLS = ("nn_nan", "arm_silent")
 #: asyncio's epoll wait takes whole milliseconds, rounded up (selectors.EpollSelector), so a wake-up
-#: comes up to 1 ms after its deadline: the stale deadline is set that much early, so that stale
-#: state is declared within ``link_stale_periods`` periods and not one millisecond after
-WAKE_RESOLUTION_S = 1e-3
+#: comes up to 1 ms after its deadline, plus the scheduler's delay: the stale deadline is set 1 ms
+#: + 0.5 ms early, so that stale state is declared within ``link_stale_periods`` periods
+WAKE_MARGIN_S = 1.5e-3
 
 
 class FlightAborted(RuntimeError):
@@ -350,7 +350,7 @@ class OffboardApp:
         state nothing is sent (there is nothing fresh to compute it from)."""
         sf = self.cfg.safety
         period_s = 1.0 / self.cfg.control_rate_hz
-        stale_s = max(sf.link_stale_periods * period_s - WAKE_RESOLUTION_S, 0.5 * sf.link_stale_periods * period_s)
+        stale_s = max(sf.link_stale_periods * period_s - WAKE_MARGIN_S, 0.5 * sf.link_stale_periods * period_s)
         t_wait = t_nudge = self.clock()
         stale_said = False
         while assembler.updates == n_seen:

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import pytest
 
-from companion.app import WAKE_RESOLUTION_S, OffboardApp
+from companion.app import WAKE_MARGIN_S, OffboardApp
 from companion.app_config import load_companion_config
 from companion.link.mav import MavLink
 from companion.link.state import StateAssembler
@@ -42,7 +42,7 @@ async def test_quiet_link_is_declared_stale_within_three_periods_then_lost(tmp_p
             await asyncio.sleep(0)
     since_ms = [ms for _, ms in app.summary.stale_detections]
     assert len(since_ms) == 15 and app.summary.stale_episodes == 15
-    deadline_ms = bound_ms - WAKE_RESOLUTION_S * 1e3
+    deadline_ms = bound_ms - WAKE_MARGIN_S * 1e3
     assert min(since_ms) >= deadline_ms  # never before the deadline
     # the OS can always wake a process late on a loaded machine; the typical one is in time
     assert statistics.median(since_ms) <= bound_ms, since_ms

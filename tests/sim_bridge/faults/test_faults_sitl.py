@@ -17,7 +17,7 @@ import pytest
 os.environ.setdefault("MAVLINK20", "1")
 from pymavlink import mavutil  # noqa: E402
 
-from companion.app import WAKE_RESOLUTION_S  # noqa: E402
+from companion.app import WAKE_MARGIN_S  # noqa: E402
 from companion.config.vehicle import load_vehicle  # noqa: E402
 from companion.flight_log import read_flight_log  # noqa: E402
 from companion.link.signing import write_signing_key  # noqa: E402
@@ -77,11 +77,11 @@ def test_outage_detected_within_three_periods_failsafe_taken_control_not_retaken
     r = analyse("mavlink_outage", out, t_fault, "stale")
     assert r["outcome"] == "failsafe", meta["outcome"]
     # the companion's deadline is 3 periods after the last state less the selector's 1 ms
-    # resolution; the OS may wake it later when SITL flights share 2 cores (before the margin:
+    # resolution and 0.5 ms for the scheduler; the OS may wake it later when SITL flights share 2 cores (before the margin:
     # 13 ms measured with a soak beside it, 16.8 ms with a soak, a fault matrix and this suite)
     assert r["detect_ms"] is not None and r["detect_ms"] <= 3 * PERIOD_MS + SCHED_MS, r
     last_t, since_ms = next((t, ms) for t, ms in meta["stale_detections"] if t >= t_fault - 0.01)
-    deadline_ms = 3 * PERIOD_MS - WAKE_RESOLUTION_S * 1e3
+    deadline_ms = 3 * PERIOD_MS - WAKE_MARGIN_S * 1e3
     assert deadline_ms <= since_ms <= deadline_ms + SCHED_MS  # declared at the deadline, not before
     assert r["records_lost"] == 0
     # nothing was computed after the state went stale: the companion's last cycle is before it
