@@ -99,6 +99,22 @@ def test_report_builds_from_the_flight(flight):
     assert "cycles at the yaw rate limit" in text
 
 
+async def _preflight_against_bridge(cc, cfg: BridgeConfig, tmp_path, servos_configured: bool):
+    """``preflight`` against a running bridge (its arm servos' Return Delay Time set to 0 when
+    ``servos_configured``; the factory default is 500 us)."""
+    async with SimBridge(cfg) as br:
+        if servos_configured:
+            for s in br.bus.servos.values():
+                s.preset("return_delay_time", 0)
+        stop = asyncio.Event()
+        task = asyncio.create_task(br.run(stop=stop))
+        try:
+            return await preflight(cc, tmp_path, 5.0)
+        finally:
+            stop.set()
+            await task
+
+
 @pytest.mark.asyncio
 async def test_preflight_table_against_the_emulated_autopilot_and_servos(tmp_path):
     port = random.randint(20000, 40000)
@@ -110,17 +126,7 @@ async def test_preflight_table_against_the_emulated_autopilot_and_servos(tmp_pat
                               ((("COM_OF_LOSS_T", 0.3), ("MC_YAWRATE_MAX", 60.0)), {"rate limits"})):
         cfg = BridgeConfig(load_vehicle(ROOT / "configs/vehicles/paper_hexa.yaml"),
                            mavlink_urls=(f"udpout:127.0.0.1:{port}",), arm_pty=str(pty), params=params)
-        async with SimBridge(cfg) as br:
-            if "arm servos" not in want_fail:  # a configured arm: Return Delay Time 0 (factory default 500 us)
-                for s in br.bus.servos.values():
-                    s.preset("return_delay_time", 0)
-            stop = asyncio.Event()
-            task = asyncio.create_task(br.run(stop=stop))
-            try:
-                checks = await preflight(cc, tmp_path, 5.0)
-            finally:
-                stop.set()
-                await task
+        checks = await _preflight_against_bridge(cc, cfg, tmp_path, "arm servos" not in want_fail)
         failed = {c.name for c in checks if not c.ok}
         assert failed == want_fail, table(checks)
         names = [c.name for c in checks]
@@ -136,14 +142,7 @@ async def test_preflight_reads_arducopters_rate_limits_zero_is_none(tmp_path):
     for params, ok in (((), True), ((("ATC_RATE_Y_MAX", 45.0),), False)):
         cfg = BridgeConfig(load_vehicle(ROOT / "configs/vehicles/paper_hexa.yaml"), dialect="ardupilot",
                            mavlink_urls=(f"udpout:127.0.0.1:{port}",), params=params)
-        async with SimBridge(cfg) as br:
-            stop = asyncio.Event()
-            task = asyncio.create_task(br.run(stop=stop))
-            try:
-                checks = await preflight(cc, tmp_path, 5.0)
-            finally:
-                stop.set()
-                await task
+        checks = await _preflight_against_bridge(cc, cfg, tmp_path, False)
         c = {c.name: c for c in checks}["rate limits"]
         assert c.ok == ok, c
         # 45 deg/s = 0.785 rad/s, below the configured 1.5 rad/s yaw limit
