@@ -132,13 +132,29 @@ class ParquetFlightLog:
             self._writer = None
 
 
-def read_flight_log(path: str | Path) -> tuple[dict[str, np.ndarray], dict]:
-    """(columns, metadata) of a Parquet flight log; metadata values decoded from JSON."""
+def columns_of_table(t) -> dict[str, np.ndarray]:
+    """A pyarrow.Table -> one numpy array per column (strings as a numpy string array)."""
+    out = {}
+    for name in t.column_names:
+        col = t.column(name)
+        out[name] = np.array(col.to_pylist()) if str(col.type) == "string" else col.to_numpy()
+    return out
+
+
+def read_flight_log(path: str | Path, columns: tuple[str, ...] | None = None
+                    ) -> tuple[dict[str, np.ndarray], dict]:
+    """(columns, metadata) of a Parquet flight log, all columns or only ``columns`` (a
+    30-minute log is 450 000 rows: read what is needed); metadata values decoded from JSON."""
     import json
 
     import pyarrow.parquet as pq
 
-    t = pq.read_table(path)
+    if columns is not None:
+        names = pq.read_schema(path).names
+        missing = [c for c in columns if c not in names]
+        if missing:
+            raise ValueError(f"{path}: no column {', '.join(missing)} in the flight log")
+    t = pq.read_table(path, columns=list(columns) if columns is not None else None, use_threads=False)
     meta = {}
     for k, v in (t.schema.metadata or {}).items():
         k, v = k.decode(), v.decode()
@@ -147,8 +163,4 @@ def read_flight_log(path: str | Path) -> tuple[dict[str, np.ndarray], dict]:
                 meta[k[len("companion."):]] = json.loads(v)
             except json.JSONDecodeError:
                 meta[k[len("companion."):]] = v
-    cols = {}
-    for name in t.column_names:
-        col = t.column(name)
-        cols[name] = np.array(col.to_pylist()) if str(col.type) == "string" else col.to_numpy()
-    return cols, meta
+    return columns_of_table(t), meta

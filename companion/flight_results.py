@@ -10,28 +10,36 @@ from pathlib import Path
 
 import numpy as np
 
-from companion.flight_log import read_flight_log
+from companion.flight_log import columns_of_table, read_flight_log
 
 AXES = ("x", "y", "z", "phi", "theta", "psi")
+#: what the error tables read of the two logs (not all of it: a 30-minute flight is 450 000 rows)
+TRUTH_COLUMNS = ("t_s", "x_ned_m", "y_ned_m", "z_ned_m", "roll_rad", "pitch_rad", "yaw_rad")
+LOG_COLUMNS_USED = ("t_ap_s", "t_mission_s", "ref_x_m", "ref_y_m", "ref_z_m", "roll_d_rad", "pitch_d_rad",
+                    "yaw_d_rad")
 
 
-def _read_csv(path: Path) -> dict[str, np.ndarray]:
-    """A truth CSV as columns. pyarrow's reader: a 30-minute truth log is 450 000 rows, which
-    Python lists of floats would blow up to hundreds of MB after the flight."""
+def _read_csv(path: Path, columns: tuple[str, ...] | None = None) -> dict[str, np.ndarray]:
+    """A truth CSV as columns (all, or ``columns``). pyarrow's reader: a 30-minute truth log is
+    450 000 rows, which Python lists of floats would blow up to hundreds of MB after the flight;
+    reading only the columns wanted keeps the post-flight tables small too."""
     import pyarrow as pa
     import pyarrow.csv as pacsv
 
     with path.open() as f:
         names = f.readline().strip().split(",")
+    missing = [c for c in columns or () if c not in names]
+    if missing:
+        raise ValueError(f"{path}: no column {', '.join(missing)} in the truth log")
     # typed from the header, not inferred from the first block: a column that starts as "0"
     # (a thrust before arming) would be read as integers and fail at its first decimal
     types = {n: (pa.string() if n == "mode" else pa.float64()) for n in names}
-    t = pacsv.read_csv(path, convert_options=pacsv.ConvertOptions(column_types=types))
-    out = {}
-    for name in t.column_names:
-        col = t.column(name)
-        out[name] = col.to_numpy() if col.type != "string" else np.array(col.to_pylist())
-    return out
+    opts = pacsv.ConvertOptions(column_types=types, include_columns=list(columns) if columns else None)
+    # one thread, 1 MB blocks: the parallel reader's per-thread blocks add to the peak after a
+    # flight (30-minute log, 7 columns: +42 MB this way, +95 MB threaded, measured)
+    t = pacsv.read_csv(path, read_options=pacsv.ReadOptions(use_threads=False, block_size=1 << 20),
+                       convert_options=opts)
+    return columns_of_table(t)
 
 
 def flight_metrics(truth_csv: Path, flight_dir: Path, windows: dict[str, tuple[float, float]]) -> dict:
@@ -41,8 +49,8 @@ def flight_metrics(truth_csv: Path, flight_dir: Path, windows: dict[str, tuple[f
     t0 = meta["mission_start_autopilot_s"]
     if t0 is None:
         raise ValueError(f"{flight_dir}: the flight has no mission start (outcome {meta['outcome']!r})")
-    tr = _read_csv(truth_csv)
-    fl, _ = read_flight_log(flight_dir / "flight_log.parquet")
+    tr = _read_csv(truth_csv, TRUTH_COLUMNS)
+    fl, _ = read_flight_log(flight_dir / "flight_log.parquet", LOG_COLUMNS_USED)
     if len(fl["t_ap_s"]) == 0:
         raise ValueError(f"{flight_dir}: the flight log is empty (outcome {meta['outcome']!r})")
     tm = tr["t_s"] - t0

@@ -79,7 +79,7 @@ def analyse(name: str, out: Path, t_fault: float | None, detect: str | None) -> 
     from companion.flight_log import read_flight_log
 
     meta = json.loads((out / "flight/flight.json").read_text())
-    tr = _read_csv(out / "truth.csv")
+    tr = _read_csv(out / "truth.csv", ("t_s", "x_ned_m", "y_ned_m", "z_ned_m"))
     t0 = meta["mission_start_autopilot_s"]
     if t_fault is None and name.endswith("(drill)") and t0 is not None:
         t_fault = t0 + DRILL_START_MISSION_S
@@ -96,7 +96,7 @@ def analyse(name: str, out: Path, t_fault: float | None, detect: str | None) -> 
     else:
         kind = outcome
     err_max = None
-    fl, _ = read_flight_log(out / "flight/flight_log.parquet")
+    fl, _ = read_flight_log(out / "flight/flight_log.parquet", ("t_ap_s", "ref_x_m", "ref_y_m", "ref_z_m"))
     if t0 is not None and len(tr["t_s"]) and len(fl["t_ap_s"]):
         pos = np.stack([tr["x_ned_m"], tr["y_ned_m"], tr["z_ned_m"]], axis=1)
         # the reference the companion flew; after its last cycle (a failsafe, an operator) the last one
@@ -175,16 +175,23 @@ def soak(minutes: float, out: Path, seed: int = 7) -> dict:
     port = 20000 + rng.randrange(20000)
     proc = subprocess.Popen([str(ROOT / "scripts/sitl_flight"), "px4", "annb", str(mission), str(out / "flight"),
                              str(port)], cwd=ROOT, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    rss: dict[str, list[tuple[float, float]]] = {"companion": [], "bridge": []}
+    # (wall s, simulated s, process, RSS MB, phase): "flight" until the companion has written
+    # flight.json (landed), then "after landing" (its error tables read both logs)
+    rss: list[tuple[float, float, str, float, str]] = []
     wall0 = time.monotonic()
+    landed = out / "flight" / "flight" / "flight.json"
+    pids: dict[str, list[int]] = {}
     while proc.poll() is None:
-        time.sleep(5.0)
+        time.sleep(RSS_SAMPLE_S)
+        done = _progress(out / "flight" / "truth.csv")
+        phase = "after landing" if landed.exists() else "flight"
         for who, pat in (("companion", "companion fly"), ("bridge", "sim-bridge run")):
-            for pid in _pids(pat, str(out / "flight")):
+            if not pids.get(who):
+                pids[who] = _pids(pat, str(out / "flight"))
+            for pid in pids[who]:
                 kb = _rss_kb(pid)
                 if kb:
-                    rss[who].append((time.monotonic() - wall0, kb / 1024.0))
-        done = _progress(out / "flight" / "truth.csv")
+                    rss.append((time.monotonic() - wall0, done, who, kb / 1024.0, phase))
         print(f"\rsoak: {done:7.1f} / {dur:.0f} s simulated, {time.monotonic() - wall0:6.0f} s wall",
               end="", file=sys.stderr, flush=True)
     print(file=sys.stderr)
@@ -192,12 +199,66 @@ def soak(minutes: float, out: Path, seed: int = 7) -> dict:
     fly_txt = (out / "flight" / "fly.txt").read_text()
     res["unhandled_exceptions"] = fly_txt.count("Traceback") + (out / "flight/bridge.txt").read_text().count("Traceback")
     res["faults_injected"] = len(faults)
-    for who, s in rss.items():
-        if s:
-            first = [m for t, m in s if t <= 60.0] or [s[0][1]]
-            res[f"{who}_rss_mb_first_minute"] = round(max(first), 1)
-            res[f"{who}_rss_mb_peak"] = round(max(m for _, m in s), 1)
+    meta = json.loads(landed.read_text())
+    res["saturation_cycles"] = meta.get("saturation_cycles")
+    res["cycles"] = meta["cycles"]
+    res.update(rss_summary(rss, minutes))
+    with (out / "rss.csv").open("w") as f:
+        f.write("wall_s,simulated_s,process,rss_mb,phase\n")
+        f.writelines(f"{w:.1f},{t:.1f},{who},{m:.1f},{ph}\n" for w, t, who, m, ph in rss)
+    _plot_rss(rss, res, out / "rss.png")
     return res
+
+
+RSS_SAMPLE_S = 1.0
+RSS_BOUND_MB_PER_MIN = 1.0  # the stated bound: first minute's RSS + this per simulated minute
+
+
+def rss_summary(rss: list[tuple[float, float, str, float, str]], minutes: float) -> dict:
+    """First-minute (simulated), in-flight peak and after-landing peak RSS per process, and
+    whether the in-flight peak is within first minute + RSS_BOUND_MB_PER_MIN per minute."""
+    res: dict = {}
+    for who in ("companion", "bridge"):
+        s = [(t, m, ph) for _, t, w, m, ph in rss if w == who]
+        if not s:
+            continue
+        first = [m for t, m, ph in s if t <= 60.0 and ph == "flight"] or [s[0][1]]
+        flight = [m for _, m, ph in s if ph == "flight"] or [s[0][1]]
+        after = [m for _, m, ph in s if ph != "flight"]
+        bound = max(first) + RSS_BOUND_MB_PER_MIN * minutes
+        res[f"{who}_rss_mb_first_minute"] = round(max(first), 1)
+        res[f"{who}_rss_mb_peak_in_flight"] = round(max(flight), 1)
+        res[f"{who}_rss_mb_bound"] = round(bound, 1)
+        res[f"{who}_rss_within_bound"] = max(flight) <= bound
+        res[f"{who}_rss_mb_peak_after_landing"] = round(max(after), 1) if after else None
+    return res
+
+
+def _plot_rss(rss, res: dict, path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(10, 4))
+    for who, c in (("companion", "C0"), ("bridge", "C1")):
+        s = [(t, m, ph) for _, t, w, m, ph in rss if w == who]
+        if not s:
+            continue
+        fl = [(t, m) for t, m, ph in s if ph == "flight"]
+        if fl:
+            ax.plot(*zip(*fl), color=c, label=f"{who} (flight)")
+        if f"{who}_rss_mb_bound" in res:
+            ax.axhline(res[f"{who}_rss_mb_bound"], color=c, ls="--", lw=0.8, label=f"{who} bound")
+        after = [m for _, m, ph in s if ph != "flight"]
+        if after:
+            ax.scatter([s[-1][0]] * len(after), after, color=c, marker="x", label=f"{who} after landing")
+    ax.set_xlabel("simulated time (s)")
+    ax.set_ylabel("RSS (MB)")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
 
 
 def _pids(pattern: str, marker: str) -> list[int]:
@@ -244,7 +305,8 @@ def main() -> int:
     if args.soak is not None:
         res = soak(args.soak, out / f"soak_{args.soak:g}min")
         print(json.dumps(res, indent=2))
-        ok = res["records_lost"] == 0 and res["unhandled_exceptions"] == 0 and res["outcome"].startswith("recovered")
+        ok = (res["records_lost"] == 0 and res["unhandled_exceptions"] == 0 and res["outcome"].startswith("recovered")
+              and all(res.get(f"{w}_rss_within_bound", False) for w in ("companion", "bridge")))
         return 0 if ok else 1
     rows = [r for r in MATRIX if args.only is None or r[0] in args.only]
     t0 = time.monotonic()
