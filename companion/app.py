@@ -71,7 +71,7 @@ AP_GUIDED_NOGPS, AP_LAND = 20, 9
 STATE_MSGS = (mavlink.MAVLINK_MSG_ID_ATTITUDE_QUATERNION, mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED,
               mavlink.MAVLINK_MSG_ID_HIGHRES_IMU)
 LOG_COLUMNS = ("t_ap_s", "t_mission_s", "phase", "controller", "x_m", "y_m", "z_m", "vx_m_s", "vy_m_s", "vz_m_s",
-               "roll_rad", "pitch_rad", "yaw_rad", "ref_x_m", "ref_y_m", "ref_z_m",
+               "roll_rad", "pitch_rad", "yaw_rad", "p_frd_rad_s", "q_frd_rad_s", "r_frd_rad_s", "ref_x_m", "ref_y_m", "ref_z_m",
                "roll_d_rad", "pitch_d_rad", "yaw_d_rad", "thrust_n", "tau_x_nm", "tau_y_nm", "tau_z_nm",
                "thrust_norm", "p_sp_rad_s", "q_sp_rad_s", "r_sp_rad_s", "tau_dis_x_nm", "tau_dis_y_nm",
                "tau_dis_z_nm", "nn_x", "nn_y", "nn_z", "nn_phi", "nn_theta", "nn_psi", "nn_weight_norm", "q1_rad", "q2_rad",
@@ -652,7 +652,8 @@ class OffboardApp:
                 self.summary.nn_weight_bound_ratio_max = max(self.summary.nn_weight_bound_ratio_max, ratio)
             cw = out.coupling
             self.log.write([
-                meas.t_s, tm, phase, smem.active, *meas.pos_ned_m, *meas.vel_ned_m_s, *meas.rpy_rad, *ref.pos_ned_m,
+                meas.t_s, tm, phase, smem.active, *meas.pos_ned_m, *meas.vel_ned_m_s, *meas.rpy_rad,
+                *meas.rates_frd_rad_s, *ref.pos_ned_m,
                 *out.rpy_desired_rad, out.thrust_n, *out.torque_frd_nm, thrust_norm, *rates_sp,
                 *(cw.torque_frd_nm if cw is not None else (0.0, 0.0, 0.0)), *out.nn_output, wn, *jm.q_rad,
                 *goal_q, hover.hover_norm, int(sat), p_ms, compute_ms])

@@ -79,6 +79,14 @@ def test_flight_log_round_trips_and_opens_in_pandas(flight):
     for k in ("config_sha256", "git_revision", "vehicle", "controller", "mission", "dialect", "started_utc"):
         assert k in md, k
     assert md["mission"] == "all_steps_short" and md["controller"] == "annb" and len(md["config_sha256"]) == 64
+    # the logged gyro is the truth's body rate plus the realistic sensors' noise (0.005 rad/s)
+    # and bias (0.002 rad/s)
+    tr = _read_csv(flight / "truth.csv", ("t_s", "p_frd_rad_s", "q_frd_rad_s", "r_frd_rad_s"))
+    for ax in "pqr":
+        truth = np.interp(cols["t_ap_s"], tr["t_s"], tr[f"{ax}_frd_rad_s"])
+        rms = float(np.sqrt(np.mean((cols[f"{ax}_frd_rad_s"] - truth) ** 2)))
+        assert rms < 0.02, (ax, rms)
+        assert ax == "r" or np.std(truth) > 0.01  # roll and pitch move (the arm swings); yaw little
     # the saturation column's bits, counted here, are the summary's per-limit counts
     bits = df["saturation"].to_numpy().astype(np.int64)
     want = {"roll_rate": 1, "pitch_rate": 2, "yaw_rate": 4, "tilt": 8, "thrust_low": 16, "thrust_high": 32}
