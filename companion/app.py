@@ -600,7 +600,7 @@ class OffboardApp:
                 self.summary.cycles += 1
                 z3 = (0.0, 0.0, 0.0)
                 self.log.write([meas.t_s, tm, "autopilot", "autopilot", *meas.pos_ned_m, *meas.vel_ned_m_s,
-                                *meas.rpy_rad, *ref.pos_ned_m, *z3, 0.0, *z3, 0.0, *z3, *z3, *([0.0] * 6), 0.0,
+                                *meas.rpy_rad, *meas.rates_frd_rad_s, *ref.pos_ned_m, *z3, 0.0, *z3, 0.0, *z3, *z3, *([0.0] * 6), 0.0,
                                 *jm.q_rad, *goal_q, hover.hover_norm, 0, p_ms, (self.clock() - t0) * 1e3])
                 continue
             vs, emem = estimate(meas, jm, cfg.estimator, emem, dt)

@@ -61,6 +61,20 @@ def test_annb_flies_the_shortened_paper_mission_px4(tmp_path):
     assert mp["x"]["rmse"] >= 5 * m["x"]["rmse"] and mp["y"]["rmse"] >= 5 * m["y"]["rmse"], (m, mp)
 
 
+def test_autopilot_baseline_flies_and_logs_every_column(tmp_path):
+    """The baseline (the autopilot's own position hold; the companion only moves the arm and
+    logs) writes the same log columns as a controller flight."""
+    from companion.app import LOG_COLUMNS
+    from companion.flight_log import read_flight_log
+
+    res, flight, _ = _fly(tmp_path, "px4", "autopilot")
+    assert flight["outcome"] == "landed and disarmed"
+    cols, _ = read_flight_log(tmp_path / "flight" / "flight_log.parquet")
+    assert list(cols) == list(LOG_COLUMNS) and len(cols["t_ap_s"]) == flight["cycles"] == flight["log_rows"] > 0
+    assert set(cols["controller"]) == {"autopilot"}
+    assert "autopilot" in res["controllers"] and res["controllers"]["autopilot"]["metrics"]["arm_motion"]["x"]["rmse"] > 0
+
+
 def test_operator_mode_switch_is_respected_at_once(tmp_path):
     """A ground station on the bridge's second link switches OFFBOARD -> POSCTL mid-mission:
     the companion stops at once and reports it; it does not fight for the vehicle."""
