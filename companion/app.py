@@ -51,7 +51,7 @@ from companion.link.state import StaleState, StateAssembler
 from companion.mission.payload import with_payload
 from companion.mission.plan import MissionPlan, RunnerState, runner_step
 from companion.model.arm import build_vehicle_model
-from companion.model.frames import quat_wxyz_from_rpy
+from companion.model.frames import quat_wxyz_from_rpy, tilt_rad
 from companion.supervisor import (
     Saturation,
     SupervisedMemory,
@@ -537,7 +537,7 @@ class OffboardApp:
                 self.summary.mission_start_ap_s = meas.t_s
                 self._event(f"mission start at autopilot t = {meas.t_s:.3f} s")
             tm = meas.t_s - self.summary.mission_start_ap_s
-            tilt_m = math.acos(max(-1.0, min(1.0, math.cos(meas.rpy_rad[0]) * math.cos(meas.rpy_rad[1]))))
+            tilt_m = tilt_rad(meas.rpy_rad)
             plan_s, rs, pev = runner_step(ms, rs, tm, meas.pos_ned_m - start, meas.vel_ned_m_s, tilt_m)
             for e in pev:
                 (self._safety(meas.t_s, e) if e.startswith("mission aborted") else self._event(e))
@@ -611,7 +611,7 @@ class OffboardApp:
             out, smem, events = sup.step(vs, ref, smem, dt)
             for e in events:
                 self._safety(meas.t_s, e)
-            tilt = math.acos(max(-1.0, min(1.0, math.cos(vs.rpy_rad[0]) * math.cos(vs.rpy_rad[1]))))
+            tilt = tilt_rad(vs.rpy_rad)
             m_now = m_model + payload
             thrust_norm = hover.normalised(out.thrust_n, m_now, g)
             if tm > t_airborne:  # airborne and settled: learn the hover thrust

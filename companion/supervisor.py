@@ -26,7 +26,7 @@ import numpy as np
 from companion.control.annb import AnnbMemory
 from companion.control.controller import Controller, Memory
 from companion.control.types import ControllerFault, ControlOutput, Reference, VehicleState
-from companion.model.frames import R_from_quat_wxyz, quat_wxyz_from_rpy, rpy_from_R
+from companion.model.frames import R_from_quat_wxyz, quat_wxyz_from_rpy, rpy_from_R, tilt_rad
 
 ON_ARM_FAULT = ("continue", "land")
 LEVELLING_GAIN_1_S = 4.0  # rad/s of roll / pitch rate per rad of angle: a 0.25 s levelling
@@ -181,7 +181,7 @@ def saturate_rates(rates_sp: np.ndarray, thrust_norm: float, rpy_rad: np.ndarray
     """Body rates (3,) FRD rad/s + normalised thrust within the limits; returns (rates, thrust,
     the limits hit)."""
     r = np.array(rates_sp, dtype=float)
-    tilt = math.acos(max(-1.0, min(1.0, math.cos(rpy_rad[0]) * math.cos(rpy_rad[1]))))
+    tilt = tilt_rad(rpy_rad)
     sat = Saturation.NONE
     if tilt > s.max_tilt_rad:
         # past the envelope the controller's roll and pitch rates are not trusted: level
@@ -201,7 +201,7 @@ def saturate_attitude(q_sp_wxyz: np.ndarray, thrust_norm: float, s: SafetyConfig
     """Attitude + normalised thrust within the limits: a tilt beyond ``max_tilt_rad`` is scaled
     back to about the limit (roll and pitch scaled alike, heading kept)."""
     rpy = rpy_from_R(R_from_quat_wxyz(q_sp_wxyz))
-    tilt = math.acos(max(-1.0, min(1.0, math.cos(rpy[0]) * math.cos(rpy[1]))))
+    tilt = tilt_rad(rpy)
     sat = Saturation.NONE
     q = np.asarray(q_sp_wxyz, dtype=float)
     if tilt > s.max_tilt_rad:

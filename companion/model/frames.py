@@ -80,6 +80,12 @@ def rpy_from_R(R: np.ndarray) -> np.ndarray:
     return np.array([phi, theta, psi])
 
 
+def tilt_rad(rpy_rad: np.ndarray) -> float:
+    """Angle (rad) between body down (FRD z) and NED down for Z-Y-X Euler ``rpy_rad`` (3,):
+    acos(cos(roll) cos(pitch)), heading-independent."""
+    return math.acos(max(-1.0, min(1.0, math.cos(rpy_rad[0]) * math.cos(rpy_rad[1]))))
+
+
 def quat_xyzw_from_wxyz(q_wxyz: np.ndarray) -> np.ndarray:
     """MAVLink order (w, x, y, z) -> Eigen / Pinocchio order (x, y, z, w)."""
     return np.array([q_wxyz[1], q_wxyz[2], q_wxyz[3], q_wxyz[0]])

@@ -12,6 +12,7 @@ from companion.model.frames import (
     quat_wxyz_from_rpy,
     rpy_from_R,
     skew,
+    tilt_rad,
 )
 
 angle = st.floats(-math.pi, math.pi, allow_nan=False)
@@ -48,3 +49,12 @@ def test_paper_printed_entry_would_not_be_orthonormal():
 def test_skew():
     a, b = np.array([1.0, -2.0, 0.5]), np.array([0.3, 0.7, -1.1])
     assert_allclose(skew(a) @ b, np.cross(a, b))
+
+
+@settings(max_examples=200, deadline=None)
+@given(angle, st.floats(-1.5, 1.5), angle)
+def test_tilt_is_the_angle_between_body_down_and_ned_down(phi, theta, psi):
+    # independent: scipy's rotation of the body z axis, then the angle to NED down
+    z_body_in_ned = Rotation.from_euler("ZYX", [psi, theta, phi]).apply([0.0, 0.0, 1.0])
+    want = math.acos(max(-1.0, min(1.0, z_body_in_ned[2])))
+    assert math.isclose(tilt_rad(np.array([phi, theta, psi])), want, abs_tol=1e-7)
