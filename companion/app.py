@@ -79,10 +79,30 @@ LOG_COLUMNS = ("t_ap_s", "t_mission_s", "phase", "controller", "x_m", "y_m", "z_
                "hover_norm", "saturation", "period_ms", "compute_ms")
 #: fault drills the companion can run on itself (``companion fly --drill KIND:T``)
 DRILLS = ("nn_nan", "arm_silent")
+#: (bit, name) of each limit, for the per-limit counts (an enum walk per cycle costs more)
+SATURATION_NAMES = tuple((b, b.name.lower()) for b in Saturation if b)
 #: asyncio's epoll wait takes whole milliseconds, rounded up (selectors.EpollSelector), so a wake-up
 #: comes up to 1 ms after its deadline, plus the scheduler's delay: the stale deadline is set 1 ms
 #: + 0.5 ms early, so that stale state is declared within ``link_stale_periods`` periods
 WAKE_MARGIN_S = 1.5e-3
+
+
+def _log_row(meas, tm: float, phase: str, controller: str, ref: Reference, out, thrust_norm: float,
+             rates_sp: np.ndarray, q_rad: np.ndarray, goal_q: np.ndarray, hover_norm: float, saturation: int,
+             period_ms: float, compute_ms: float) -> list:
+    """One row of LOG_COLUMNS, in its order. ``out`` None (the autopilot baseline: no controller
+    runs): its columns are zero."""
+    z3 = (0.0, 0.0, 0.0)
+    if out is None:
+        ctrl = [*z3, 0.0, *z3]
+        dis, nn, wn = z3, [0.0] * 6, 0.0
+    else:
+        ctrl = [*out.rpy_desired_rad, out.thrust_n, *out.torque_frd_nm]
+        dis = out.coupling.torque_frd_nm if out.coupling is not None else z3
+        nn, wn = out.nn_output, float(np.max(out.nn_weight_norm))
+    return [meas.t_s, tm, phase, controller, *meas.pos_ned_m, *meas.vel_ned_m_s, *meas.rpy_rad,
+            *meas.rates_frd_rad_s, *ref.pos_ned_m, *ctrl, thrust_norm, *rates_sp, *dis, *nn, wn, *q_rad,
+            *goal_q, hover_norm, saturation, period_ms, compute_ms]
 
 
 class FlightAborted(RuntimeError):
@@ -115,7 +135,7 @@ class FlightSummary:
     safety_events: list = field(default_factory=list)
     saturated_cycles: int = 0  # cycles with any limit hit
     #: cycles each limit was hit in (a cycle can hit several)
-    saturation_cycles: dict = field(default_factory=lambda: {b.name.lower(): 0 for b in Saturation if b})
+    saturation_cycles: dict = field(default_factory=lambda: {name: 0 for _, name in SATURATION_NAMES})
     stale_episodes: int = 0  # times the state went stale (> link_stale_periods) in the mission
     #: (autopilot time of the last state, ms without state when declared stale), newest 1000
     stale_detections: deque = field(default_factory=lambda: deque(maxlen=1000))
@@ -598,10 +618,8 @@ class OffboardApp:
                     self.summary.period_ms.add(p_ms)
                 t_prev_cycle = meas.t_s
                 self.summary.cycles += 1
-                z3 = (0.0, 0.0, 0.0)
-                self.log.write([meas.t_s, tm, "autopilot", "autopilot", *meas.pos_ned_m, *meas.vel_ned_m_s,
-                                *meas.rpy_rad, *meas.rates_frd_rad_s, *ref.pos_ned_m, *z3, 0.0, *z3, 0.0, *z3, *z3, *([0.0] * 6), 0.0,
-                                *jm.q_rad, *goal_q, hover.hover_norm, 0, p_ms, (self.clock() - t0) * 1e3])
+                self.log.write(_log_row(meas, tm, "autopilot", "autopilot", ref, None, 0.0, np.zeros(3),
+                                        jm.q_rad, goal_q, hover.hover_norm, 0, p_ms, (self.clock() - t0) * 1e3))
                 continue
             vs, emem = estimate(meas, jm, cfg.estimator, emem, dt)
             if self._drill_due("nn_nan", tm) and hasattr(smem.mem, "W"):
@@ -633,9 +651,9 @@ class OffboardApp:
                     [1.0, 0, 0, 0], *rates_sp.tolist(), thrust_norm))
             if sat:
                 self.summary.saturated_cycles += 1
-                for b in Saturation:
-                    if b and b in sat:
-                        self.summary.saturation_cycles[b.name.lower()] += 1
+                for bit, name in SATURATION_NAMES:
+                    if sat & bit:
+                        self.summary.saturation_cycles[name] += 1
             compute_ms = (self.clock() - t0) * 1e3
             p_ms = (meas.t_s - t_prev_cycle) * 1e3 if t_prev_cycle is not None else 0.0
             if t_prev_cycle is not None:
@@ -645,18 +663,12 @@ class OffboardApp:
             self.summary.compute_ms.add(compute_ms)
             t_prev_cycle = meas.t_s
             self.summary.cycles += 1
-            wn = float(np.max(out.nn_weight_norm))
             w_max = getattr(self.controllers[smem.active].params, "w_max", None)
             if w_max is not None:  # |W_c| / bound_c: <= 1 while the projection holds
                 ratio = float(np.max(out.nn_weight_norm / w_max))
                 self.summary.nn_weight_bound_ratio_max = max(self.summary.nn_weight_bound_ratio_max, ratio)
-            cw = out.coupling
-            self.log.write([
-                meas.t_s, tm, phase, smem.active, *meas.pos_ned_m, *meas.vel_ned_m_s, *meas.rpy_rad,
-                *meas.rates_frd_rad_s, *ref.pos_ned_m,
-                *out.rpy_desired_rad, out.thrust_n, *out.torque_frd_nm, thrust_norm, *rates_sp,
-                *(cw.torque_frd_nm if cw is not None else (0.0, 0.0, 0.0)), *out.nn_output, wn, *jm.q_rad,
-                *goal_q, hover.hover_norm, int(sat), p_ms, compute_ms])
+            self.log.write(_log_row(meas, tm, phase, smem.active, ref, out, thrust_norm, rates_sp, jm.q_rad,
+                                    goal_q, hover.hover_norm, int(sat), p_ms, compute_ms))
         self._tracemalloc_report()
         if land_now:
             self._safety(meas.t_s, f"landing: {land_now}")
