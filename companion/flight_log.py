@@ -149,12 +149,12 @@ def read_flight_log(path: str | Path, columns: tuple[str, ...] | None = None
 
     import pyarrow.parquet as pq
 
+    pf = pq.ParquetFile(path)  # the footer is parsed once, for the check and the read
     if columns is not None:
-        names = pq.read_schema(path).names
-        missing = [c for c in columns if c not in names]
+        missing = [c for c in columns if c not in pf.schema_arrow.names]
         if missing:
             raise ValueError(f"{path}: no column {', '.join(missing)} in the flight log")
-    t = pq.read_table(path, columns=list(columns) if columns is not None else None, use_threads=False)
+    t = pf.read(columns=list(columns) if columns is not None else None, use_threads=False)
     meta = {}
     for k, v in (t.schema.metadata or {}).items():
         k, v = k.decode(), v.decode()
