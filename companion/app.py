@@ -44,7 +44,7 @@ from companion.control.setpoint import (
 from companion.control.types import ControllerFault, Reference
 from companion.estimation.estimator import estimate, estimator_initial_memory
 from companion.estimation.types import JointMeasurement
-from companion.flight_log import Histogram, ParquetFlightLog
+from companion.flight_log import Histogram, LogWriterError, ParquetFlightLog
 from companion.link.mav import LinkError, MavLink, mavlink
 from companion.link.signing import SigningKeyError, fingerprint, load_signing_key
 from companion.link.state import StaleState, StateAssembler
@@ -314,12 +314,14 @@ class OffboardApp:
                         self.timesync = link.stats.timesync_summary()
                         self.link_stats = link.stats
         except (LinkError, FlightAborted, ControllerFault, TransportError, DxlError, ArmFaultError,
-                JointLimitError, SigningKeyError) as exc:
+                JointLimitError, SigningKeyError, LogWriterError) as exc:
             self.summary.outcome = f"aborted: {exc}"
             self._event(self.summary.outcome)
         finally:
             self._link = None
-            self.summary.log_rows = self.log.rows if self.log is not None else 0
+            if self.log is not None:
+                self.summary.log_rows = self.log.rows_written
+                self.summary.counters["log_rows_dropped"] = self.log.rows_dropped
             self._write()
         return self.summary
 

@@ -53,37 +53,64 @@ class Histogram:
         return float(dev[order[min(i, len(order) - 1)]])
 
 
+class LogWriterError(RuntimeError):
+    """The flight log's writer thread failed (disk full, file removed): named with the file."""
+
+
 class ParquetFlightLog:
     """The flight log as one Parquet file: a column per logged quantity, a row per control
     cycle, row groups of ``batch_rows`` written as the flight goes (a crash loses at most one
     batch), and the flight's metadata (config hash, git revision, vehicle, controller,
     mission, ...) in the file's key-value metadata under ``companion.*``.
 
+    Nothing slow runs on the caller's (the control loop's) thread: ``write`` copies the row's
+    numbers into a preallocated ``(batch_rows, n_numeric)`` float64 buffer (a few us); a full
+    buffer is handed to a writer thread, which wraps it as Arrow arrays (no copy) and writes
+    the compressed row group (pyarrow releases the GIL while it compresses and writes).
+    pyarrow's first-call costs (measured 320 ms for the first ``pa.array`` + ``write_table``
+    in a fresh process: 80 control periods at 250 Hz) are paid in ``__enter__``, before the
+    flight, by writing one dummy row group to memory. The hand-over queue is bounded
+    (``max_pending_batches``): if the disk cannot keep up, a batch is dropped and counted in
+    ``rows_dropped`` rather than the loop blocking or memory growing.
+
     Why Parquet and not MCAP: the log is a table of numbers at one rate, read back as columns
     (pandas ``read_parquet``, polars, DuckDB, PlotJuggler's Parquet loader); Parquet stores
     exactly that, compressed per column, with a schema. MCAP suits many timestamped message
     streams at mixed rates (ROS / Foxglove); here it would add a message schema for what is a
-    table. ``scripts/parquet_to_csv`` style conversion is one pandas call.
+    table.
     """
 
     def __init__(self, path: str | Path, columns: tuple[str, ...], text_columns: tuple[str, ...] = (),
-                 metadata: dict | None = None, batch_rows: int = 1000):
+                 metadata: dict | None = None, batch_rows: int = 1000, max_pending_batches: int = 16):
         self.path = Path(path)
         self.columns = columns
         self.text_idx = {columns.index(c) for c in text_columns}
         if self.text_idx and max(self.text_idx) >= len(self.text_idx) + min(self.text_idx):
             raise ValueError("text columns must be next to each other")
+        if batch_rows < 1 or max_pending_batches < 1:
+            raise ValueError(f"batch_rows ({batch_rows}) and max_pending_batches ({max_pending_batches}) must be >= 1")
         self._t0 = min(self.text_idx) if self.text_idx else 0
         self._t1 = self._t0 + len(self.text_idx)
         self.metadata = dict(metadata or {})
         self.batch_rows = batch_rows
-        self.rows = 0
-        self._batch: list[list] = []  # rows as given; columns are built once per batch
+        self.max_pending_batches = max_pending_batches
+        self.rows = 0  # rows given to write()
+        self.rows_written = 0  # rows in row groups on disk (writer thread)
+        self.rows_dropped = 0  # rows of batches dropped because the queue was full
+        self._n_num = len(columns) - len(self.text_idx)
+        self._num = None
+        self._text: list[list] = []
+        self._k = 0
+        self._queue = None
+        self._thread = None
+        self._error: BaseException | None = None
         self._writer = None
         self._schema = None
 
     def __enter__(self) -> ParquetFlightLog:
         import json
+        import queue
+        import threading
 
         import pyarrow as pa
         import pyarrow.parquet as pq
@@ -92,44 +119,99 @@ class ParquetFlightLog:
                   for i in range(len(self.columns))]
         meta = {f"companion.{k}": (v if isinstance(v, str) else json.dumps(v)) for k, v in self.metadata.items()}
         self._schema = pa.schema(fields, metadata=meta)
+        # pay pyarrow's first-call costs now: one row group of the same schema, to memory
+        warm = self._table(np.zeros((self._n_num, 1)), [[""] for _ in self.text_idx])
+        with pq.ParquetWriter(pa.BufferOutputStream(), self._schema, compression="zstd",
+                              compression_level=1, write_statistics=False) as w:
+            w.write_table(warm)
         # no per-row-group statistics: they are footer metadata held in memory until close (12 MB
         # per 300k cycles measured), and nothing here needs predicate push-down
         self._writer = pq.ParquetWriter(self.path, self._schema, compression="zstd", compression_level=1,
                                         write_statistics=False)
+        self._num = np.empty((self.batch_rows, self._n_num))
+        self._text = [[] for _ in self.text_idx]
+        self._k = 0
+        self._queue = queue.Queue(maxsize=self.max_pending_batches)
+        self._thread = threading.Thread(target=self._drain, name=f"flight-log {self.path.name}", daemon=True)
+        self._thread.start()
         return self
 
     def write(self, row: list) -> None:
-        """Per cycle: a length check and a list append (the columns are built per batch)."""
+        """Per cycle: a length check and a copy of the numbers into the batch buffer."""
         if len(row) != len(self.columns):
             raise ValueError(f"flight log row has {len(row)} values for {len(self.columns)} columns")
-        self._batch.append(row)
+        if self._error is not None:
+            raise LogWriterError(f"{self.path}: the log writer failed: {self._error!r}") from self._error
+        a, b = self._t0, self._t1
+        if b > a:
+            self._num[self._k, :a] = row[:a]
+            self._num[self._k, a:] = row[b:]
+            for j in range(b - a):
+                self._text[j].append(row[a + j])
+        else:
+            self._num[self._k] = row
+        self._k += 1
         self.rows += 1
-        if len(self._batch) >= self.batch_rows:
-            self._flush()
+        if self._k == self.batch_rows:
+            self._hand_over()
 
-    def _flush(self) -> None:
+    def _hand_over(self) -> None:
+        import queue
+
+        if self._k == 0:
+            return
+        batch = (self._num[:self._k], self._text)
+        try:
+            self._queue.put_nowait(batch)
+        except queue.Full:  # the disk is behind by max_pending_batches: drop, never block the loop
+            self.rows_dropped += self._k
+        self._num = np.empty((self.batch_rows, self._n_num))
+        self._text = [[] for _ in self.text_idx]
+        self._k = 0
+
+    def _table(self, num_rows_by_col: np.ndarray, text: list[list]):
         import pyarrow as pa
 
-        if not self._batch:
-            return
         a, b = self._t0, self._t1
-        # one C-level conversion for all numbers of the batch
-        num = np.array([r[:a] + r[b:] for r in self._batch] if b > a else self._batch, dtype=np.float64)
-        num = np.ascontiguousarray(num.T)  # a column per row: Arrow wraps each without copying
         arrays = []
         for i in range(len(self.columns)):
             if a <= i < b:
-                arrays.append(pa.array([r[i] for r in self._batch], type=pa.string()))
+                arrays.append(pa.array(text[i - a], type=pa.string()))
             else:
-                arrays.append(pa.array(num[i if i < a else i - (b - a)]))
-        self._writer.write_table(pa.Table.from_arrays(arrays, schema=self._schema))
-        self._batch = []
+                arrays.append(pa.array(num_rows_by_col[i if i < a else i - (b - a)]))
+        return pa.Table.from_arrays(arrays, schema=self._schema)
+
+    def _drain(self) -> None:
+        """Writer thread: batches -> row groups, until the None sentinel."""
+        while True:
+            batch = self._queue.get()
+            if batch is None:
+                return
+            num, text = batch
+            try:
+                self._writer.write_table(self._table(np.ascontiguousarray(num.T), text))
+                self.rows_written += len(num)
+            except Exception as exc:  # kept and raised on the caller's thread at the next write
+                self._error = exc
+                return
 
     def __exit__(self, *exc) -> None:
-        if self._writer is not None:
-            self._flush()
-            self._writer.close()
-            self._writer = None
+        if self._writer is None:
+            return
+        self._hand_over()
+        import queue
+
+        while self._thread.is_alive():  # the sentinel goes after every batch: all are written
+            try:
+                self._queue.put(None, timeout=0.1)
+                break
+            except queue.Full:  # the thread may have failed with the queue full: check again
+                continue
+        self._thread.join()
+        self._writer.close()
+        self._writer = None
+        if self._error is not None and exc[0] is None:
+            raise LogWriterError(f"{self.path}: the log writer failed: {self._error!r}") from self._error
 
 
 def columns_of_table(t) -> dict[str, np.ndarray]:
