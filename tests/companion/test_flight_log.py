@@ -20,7 +20,7 @@ PROBE = textwrap.dedent("""
     import asyncio, json, sys, time
     from companion.flight_log import ParquetFlightLog
 
-    cols = ("phase", "controller") + tuple(f"c{i}" for i in range(%d))
+    cols = ("phase", "controller") + tuple(f"c{i}" for i in range(N_NUM))
 
     async def main():
         gaps, blocked = [], []
@@ -38,7 +38,7 @@ PROBE = textwrap.dedent("""
         with ParquetFlightLog(sys.argv[1], cols, ("phase", "controller"), batch_rows=500) as lg:
             for k in range(2600):
                 t0 = time.perf_counter()
-                lg.write(["mission", "annb"] + [float(k)] * %d)
+                lg.write(["mission", "annb"] + [float(k)] * N_NUM)
                 blocked.append(time.perf_counter() - t0)
                 await asyncio.sleep(0.004)
         stop = True
@@ -46,7 +46,7 @@ PROBE = textwrap.dedent("""
         print(json.dumps({"max_gap_s": max(gaps), "max_write_s": max(blocked)}))
 
     asyncio.run(main())
-""" % (N_NUM, N_NUM))
+""").replace("N_NUM", str(N_NUM))
 
 
 def test_row_group_flushes_do_not_stall_the_event_loop(tmp_path):
