@@ -26,10 +26,16 @@ def add_physics_parser(sub) -> None:
     p.add_argument("--log", default=None, help="truth log CSV, one row per physics frame")
     p.add_argument("--faults", default=None,
                    help="plant-side faults to inject, configs/faults/*.yaml (Dynamixel, IMU, gusts, payload, rotor)")
-    p.add_argument("--sensors", default=None, help="sensor models, e.g. configs/sensors/realistic.yaml "
-                                                    "(default: the plant's truth)")
+    p.add_argument("--sensors", default="firmware",
+                   help="sensor models: 'firmware' (default: a Pixhawk-class IMU, compass and baro, "
+                        "sim_bridge.physics.core.FIRMWARE_SENSORS), 'ideal' (the plant's truth, exactly "
+                        "constant at rest: real PX4 refuses to arm on it), or a file such as "
+                        "configs/sensors/realistic.yaml")
     p.add_argument("--rate", type=float, default=250.0,
                    help="px4-hil: HIL_SENSOR rate = physics frame rate, Hz (ArduPilot sets its own)")
+    p.add_argument("--speed", type=float, default=1.0,
+                   help="px4-hil: simulated seconds per wall second in PX4's lockstep (default 1 = real "
+                        "time; 0 = as fast as PX4 answers). ArduPilot paces itself (--speedup)")
     p.add_argument("--pwm-min", type=float, default=1000.0, help="ardupilot-json: PWM of zero throttle, us")
     p.add_argument("--pwm-max", type=float, default=2000.0, help="ardupilot-json: PWM of full throttle, us")
     p.add_argument("--duration", type=float, default=None, help="stop after this simulated time (s)")
@@ -42,7 +48,7 @@ def _run(args: argparse.Namespace) -> int:
     from sim_bridge.armed_plant import TruthLog
     from sim_bridge.faults.schedule import load_faults
     from sim_bridge.physics.airframes import AirframeError
-    from sim_bridge.physics.core import PhysicsConfig, PhysicsCore
+    from sim_bridge.physics.core import FIRMWARE_SENSORS, PhysicsConfig, PhysicsCore
     from sim_bridge.physics.servers import ArduPilotJsonServer, Px4HilServer
     from sim_bridge.scenario.config import load_sensors
 
@@ -50,8 +56,12 @@ def _run(args: argparse.Namespace) -> int:
     if not 0 <= port < 65536:
         print(f"error: --port must be 0-65535, got {port}", file=sys.stderr)
         return 2
+    if not args.speed >= 0:
+        print(f"error: --speed must be >= 0 (0: as fast as PX4 answers), got {args.speed}", file=sys.stderr)
+        return 2
     try:
-        sensors = load_sensors(args.sensors) if args.sensors else None
+        sensors = {"firmware": FIRMWARE_SENSORS, "ideal": None}.get(args.sensors) \
+            if args.sensors in ("firmware", "ideal") else load_sensors(args.sensors)
         faults = load_faults(args.faults) if args.faults else None
         firmware = "ardupilot" if args.backend == "ardupilot-json" else "px4"
         core = PhysicsCore(PhysicsConfig(load_vehicle(args.vehicle), firmware, sensors=sensors, faults=faults))
@@ -74,7 +84,8 @@ def _run(args: argparse.Namespace) -> int:
                 server = ArduPilotJsonServer(core, args.host, port, truth_log=tlog,
                                              pwm_min_us=args.pwm_min, pwm_max_us=args.pwm_max)
             else:
-                server = Px4HilServer(core, args.host, port, rate_hz=args.rate, truth_log=tlog)
+                server = Px4HilServer(core, args.host, port, rate_hz=args.rate, truth_log=tlog,
+                                      speed=args.speed)
             await stack.enter_async_context(server)
             proto = "UDP" if args.backend == "ardupilot-json" else "TCP"
             print(f"sim-bridge physics: {args.backend} on {proto} {args.host}:{server.port}, "

@@ -28,9 +28,25 @@ from sim_bridge.faults.schedule import FaultSchedule
 from sim_bridge.physics.airframes import MotorMap, motor_map
 from sim_bridge.plant.plant import PlantParams, PlantState, initial_state, on_ground
 from sim_bridge.plant.rotors import rotor_wrench_frd
-from sim_bridge.plant.sensors import SensorConfig, SensorSuite
+from sim_bridge.plant.sensors import Channel, SensorConfig, SensorSuite
 
 FIRMWARES = ("ardupilot", "px4")
+
+#: What ``sim-bridge physics`` gives the firmware unless told otherwise: a Pixhawk-class IMU,
+#: compass and barometer, never exactly constant. Real firmware needs this: PX4's sensor
+#: validators (``DataValidator``: a value unchanged for 20 samples is STALE) drop exactly
+#: constant gyro, accel, mag and baro, its heading never aligns and arming is refused.
+#: Figures chosen within the datasheet ranges of ICM-42688-P / BMI088-class IMUs (gyro noise
+#: density 2.8 mdps/sqrt(Hz) over a ~100 Hz band ~ 0.005 rad/s; accel 70-160 ug/sqrt(Hz) ~ 0.02-
+#: 0.05 m/s^2), an IST8310 / RM3100-class compass (the field's direction noise, 2 mrad, through
+#: the attitude channel), and a baro's altitude noise through the position channel (5 mm).
+FIRMWARE_SENSORS = SensorConfig(
+    position=Channel(noise_std=0.005),        # m: baro altitude and GPS position
+    attitude=Channel(noise_std=0.002),        # rad: the magnetometer field direction
+    gyro=Channel(noise_std=0.005, bias=0.002),  # rad/s
+    accel=Channel(noise_std=0.05, bias=0.02),   # m/s^2
+    seed=1,
+)
 
 
 @dataclass(frozen=True)

@@ -145,16 +145,24 @@ class HilStats:
     sensors_out: int = 0
     gps_out: int = 0
     ground_truth_out: int = 0
+    pace_reanchors: int = 0  # times the paced server fell > 0.1 s behind real time
 
 
 class Px4HilServer:
     def __init__(self, core: PhysicsCore, host: str = "0.0.0.0", port: int = 4560, rate_hz: float = 250.0,
                  gps_rate_hz: float = 10.0, ground_truth_rate_hz: float = 50.0,
-                 truth_log: TruthLog | None = None, clock: Callable[[], float] = time.monotonic):
+                 truth_log: TruthLog | None = None, clock: Callable[[], float] = time.monotonic,
+                 speed: float = 1.0):
         for name, v in (("rate_hz", rate_hz), ("gps_rate_hz", gps_rate_hz),
                         ("ground_truth_rate_hz", ground_truth_rate_hz)):
             if not v > 0:
                 raise ValueError(f"{name} must be > 0, got {v}")
+        if not speed >= 0:
+            raise ValueError(f"speed must be >= 0 (0: as fast as PX4 answers), got {speed}")
+        #: simulated seconds per wall second in lockstep; 0 = unpaced. PX4's lockstep runs as
+        #: fast as the simulator answers, so an unpaced server runs PX4 at 2-3x real time and
+        #: leaves a companion outside the lockstep behind (issue 15 finding 3).
+        self.speed = speed
         self.core, self.host, self.port = core, host, port
         self.dt_s = 1.0 / rate_hz
         self.gps_period_s, self.gt_period_s = 1.0 / gps_rate_hz, 1.0 / ground_truth_rate_hz
@@ -169,6 +177,7 @@ class Px4HilServer:
         self._mav = _new_mav(None)
         self._last_act_usec: int | None = None
         self._next_gps = self._next_gt = 0.0
+        self._pace_anchor: tuple[float, float] | None = None
         self.client_gone = asyncio.Event()
 
     async def __aenter__(self) -> Px4HilServer:
@@ -233,6 +242,22 @@ class Px4HilServer:
         self.stats.frames += 1
         return self.sensor_messages()
 
+    def _pace_delay_s(self) -> float:
+        """Wall time to wait before answering, so simulated time runs at ``speed``. A server
+        that falls behind (a loaded machine) re-anchors instead of bursting to catch up."""
+        if self.speed == 0:
+            return 0.0
+        now = self.clock()
+        if self._pace_anchor is None:
+            self._pace_anchor = (now, self.core.t_s)
+        wall0, t0 = self._pace_anchor
+        delay = wall0 + (self.core.t_s - t0) / self.speed - now
+        if delay < -0.1:
+            self._pace_anchor = (now, self.core.t_s)
+            self.stats.pace_reanchors += 1
+            return 0.0
+        return max(delay, 0.0)
+
     def _step(self, throttle: np.ndarray, armed: bool, mode: str) -> None:
         self.core.step(throttle, self.dt_s)
         if self.truth_log is not None:
@@ -251,6 +276,7 @@ class Px4HilServer:
         self.stats.connections += 1
         self._mav = _new_mav(_StreamFile(writer))
         self._last_act_usec = None
+        self._pace_anchor = None
         self._next_gps = self._next_gt = self.core.t_s
         self.client_gone.clear()
         try:
@@ -272,7 +298,12 @@ class Px4HilServer:
                 if not data:
                     break
                 for m in self._mav.parse_buffer(data) or []:
-                    self._send(self.handle_message(m))
+                    out = self.handle_message(m)
+                    if out and self.stats.actuator_messages > 0:
+                        delay = self._pace_delay_s()
+                        if delay > 0:
+                            await asyncio.sleep(delay)
+                    self._send(out)
                 await writer.drain()
         except (ConnectionError, OSError) as exc:
             log.info("px4-hil: connection closed: %s", exc)

@@ -475,3 +475,83 @@ async def test_cli_rejects_a_bad_vehicle_file_with_a_clear_message(tmp_path):
     out, err = await proc.communicate()
     assert proc.returncode == 2
     assert str(bad).encode() in err and b"error:" in err
+
+
+async def _px4_cli_lockstep(extra: list[str], frames: int):
+    """``sim-bridge physics --backend px4-hil`` as a user starts it (plus ``extra``), a PX4
+    stand-in answering every HIL_SENSOR at once, disarmed on the ground. Returns the
+    HIL_SENSOR messages of the lockstep and the wall time they took."""
+    import sys
+
+    proc = await asyncio.create_subprocess_exec(
+        sys.executable, "-m", "sim_bridge.cli", "physics", "--vehicle", QUAD, "--backend", "px4-hil",
+        "--host", "127.0.0.1", "--port", "0", *extra,
+        stdout=asyncio.subprocess.PIPE, stderr=asyncio.subprocess.PIPE)
+    try:
+        banner = (await asyncio.wait_for(proc.stdout.readline(), 30)).decode()
+        assert "px4-hil on TCP 127.0.0.1:" in banner, banner
+        port = int(banner.split("127.0.0.1:")[1].split(",")[0])
+        px4 = Px4StandIn()
+        await px4.connect(port)
+        s = await px4.first_lockstep()
+        t, seen = s.time_usec, []
+        w0 = time.monotonic()
+        for _ in range(frames):
+            px4.actuators(t, [0.0] * 4, armed=False)
+            s = await px4.next("HIL_SENSOR", timeout=10.0)
+            px4.pending.clear()
+            t = s.time_usec
+            seen.append(s)
+        wall = time.monotonic() - w0
+        await px4.close()
+    finally:
+        proc.terminate()
+        await proc.wait()
+    return seen, wall
+
+
+async def test_cli_default_sensors_are_never_exactly_constant_at_rest():
+    """Real PX4 marks a sensor STALE when its value repeats exactly (DataValidator) and refuses
+    to arm: the default sensors of the physics backend must move like a real IMU, compass and
+    barometer, at plausible noise levels."""
+    seen, _ = await _px4_cli_lockstep(["--speed", "0"], 100)
+    gyro = np.array([[m.xgyro, m.ygyro, m.zgyro] for m in seen])
+    acc = np.array([[m.xacc, m.yacc, m.zacc] for m in seen])
+    mag = np.array([[m.xmag, m.ymag, m.zmag] for m in seen])
+    baro = np.array([m.abs_pressure for m in seen])
+    for name, x in (("gyro", gyro), ("accel", acc), ("mag", mag)):
+        # no value repeats from one sample to the next on any axis
+        assert np.all(np.abs(np.diff(x, axis=0)) > 0), name
+    assert np.count_nonzero(np.diff(baro)) >= 90
+    assert 0.002 < gyro.std(axis=0).min() and gyro.std(axis=0).max() < 0.02  # rad/s
+    assert 0.02 < acc.std(axis=0).min() and acc.std(axis=0).max() < 0.2  # m/s^2
+    assert_allclose(acc.mean(axis=0), [0, 0, -G], atol=0.1)  # still at rest, on the ground
+    assert mag.std(axis=0).max() < 0.005  # gauss
+
+
+async def test_cli_ideal_sensors_are_the_exact_truth():
+    seen, _ = await _px4_cli_lockstep(["--speed", "0", "--sensors", "ideal"], 20)
+    acc = np.array([[m.xacc, m.yacc, m.zacc] for m in seen])
+    assert_allclose(acc, np.tile([0, 0, -G], (20, 1)), atol=1e-9)
+
+
+async def test_cli_paces_px4_lockstep_to_real_time_by_default():
+    """PX4's lockstep runs as fast as the simulator answers: unpaced, PX4 ran at 1.8-2.7x real
+    time and the companion, outside the lockstep, fell behind. By default one simulated second
+    takes at least one wall second (a loaded machine can only make it slower)."""
+    seen, wall = await _px4_cli_lockstep([], 200)  # 0.8 s of simulated time
+    sim = (seen[-1].time_usec - seen[0].time_usec) / 1e6
+    assert_allclose(sim, 199 * 0.004, atol=1e-6)
+    assert wall >= 0.95 * sim, (wall, sim)
+    seen, wall2 = await _px4_cli_lockstep(["--speed", "4"], 200)
+    assert wall2 >= 0.95 * sim / 4
+
+
+async def test_cli_rejects_a_negative_speed():
+    import sys
+
+    proc = await asyncio.create_subprocess_exec(
+        sys.executable, "-m", "sim_bridge.cli", "physics", "--vehicle", QUAD, "--backend", "px4-hil",
+        "--speed", "-1", stdout=asyncio.subprocess.PIPE, stderr=asyncio.subprocess.PIPE)
+    _, err = await proc.communicate()
+    assert proc.returncode == 2 and b"--speed must be >= 0" in err
