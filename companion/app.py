@@ -85,6 +85,20 @@ SATURATION_NAMES = tuple((b, b.name.lower()) for b in Saturation if b)
 #: comes up to 1 ms after its deadline, plus the scheduler's delay: the stale deadline is set 1 ms
 #: + 0.5 ms early, so that stale state is declared within ``link_stale_periods`` periods
 WAKE_MARGIN_S = 1.5e-3
+#: ArduCopter/config.h ARMING_DELAY_SEC: motors held off this long after arming (compile time)
+ARDUCOPTER_ARMING_DELAY_S = 2.0
+#: waited past the firmware's own spool-up time before the mission clock starts
+SPOOL_MARGIN_S = 0.5
+#: the vehicle counts as airborne once it is this far above its start point (m); before that
+#: the controllers' integrators and network weights are held (a ground reaction is not a
+#: disturbance to learn)
+AIRBORNE_HEIGHT_M = 0.05
+#: after LAND: on the ground (below this height above the start, slower than this) ...
+LANDED_HEIGHT_M, LANDED_SPEED_M_S = 0.15, 0.2
+#: ... for this long and still armed: disarm (then force it); or past this, whatever the state
+LANDED_DISARM_AFTER_S, LAND_TIMEOUT_S = 5.0, 60.0
+#: MAV_CMD_COMPONENT_ARM_DISARM param2 that forces a disarm (MAVLink common.xml)
+FORCE_DISARM_MAGIC = 21196.0
 
 
 def _log_row(meas, tm: float, phase: str, controller: str, ref: Reference, out, thrust_norm: float,
@@ -109,13 +123,13 @@ class FlightAborted(RuntimeError):
     pass
 
 
-def _send_idle(link: MavLink, t_ap_s: float) -> None:
-    """Level, zero rates, zero thrust: what the companion streams before it flies (PX4 wants
-    the stream before OFFBOARD; a lockstep bridge advances one period per setpoint). Nothing in
-    it is computed from the vehicle state."""
+def _send_idle(link: MavLink, t_ap_s: float, thrust_norm: float = 0.0) -> None:
+    """Zero rates and a fixed thrust (0 unless told): what the companion streams before it
+    flies (PX4 wants the stream before OFFBOARD; a lockstep bridge advances one period per
+    setpoint). Nothing in it is computed from the vehicle state."""
     link.send(link.mav.set_attitude_target_encode(
         int(t_ap_s * 1000), link.target_system, link.target_component,
-        mavlink.ATTITUDE_TARGET_TYPEMASK_ATTITUDE_IGNORE, [1.0, 0, 0, 0], 0.0, 0.0, 0.0, 0.0))
+        mavlink.ATTITUDE_TARGET_TYPEMASK_ATTITUDE_IGNORE, [1.0, 0, 0, 0], 0.0, 0.0, 0.0, thrust_norm))
 
 
 @dataclass
@@ -134,6 +148,8 @@ class FlightSummary:
     #: (autopilot time s, text) of the safety events, for the fault report
     safety_events: list = field(default_factory=list)
     saturated_cycles: int = 0  # cycles with any limit hit
+    airborne_mission_s: float | None = None  # mission time the vehicle first left the ground
+    forced_disarm: str | None = None  # why the companion disarmed the vehicle itself after LAND
     #: cycles each limit was hit in (a cycle can hit several)
     saturation_cycles: dict = field(default_factory=lambda: {name: 0 for _, name in SATURATION_NAMES})
     stale_episodes: int = 0  # times the state went stale (> link_stale_periods) in the mission
@@ -147,7 +163,8 @@ class FlightSummary:
         p, c, w = self.period_ms, self.compute_ms, self.wall_period_ms
         return {"controller": self.controller, "dialect": self.dialect, "outcome": self.outcome,
                 "cycles": self.cycles, "stale_cycles": self.stale_cycles, "log_rows": self.log_rows,
-                "saturated_cycles": self.saturated_cycles, "saturation_cycles": dict(self.saturation_cycles),
+                "saturated_cycles": self.saturated_cycles, "airborne_mission_s": self.airborne_mission_s,
+                "forced_disarm": self.forced_disarm, "saturation_cycles": dict(self.saturation_cycles),
                 "stale_episodes": self.stale_episodes,
                 "stale_detections": list(self.stale_detections), "nn_weight_bound_ratio_max": self.nn_weight_bound_ratio_max,
                 "mission_start_autopilot_s": self.mission_start_ap_s,
@@ -192,6 +209,12 @@ class OffboardApp:
         self.timesync = {"samples": 0}
         self.hb_t = -1.0
         self.armed = False
+        self.spool_s = SPOOL_MARGIN_S
+        self.autopilot_hover = math.nan
+        self.att_p = None
+        self._arm_polls = 0
+        self._drills_done: set[int] = set()
+        self._start_pos_ned_m = None
         self.link_stats = None
         self._link: MavLink | None = None
         self.assembler: StateAssembler | None = None
@@ -274,6 +297,15 @@ class OffboardApp:
             k = np.ones(3)
             lim = await read([f"ATC_RAT_{a}_IMAX" for a in ax])
             rmax = np.radians([360.0, 360.0, 200.0])
+        if self.cfg.dialect == "px4":
+            # Commander: COM_SPOOLUP_TIME, the time after arming before the motors may lift off
+            self.spool_s = float(await link.read_param("COM_SPOOLUP_TIME"))
+        else:
+            # ArduCopter/motors.cpp: no motor output for ARMING_DELAY_SEC (2 s, ArduCopter/config.h,
+            # not a parameter) after arming; then GUIDED spools up over MOT_SPOOL_TIME once a
+            # positive thrust is asked (mode_guided.cpp, land_complete && positive thrust)
+            self.spool_s = ARDUCOPTER_ARMING_DELAY_S + float(await link.read_param("MOT_SPOOL_TIME"))
+        self.spool_s += SPOOL_MARGIN_S
         hover_name = "MPC_THR_HOVER" if self.cfg.dialect == "px4" else "MOT_THST_HOVER"
         self.autopilot_hover = await link.read_param(hover_name)
         self._event(f"rate-loop model from the autopilot's parameters: P {p.tolist()} I {i.tolist()} K {k.tolist()}; "
@@ -471,16 +503,17 @@ class OffboardApp:
         t_prev_wall = self.clock()
         t_phase = self.clock()
         type_mask = mavlink.ATTITUDE_TARGET_TYPEMASK_ATTITUDE_IGNORE  # body rates + thrust
-        self._arm_polls = 0
         rs = RunnerState()
         payload = 0.0
         # the hover-thrust estimate learns from 2 s after the take-off step ends
         t_airborne = (ms.takeoff.t1_s if ms.takeoff is not None else 0.0) + 2.0
-        self._drills_done: set[int] = set()
         arm_fails = 0
         arm_frozen = False
         last_reading = None
         land_now = None  # reason to end the mission early and land
+        airborne = False
+        t_spool0 = 0.0
+        yaw_start = 0.0
 
         # bootstrap: one setpoint so a lockstep bridge produces the first state
         _send_idle(link, 0.0)
@@ -544,11 +577,20 @@ class OffboardApp:
                         await link.command(mavlink.MAV_CMD_DO_SET_MODE, 1, AP_GUIDED_NOGPS)
                         self._event("GUIDED_NOGPS accepted")
                     await link.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1)
-                    self._event("armed")
-                    phase = "mission"
+                    self._event(f"armed; waiting {self.spool_s:.1f} s for the motors to spool up")
+                    phase = "spool"
                     t_phase = self.clock()
+                    t_spool0 = meas.t_s
                 _send_idle(link, meas.t_s)
                 continue
+            if phase == "spool":
+                # the firmware's arming delay and spool-up: no mission clock, no control yet. A
+                # small positive thrust (below hover: no lift-off) is what starts ArduCopter's
+                # spool-up in GUIDED; PX4 idles its motors the same
+                if meas.t_s - t_spool0 < self.spool_s:
+                    _send_idle(link, meas.t_s, sf.thrust_norm_min)
+                    continue
+                phase = "mission"
             if start is None:
                 if os.environ.get("COMPANION_TRACEMALLOC"):  # diagnosis: what grows during the mission
                     import tracemalloc
@@ -556,8 +598,10 @@ class OffboardApp:
                     tracemalloc.start(4)
                     self._tm_snap = None
                 start = meas.pos_ned_m.copy()
+                self._start_pos_ned_m = start
+                yaw_start = float(meas.rpy_rad[2])  # the mission's yaw is relative to the heading it starts at
                 self.summary.mission_start_ap_s = meas.t_s
-                self._event(f"mission start at autopilot t = {meas.t_s:.3f} s")
+                self._event(f"mission start at autopilot t = {meas.t_s:.3f} s, heading {yaw_start:.3f} rad")
             tm = meas.t_s - self.summary.mission_start_ap_s
             tilt_m = tilt_rad(meas.rpy_rad)
             plan_s, rs, pev = runner_step(ms, rs, tm, meas.pos_ned_m - start, meas.vel_ned_m_s, tilt_m)
@@ -613,7 +657,11 @@ class OffboardApp:
                 jm = JointMeasurement(meas.t_s, goal_q, goal_dq)
             # ---- estimate, control, map
             dt = period if t_prev_cycle is None else max(1e-4, min(0.05, meas.t_s - t_prev_cycle))
-            ref = Reference(start + plan_s.pos_ned_m, plan_s.vel_ned_m_s, np.zeros(3), plan_s.yaw_rad, 0.0)
+            ref = Reference(start + plan_s.pos_ned_m, plan_s.vel_ned_m_s, np.zeros(3), yaw_start + plan_s.yaw_rad, 0.0)
+            if not airborne and start[2] - meas.pos_ned_m[2] > AIRBORNE_HEIGHT_M:
+                airborne = True
+                self.summary.airborne_mission_s = round(tm, 4)
+                self._event(f"airborne at mission t = {tm:.2f} s: integrators and learning from now on")
             if self.baseline:  # log only: the autopilot flies
                 p_ms = (meas.t_s - t_prev_cycle) * 1e3 if t_prev_cycle is not None else 0.0
                 if t_prev_cycle is not None:
@@ -628,7 +676,10 @@ class OffboardApp:
                 # fault drill: poison the network's weights, as an overflow would
                 smem = SupervisedMemory(smem.active, dataclasses.replace(smem.mem, W=smem.mem.W * math.nan))
             sup = self._supervisor_for(payload)
-            out, smem, events = sup.step(vs, ref, smem, dt)
+            out, smem_next, events = sup.step(vs, ref, smem, dt)
+            if not airborne and smem_next.active == smem.active:
+                smem_next = SupervisedMemory(smem.active, sup.controllers[smem.active].held(smem.mem, smem_next.mem))
+            smem = smem_next
             for e in events:
                 self._safety(meas.t_s, e)
             tilt = tilt_rad(vs.rpy_rad)
@@ -636,7 +687,9 @@ class OffboardApp:
             thrust_norm = hover.normalised(out.thrust_n, m_now, g)
             if tm > t_airborne:  # airborne and settled: learn the hover thrust
                 hover = hover.update(thrust_norm, float(vs.acc_ned_m_s2[2]), tilt, g, dt)
-            rates_sp, ap_integ = rate_model.rates_for_torque(vs.rates_frd_rad_s, out.torque_frd_nm, ap_integ, dt)
+            rates_sp, ap_integ_next = rate_model.rates_for_torque(vs.rates_frd_rad_s, out.torque_frd_nm, ap_integ, dt)
+            if airborne:  # on the ground the autopilots hold their rate integrators at zero
+                ap_integ = ap_integ_next
             if not (math.isfinite(float(rates_sp.sum())) and math.isfinite(thrust_norm)):
                 raise ControllerFault(f"non-finite setpoint after the rate mapping at mission t = {tm:.3f} s")
             if cfg.setpoint_mode == "attitude":
@@ -697,12 +750,57 @@ class OffboardApp:
             await link.command(mavlink.MAV_CMD_DO_SET_MODE, 1, AP_LAND)
         self._event("LAND accepted")
         t0 = self.clock()
+        t_down = None  # since when the vehicle has been still on the ground, armed
         while self.armed:
-            if self.clock() - t0 > 120.0:
-                raise FlightAborted("still armed 120 s after LAND")
+            now = self.clock()
+            why = None
+            meas = self._latest_measurement(now)
+            if meas is not None and self._start_pos_ned_m is not None:
+                down = (self._start_pos_ned_m[2] - meas.pos_ned_m[2] < LANDED_HEIGHT_M
+                        and float(np.linalg.norm(meas.vel_ned_m_s)) < LANDED_SPEED_M_S)
+                t_down = (t_down or now) if down else None
+                if t_down is not None and now - t_down > LANDED_DISARM_AFTER_S:
+                    why = (f"on the ground and still armed {LANDED_DISARM_AFTER_S:.0f} s after touch-down "
+                           f"(tilt {tilt_rad(meas.rpy_rad):.2f} rad)")
+            if why is None and now - t0 > LAND_TIMEOUT_S:
+                why = f"still armed {LAND_TIMEOUT_S:.0f} s after LAND"
+            if why is not None:
+                await self._force_disarm(link, why)
+                return
             await asyncio.sleep(0.05)
         self.summary.outcome = "landed and disarmed"
         self._event(self.summary.outcome)
+
+    def _latest_measurement(self, now: float):
+        if self.assembler is None:
+            return None
+        try:
+            return self.assembler.measurement(now)
+        except StaleState:
+            return None
+
+    async def _force_disarm(self, link: MavLink, why: str) -> None:
+        """A crashed vehicle or a LAND the firmware never finishes: disarm, forced if refused
+        (a firmware that does not think it has landed refuses a plain disarm)."""
+        self.summary.forced_disarm = why
+        self._safety(self._link_time(), f"disarming: {why}")
+        try:
+            await link.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0)
+            how = "disarmed"
+        except LinkError as exc:
+            self._event(f"disarm refused ({exc}); forcing it")
+            await link.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0, FORCE_DISARM_MAGIC)
+            how = "force-disarmed"
+        t0 = self.clock()
+        while self.armed and self.clock() - t0 < 3.0:
+            await asyncio.sleep(0.05)
+        if self.armed:
+            raise FlightAborted(f"{how} ({why}), but the heartbeat still says armed")
+        self.summary.outcome = f"landed and {how} by the companion: {why}"
+        self._event(self.summary.outcome)
+
+    def _link_time(self) -> float:
+        return self.assembler.autopilot_time_s() if self.assembler is not None else 0.0
 
     def _write(self) -> None:
         if self.link_stats is not None:

@@ -7,7 +7,7 @@ in-process simulation, against the SITL bridge and in flight.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 from companion.control.annb import AnnbMemory, AnnbParams, annb_initial_memory, annb_step
 from companion.control.pid import PidMemory, PidParams, pid_initial_memory, pid_step
@@ -35,6 +35,15 @@ class Controller:
         if isinstance(self.params, AnnbParams):
             return annb_initial_memory(self.params)
         return pid_initial_memory(self.params)
+
+    def held(self, before: Memory, after: Memory) -> Memory:
+        """``after`` with what accumulates over time taken back from ``before``: the PID's
+        integrators, ANNB's network weights. For cycles where the vehicle is not yet flying
+        (motors spooling, still on the ground): a ground reaction is no disturbance to learn,
+        and an integrator wound up against it flips the vehicle as it leaves the ground."""
+        if isinstance(after, AnnbMemory):
+            return replace(after, W=before.W)
+        return replace(after, i_vel=before.i_vel, i_rate=before.i_rate)
 
     def step(self, state: VehicleState, ref: Reference, memory: Memory,
              dt_s: float) -> tuple[ControlOutput, Memory]:

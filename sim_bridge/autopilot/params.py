@@ -72,6 +72,7 @@ PX4_PARAMS = (
     _i("COM_OBL_RC_ACT", 0, 0, 7, "offboard loss action: 0 Position, 1 Altitude, 2 Stabilized, "
        "3 Return, 4 Land, 5 Hold, 6 Terminate, 7 Disarm"),
     _r("COM_DISARM_LAND", 2.0, -1.0, 20.0, "disarm after landing, s (-1 off)"),
+    _r("COM_SPOOLUP_TIME", 1.0, 0.0, 30.0, "time after arming before lift-off is allowed, s (commander_params.c)"),
     _i("MAV_SYS_ID", 1, 1, 250, "system id"),
 )
 
@@ -128,6 +129,7 @@ ARDUCOPTER_PARAMS = (
     _r("ATC_RATE_P_MAX", 0.0, 0.0, 1080.0, "pitch rate limit of the angle loop, deg/s (0: none)"),
     _r("ATC_RATE_Y_MAX", 0.0, 0.0, 1080.0, "yaw rate limit of the angle loop, deg/s (0: none)"),
     _r("MOT_THST_HOVER", 0.35, 0.2, 0.8, "hover thrust, normalised"),
+    _r("MOT_SPOOL_TIME", 0.5, 0.05, 2.0, "spool-up time, s (AP_MotorsMulticopter.cpp SPOOL_TIME)"),
     _r("PSC_POSXY_P", 1.0, 0.5, 2.0, "(m/s)/m"),
     _r("PSC_VELXY_P", 2.0, 0.1, 6.0, "(m/s^2)/(m/s)"),
     _r("PSC_VELXY_I", 1.0, 0.02, 1.0, "(m/s^2)/m"),
