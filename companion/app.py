@@ -38,14 +38,19 @@ from companion.control.controller import Controller
 from companion.control.setpoint import (
     HoverThrustEstimate,
     RateLoopModel,
+    RateLoopState,
     attitude_for_rates,
-    torque_authority_frd_nm,
+)
+from companion.control.torque_path import (
+    TorquePathError,
+    ardupilot_torque_per_unit_nm,
+    px4_torque_per_unit_nm,
 )
 from companion.control.types import ControllerFault, Reference
 from companion.estimation.estimator import estimate, estimator_initial_memory
 from companion.estimation.types import JointMeasurement
 from companion.flight_log import Histogram, LogWriterError, ParquetFlightLog
-from companion.link.mav import LinkError, MavLink, mavlink
+from companion.link.mav import CommandRefused, LinkError, MavLink, mavlink
 from companion.link.signing import SigningKeyError, fingerprint, load_signing_key
 from companion.link.state import StaleState, StateAssembler
 from companion.mission.payload import with_payload
@@ -93,6 +98,7 @@ SPOOL_MARGIN_S = 0.5
 #: the controllers' integrators and network weights are held (a ground reaction is not a
 #: disturbance to learn)
 AIRBORNE_HEIGHT_M = 0.05
+ARMING_WAIT_S = 120.0  # s of autopilot time the mode and arming are retried while refused
 #: after LAND: on the ground (below this height above the start, slower than this) ...
 LANDED_HEIGHT_M, LANDED_SPEED_M_S = 0.15, 0.2
 #: ... for this long and still armed: disarm (then force it); or past this, whatever the state
@@ -215,6 +221,8 @@ class OffboardApp:
         self._arm_polls = 0
         self._drills_done: set[int] = set()
         self._start_pos_ned_m = None
+        #: what the companion read about the firmware's torque path (flight.json)
+        self.firmware_facts: dict = {}
         self.link_stats = None
         self._link: MavLink | None = None
         self.assembler: StateAssembler | None = None
@@ -280,9 +288,16 @@ class OffboardApp:
                                                              f"companion: {text}".encode()[:50]))
 
     async def _rate_model(self, link: MavLink) -> RateLoopModel:
+        """The firmware's rate loop and mixer, from its own parameters: gains, limits, and the
+        geometry its mixer uses (PX4 ``CA_ROTORn_*``, ArduPilot ``FRAME_CLASS / FRAME_TYPE``).
+        Firmware settings the mapping cannot invert are reported (and kept in flight.json)."""
         async def read(names):
             return np.array([await link.read_param(n) for n in names])
 
+        rot = self.cfg.vehicle.rotors
+        tmax, km = rot.max_thrust_per_rotor_n, rot.torque_coeff_nm_per_rad2_s2 / rot.thrust_coeff_n_per_rad2_s2
+        angle_p = np.zeros(3)
+        cautions = []
         if self.cfg.dialect == "px4":
             ax = ("ROLL", "PITCH", "YAW")
             p = await read([f"MC_{a}RATE_P" for a in ax])
@@ -290,6 +305,16 @@ class OffboardApp:
             k = await read([f"MC_{a}RATE_K" for a in ax])
             lim = await read(["MC_RR_INT_LIM", "MC_PR_INT_LIM", "MC_YR_INT_LIM"])
             rmax = np.radians(await read([f"MC_{a}RATE_MAX" for a in ax]))
+            n = int(await link.read_param("CA_ROTOR_COUNT"))
+            if n != rot.count:
+                raise FlightAborted(f"PX4 CA_ROTOR_COUNT {n}, the vehicle file {self.cfg.vehicle.source} has {rot.count} rotors")
+            geo = await read([f"CA_ROTOR{j}_{c}" for j in range(n) for c in ("PX", "PY", "KM")])
+            geo = geo.reshape(n, 3)
+            g = px4_torque_per_unit_nm(geo[:, :2], geo[:, 2], tmax, km_phys_m=km)
+            self.firmware_facts["mixer"] = f"PX4 pseudo-inverse over CA_ROTOR0..{n - 1}"
+            cutoff = await link.read_param("MC_YAW_TQ_CUTOFF")
+            if cutoff > 0:
+                cautions.append(f"MC_YAW_TQ_CUTOFF {cutoff:g} Hz low-passes the yaw torque: yaw torque lags")
         else:
             ax = ("RLL", "PIT", "YAW")
             p = await read([f"ATC_RAT_{a}_P" for a in ax])
@@ -297,6 +322,23 @@ class OffboardApp:
             k = np.ones(3)
             lim = await read([f"ATC_RAT_{a}_IMAX" for a in ax])
             rmax = np.radians([360.0, 360.0, 200.0])
+            angle_p = await read([f"ATC_ANG_{a}_P" for a in ax])
+            fc, ft = int(await link.read_param("FRAME_CLASS")), int(await link.read_param("FRAME_TYPE"))
+            try:
+                g = ardupilot_torque_per_unit_nm(fc, ft, rot.arm_length_m, km, tmax)
+            except TorquePathError as exc:
+                raise FlightAborted(str(exc)) from exc
+            self.firmware_facts["mixer"] = f"ArduPilot matrix, FRAME_CLASS {fc} FRAME_TYPE {ft}"
+            acc = await read([f"ATC_ACCEL_{a}_MAX" for a in ("R", "P", "Y")])
+            if acc.any():
+                cautions.append(f"ATC_ACCEL_R/P/Y_MAX {acc.tolist()} shape the body-rate input: torque lags")
+            flte = await link.read_param("ATC_RAT_YAW_FLTE")
+            if flte > 0:
+                cautions.append(f"ATC_RAT_YAW_FLTE {flte:g} Hz low-passes the yaw rate error: yaw torque lags")
+            spin = await read(["MOT_SPIN_MIN", "MOT_SPIN_MAX", "MOT_THST_EXPO"])
+            if not np.allclose(spin, (0.0, 1.0, 1.0), atol=1e-3):
+                cautions.append(f"MOT_SPIN_MIN/MAX, MOT_THST_EXPO {spin.tolist()}: the thrust curve is not "
+                                f"linear in thrust for a thrust-squared rotor")
         if self.cfg.dialect == "px4":
             # Commander: COM_SPOOLUP_TIME, the time after arming before the motors may lift off
             self.spool_s = float(await link.read_param("COM_SPOOLUP_TIME"))
@@ -308,14 +350,21 @@ class OffboardApp:
         self.spool_s += SPOOL_MARGIN_S
         hover_name = "MPC_THR_HOVER" if self.cfg.dialect == "px4" else "MOT_THST_HOVER"
         self.autopilot_hover = await link.read_param(hover_name)
-        self._event(f"rate-loop model from the autopilot's parameters: P {p.tolist()} I {i.tolist()} K {k.tolist()}; "
-                    f"{hover_name} = {self.autopilot_hover:.3f}")
+        self.firmware_facts.update({"rate_p": p.tolist(), "rate_i": i.tolist(), "rate_k": k.tolist(),
+                                    "torque_per_unit_nm": np.round(g, 5).tolist(), "angle_p": angle_p.tolist(),
+                                    hover_name: self.autopilot_hover, "cautions": cautions})
+        self._event(f"rate-loop model from the autopilot's parameters: P {np.round(p, 4).tolist()} I "
+                    f"{np.round(i, 4).tolist()} K {k.tolist()}; {self.firmware_facts['mixer']}: "
+                    f"{np.round(g, 3).tolist()} N m per unit torque; {hover_name} = {self.autopilot_hover:.3f}")
+        for c in cautions:
+            self._event(f"caution: {c}")
         if self.cfg.setpoint_mode == "attitude":
             names = ([f"MC_{a}_P" for a in ("ROLL", "PITCH", "YAW")] if self.cfg.dialect == "px4"
                      else [f"ATC_ANG_{a}_P" for a in ("RLL", "PIT", "YAW")])
             self.att_p = await read(names)
             self._event(f"attitude P from the autopilot: {self.att_p.tolist()}")
-        return RateLoopModel(p, i, k, lim, torque_authority_frd_nm(self.cfg.vehicle.rotors), rmax)
+            angle_p = np.zeros(3)  # the attitude setpoint is built from the vehicle's own attitude each cycle
+        return RateLoopModel(p, i, k, lim, g, rmax, angle_p)
 
     def _supervisor_for(self, payload_kg: float) -> Supervisor:
         """The controllers with the companion's model carrying the declared payload."""
@@ -513,12 +562,13 @@ class OffboardApp:
         land_now = None  # reason to end the mission early and land
         airborne = False
         t_spool0 = 0.0
+        t_try0, t_next_try, refused_said = None, -math.inf, None
         yaw_start = 0.0
 
         # bootstrap: one setpoint so a lockstep bridge produces the first state
         _send_idle(link, 0.0)
         n_stream = 0
-        ap_integ = np.zeros(3)  # the companion's model of the autopilot's rate integrator
+        ap_state = RateLoopState.zero()  # the companion's model of the firmware's rate-loop states
         arm_ready = arm is None
         t_stream0 = None
         while True:
@@ -569,15 +619,29 @@ class OffboardApp:
                     phase = "mission"
                     t_phase = self.clock()
                     continue
-                if arm_ready and n_stream >= int(1.2 * cfg.control_rate_hz):  # > 1 s of setpoints
-                    if cfg.dialect == "px4":
-                        await link.command(mavlink.MAV_CMD_DO_SET_MODE, 1, PX4_OFFBOARD, 0)
-                        self._event("OFFBOARD accepted")
-                    else:
-                        await link.command(mavlink.MAV_CMD_DO_SET_MODE, 1, AP_GUIDED_NOGPS)
-                        self._event("GUIDED_NOGPS accepted")
-                    await link.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1)
-                    self._event(f"armed; waiting {self.spool_s:.1f} s for the motors to spool up")
+                if arm_ready and n_stream >= int(1.2 * cfg.control_rate_hz) and meas.t_s >= t_next_try:
+                    # > 1 s of setpoints. A firmware still settling (EKF, sensors) refuses the
+                    # mode or the arming with its reason: keep streaming and try again each second
+                    t_try0 = meas.t_s if t_try0 is None else t_try0
+                    try:
+                        if cfg.dialect == "px4":
+                            await link.command(mavlink.MAV_CMD_DO_SET_MODE, 1, PX4_OFFBOARD, 0)
+                            self._event("OFFBOARD accepted")
+                        else:
+                            await link.command(mavlink.MAV_CMD_DO_SET_MODE, 1, AP_GUIDED_NOGPS)
+                            self._event("GUIDED_NOGPS accepted")
+                        await link.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1)
+                    except CommandRefused as exc:
+                        if meas.t_s - t_try0 > ARMING_WAIT_S:
+                            raise FlightAborted(f"not armable after {ARMING_WAIT_S:.0f} s: {exc}") from exc
+                        if str(exc) != refused_said:
+                            refused_said = str(exc)
+                            self._event(f"not armable yet (trying each second for up to {ARMING_WAIT_S:.0f} s): {exc}")
+                        t_next_try = meas.t_s + 1.0
+                        _send_idle(link, meas.t_s)
+                        continue
+                    self._event(f"armed {meas.t_s - t_try0:.1f} s after the first try; waiting "
+                                f"{self.spool_s:.1f} s for the motors to spool up")
                     phase = "spool"
                     t_phase = self.clock()
                     t_spool0 = meas.t_s
@@ -687,9 +751,9 @@ class OffboardApp:
             thrust_norm = hover.normalised(out.thrust_n, m_now, g)
             if tm > t_airborne:  # airborne and settled: learn the hover thrust
                 hover = hover.update(thrust_norm, float(vs.acc_ned_m_s2[2]), tilt, g, dt)
-            rates_sp, ap_integ_next = rate_model.rates_for_torque(vs.rates_frd_rad_s, out.torque_frd_nm, ap_integ, dt)
+            rates_sp, ap_next = rate_model.rates_for_torque(vs.rates_frd_rad_s, out.torque_frd_nm, ap_state, dt)
             if airborne:  # on the ground the autopilots hold their rate integrators at zero
-                ap_integ = ap_integ_next
+                ap_state = ap_next
             if not (math.isfinite(float(rates_sp.sum())) and math.isfinite(thrust_norm)):
                 raise ControllerFault(f"non-finite setpoint after the rate mapping at mission t = {tm:.3f} s")
             if cfg.setpoint_mode == "attitude":
@@ -812,6 +876,7 @@ class OffboardApp:
             self.summary.counters["state_rejected"] = dict(self.assembler.rejected)
         meta = self.summary.as_dict()
         meta["timesync"] = self.timesync
+        meta["firmware"] = self.firmware_facts
         meta.update({"config": self.cfg.path, "mission": self.mission.path,
                      "coupling_model": self.controller.coupling_model})
         (self.out / "flight.json").write_text(json.dumps(meta, indent=2) + "\n")

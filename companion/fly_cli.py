@@ -21,6 +21,8 @@ def add_fly_parser(sub) -> None:
                         "'autopilot': the autopilot's own position hold flies, the companion moves "
                         "the arm (PX4; the baseline). Default: the config's")
     p.add_argument("--mavlink", default=None, help="override the config's MAVLink endpoint")
+    p.add_argument("--vehicle", default=None,
+                   help="override the config's vehicle file (the companion's model), e.g. configs/vehicles/paper_quad.yaml")
     p.add_argument("--arm-port", default=None, help="override the config's arm serial port")
     p.add_argument("--no-arm", action="store_true", help="fly without the arm bus")
     p.add_argument("--truth-log", default=None, help="the bridge's --log CSV: write results.json/table.md")
@@ -39,6 +41,7 @@ def add_fly_parser(sub) -> None:
 def _fly(args: argparse.Namespace) -> int:
     from companion.app import OffboardApp
     from companion.app_config import load_companion_config
+    from companion.config.vehicle import load_vehicle
     from companion.config.yamlio import ConfigError
     from companion.flight_results import flight_metrics, write_results
     from companion.mission.plan import load_plan
@@ -55,6 +58,8 @@ def _fly(args: argparse.Namespace) -> int:
             return 2
     try:
         cfg = load_companion_config(args.config)
+        if args.vehicle:
+            cfg = dataclasses.replace(cfg, vehicle=load_vehicle(args.vehicle))
         mission = load_plan(args.mission, build_vehicle_model(cfg.vehicle))
     except ConfigError as exc:  # names the file, the line and the key
         print(f"error: {exc}", file=sys.stderr)

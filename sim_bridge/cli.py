@@ -21,6 +21,9 @@ def build_parser() -> argparse.ArgumentParser:
     from sim_bridge.physics_cli import add_physics_parser
 
     add_physics_parser(sub)
+    from sim_bridge.firmware.cli import add_firmware_parser
+
+    add_firmware_parser(sub)
     return parser
 
 

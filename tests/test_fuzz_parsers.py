@@ -83,7 +83,7 @@ def test_mavlink_parser_state_assembly_and_autopilots_never_raise(chunks):
     assembler = StateAssembler(0.05)
     geom = rotor_geometry(__import__("companion.config.vehicle", fromlist=["x"]).load_vehicle(
         os.path.join(os.path.dirname(__file__), "../configs/vehicles/paper_hexa.yaml")).rotors)
-    alloc = Allocator.for_rotors(geom)
+    alloc = Allocator.for_firmware("px4", geom)
     aps = [Px4Autopilot(alloc, 9.81), ArduCopterAutopilot(alloc, 9.81, hover_thrust=0.45)]
     bad = 0
     for c in chunks:
@@ -105,7 +105,7 @@ def test_autopilot_handles_any_numbers_in_setpoints_and_commands(vals, mask):
     m = mavlink.MAVLink(None, srcSystem=255, srcComponent=190)
     geom = rotor_geometry(__import__("companion.config.vehicle", fromlist=["x"]).load_vehicle(
         os.path.join(os.path.dirname(__file__), "../configs/vehicles/paper_hexa.yaml")).rotors)
-    ap = Px4Autopilot(Allocator.for_rotors(geom), 9.81)
+    ap = Px4Autopilot(Allocator.for_firmware("px4", geom), 9.81)
     rx = mavlink.MAVLink(None)
     for msg in (m.set_attitude_target_encode(0, 1, 1, mask, vals[:4], *vals[4:7], vals[7]),
                 m.command_long_encode(1, 1, 400, 0, *vals[:7]), m.command_long_encode(1, 1, 176, 0, *vals[5:12]),

@@ -3,14 +3,16 @@ SET_ATTITUDE_TARGET with body rates + normalised thrust (design notes, "From con
 to what an autopilot accepts").
 
 Rates + thrust: the autopilot's rate loop turns a rate error into a normalised torque,
-``u = K (P (w_sp - w) + I + ...)``, and its allocator turns that into ``u x tau_max`` N m.
-So the wanted torque tau needs ``P e + i = tau / (tau_max K)`` with ``e = w_sp - w``, K, P, I
-and the integrator limit read over MAVLink (the autopilot's own parameters) and tau_max the
-airframe's torque authority (from the rotor geometry of the companion's vehicle file). The
+``u = K (P (w_sp - w) + I + ...)``, and its mixer turns that into ``u x G`` N m. So the wanted
+torque tau needs ``P e + i = tau / (G K)`` with ``e = w_sp - w``, K, P, I and the integrator
+limit read over MAVLink (the autopilot's own parameters) and G from the firmware's own mixer
+definition and geometry parameters (:mod:`companion.control.torque_path`). The
 autopilot integrates every rate error it is given, so a torque held through a steady rate error
 would ramp up; the companion therefore carries a model of that integrator (``i``, zero at
 offboard entry, clamped like the autopilot's) and solves for e with it: the rate PID inverted.
-Its D term (on the measured rate) is left out.
+Its D term (on the filtered measured rate) is left out: at the companion's rates it is a small
+damping term, not a torque offset. ArduCopter adds its angle loop behind the rate input
+(:class:`RateLoopState`).
 
 Thrust: normalised = thrust_n / (hover thrust in N) x hover_norm, with hover_norm from the
 autopilot's parameter and refined online by :class:`HoverThrustEstimate` (design notes).
@@ -19,51 +21,55 @@ autopilot's parameter and refined online by :class:`HoverThrustEstimate` (design
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
-from companion.config.vehicle import RotorParams
 
-_AZIMUTHS_DEG = {"quad_x": (45.0, 135.0, 225.0, 315.0),
-                 "hexa_x": (30.0, 90.0, 150.0, 210.0, 270.0, 330.0)}
-_SPIN = {"quad_x": (1, -1, 1, -1), "hexa_x": (1, -1, 1, -1, 1, -1)}
+@dataclass(frozen=True, eq=False)
+class RateLoopState:
+    """The companion's copy of the firmware's rate-loop states, per axis (3,): the rate
+    integrator (normalised torque) and, for ArduCopter, the attitude target's lead over the
+    vehicle (rad): its body-rate input is integrated into an attitude target that the angle P
+    pulls the rate target back towards (``AC_AttitudeControl::input_rate_bf_roll_pitch_yaw_rads``
+    then ``attitude_controller_run_quat``)."""
 
+    integ: np.ndarray
+    angle_err_rad: np.ndarray
 
-def torque_authority_frd_nm(r: RotorParams) -> np.ndarray:
-    """Largest torque per body axis (N m) with half the rotors at full thrust, half at zero:
-    what a normalised torque of 1 means to an autopilot's allocator for this airframe."""
-    az = np.radians(_AZIMUTHS_DEG[r.frame])
-    L = r.arm_length_m
-    tmax = r.max_thrust_per_rotor_n
-    x, y = L * np.cos(az), L * np.sin(az)
-    km_kf = r.torque_coeff_nm_per_rad2_s2 / r.thrust_coeff_n_per_rad2_s2
-    rows = (-y, x, np.array(_SPIN[r.frame], dtype=float) * km_kf)
-    return np.array([np.clip(row, 0.0, None).sum() * tmax for row in rows])
+    @staticmethod
+    def zero() -> RateLoopState:
+        return RateLoopState(np.zeros(3), np.zeros(3))
 
 
 @dataclass(frozen=True, eq=False)
 class RateLoopModel:
-    """The autopilot's rate loop as the companion models it, per axis: P, I, the multiplier K,
-    the integrator limit (normalised torque), the rate limit, and the airframe's torque
-    authority (N m per unit normalised torque)."""
+    """The firmware's rate loop as the companion models it, per axis (3,) in FRD roll, pitch,
+    yaw: P, I, the multiplier K, the integrator limit (normalised torque), the rate limit
+    (rad/s), N m per unit normalised torque (:mod:`companion.control.torque_path`), and the
+    angle P through which an ArduCopter attitude target feeds back (0 for PX4, whose body-rate
+    setpoint goes straight to the rate controller)."""
 
-    p: np.ndarray  # (3,)
+    p: np.ndarray
     i: np.ndarray
     k: np.ndarray
     int_limit: np.ndarray
-    torque_authority_nm: np.ndarray
+    torque_per_unit_nm: np.ndarray
     rate_limit_rad_s: np.ndarray
+    angle_p: np.ndarray = field(default_factory=lambda: np.zeros(3))
 
     def rates_for_torque(self, rates_frd_rad_s: np.ndarray, torque_frd_nm: np.ndarray,
-                         integ: np.ndarray, dt_s: float) -> tuple[np.ndarray, np.ndarray]:
-        """Rate setpoint (3,) for the wanted torque, and the autopilot integrator it leaves."""
-        u = torque_frd_nm / (self.torque_authority_nm * self.k)  # wanted P e + i
-        e = (u - integ) / self.p
-        w_sp = np.clip(rates_frd_rad_s + e, -self.rate_limit_rad_s, self.rate_limit_rad_s)
-        e = w_sp - rates_frd_rad_s
-        integ = np.clip(integ + self.i * e * dt_s, -self.int_limit, self.int_limit)
-        return w_sp, integ
+                         st: RateLoopState, dt_s: float) -> tuple[np.ndarray, RateLoopState]:
+        """Rate setpoint (3,) rad/s for the wanted torque (3,) N m, and the states it leaves.
+        The firmware's rate target is ``w_sp + angle_p a``; its torque ``P (target - w) + i``."""
+        u = torque_frd_nm / (self.torque_per_unit_nm * self.k)  # wanted P e + i
+        lead = self.angle_p * st.angle_err_rad
+        w_sp = rates_frd_rad_s - lead + (u - st.integ) / self.p
+        w_sp = np.clip(w_sp, -self.rate_limit_rad_s, self.rate_limit_rad_s)
+        e = w_sp + lead - rates_frd_rad_s
+        integ = np.clip(st.integ + self.i * e * dt_s, -self.int_limit, self.int_limit)
+        angle_err = st.angle_err_rad + (w_sp - rates_frd_rad_s) * dt_s if self.angle_p.any() else st.angle_err_rad
+        return w_sp, RateLoopState(integ, angle_err)
 
 
 @dataclass(frozen=True, eq=False)

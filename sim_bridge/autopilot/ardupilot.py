@@ -32,6 +32,7 @@ from sim_bridge.autopilot.inner_loop import (
     pos_memory,
     position_control,
     quat_from_z_axis_yaw,
+    quat_mul,
 )
 from sim_bridge.autopilot.params import ARDUCOPTER_PARAMS, ParamStore
 from sim_bridge.plant.plant import PlantState
@@ -43,6 +44,14 @@ GUIDED_MODES = (GUIDED, GUIDED_NOGPS)
 DEFAULT_RATES_HZ = {"HEARTBEAT": 1.0}  # "almost nothing streams by default" (reference sec. 10)
 GUID_OPT_THRUST = 8
 LAND_DISARM_DELAY_S = 2.0  # observed on ArduCopter SITL (reference sec. 10)
+
+
+def _quat_from_rotvec(v: np.ndarray) -> np.ndarray:
+    """Quaternion (w, x, y, z) of the rotation vector ``v`` (rad) - ``Quaternion::from_axis_angle``."""
+    a = float(np.linalg.norm(v))
+    if a < 1e-12:
+        return np.array((1.0, 0.0, 0.0, 0.0))
+    return np.concatenate(((math.cos(a / 2),), math.sin(a / 2) * v / a))
 
 
 def _gains(p: ParamStore) -> tuple[InnerGains, PosGains]:
@@ -71,6 +80,7 @@ class ArduCopterAutopilot(AutopilotBase):
         if hover_thrust is not None:
             self.params.set("MOT_THST_HOVER", hover_thrust)
         self.mode = STABILIZE
+        self.att_target: np.ndarray | None = None  # the rate input's integrated attitude target
         self.takeoff_z: float | None = None
         self.vz_hold_i = 0.0
 
@@ -159,6 +169,7 @@ class ArduCopterAutopilot(AutopilotBase):
 
     def _enter(self, mode: int) -> None:
         self.failsafe = None
+        self.att_target = None
         if mode != self.mode:
             self.pos_mem = pos_memory()
             self.vz_hold_i = 0.0
@@ -183,8 +194,18 @@ class ArduCopterAutopilot(AutopilotBase):
             else:
                 thrust = self._climb_rate_thrust(sp.thrust_norm, q_sp, posg, dt_s)
             if sp.q_wxyz is None and np.isfinite(sp.rates_frd_rad_s).all():
-                rate_sp = sp.rates_frd_rad_s.copy()
+                # AC_AttitudeControl::input_rate_bf_roll_pitch_yaw_rads: the body rates (unshaped:
+                # ATC_ACCEL_*_MAX 0) are integrated into the attitude target, and
+                # attitude_controller_run_quat feeds them forward plus ATC_ANG_*_P times the
+                # target's lead over the vehicle. Landed, the target follows the vehicle
+                # (relax_attitude_controllers).
+                rate_in = sp.rates_frd_rad_s
+                if self.att_target is None or not self.airborne:
+                    self.att_target = q.copy()
+                self.att_target = quat_mul(self.att_target, _quat_from_rotvec(rate_in * dt_s))
+                rate_sp = rate_in + attitude_to_rates(self.att_target, q, inner)
             else:
+                self.att_target = None
                 rate_sp = attitude_to_rates(q_sp, q, inner)
             self.last_q_sp = q_sp
         elif self.mode in GUIDED_MODES and self.takeoff_z is None:

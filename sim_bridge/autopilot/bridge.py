@@ -131,7 +131,7 @@ class SimBridge:
                                  **({"disturbances": self.faults.disturbances()} if self.faults else {}))
         self.state = initial_state(self.plant, cfg.start_pos_ned_m, 0.0, np.zeros(cfg.vehicle.arm.n_joints),
                                    hover=False)
-        alloc = Allocator.for_rotors(self.plant.rotors)
+        alloc = Allocator.for_firmware("px4" if cfg.dialect == "px4" else "ardupilot", self.plant.rotors)
         mav_type = mavlink.MAV_TYPE_HEXAROTOR if cfg.vehicle.rotors.count == 6 else mavlink.MAV_TYPE_QUADROTOR
         if cfg.dialect == "px4":
             self.autopilot = Px4Autopilot(alloc, cfg.vehicle.gravity_m_s2, sysid=cfg.sysid, mav_type=mav_type)
@@ -140,6 +140,17 @@ class SimBridge:
             hover = self.plant.model(0.0).mass_total_kg * cfg.vehicle.gravity_m_s2 / alloc.max_thrust_n
             self.autopilot = ArduCopterAutopilot(alloc, cfg.vehicle.gravity_m_s2, sysid=cfg.sysid,
                                                  mav_type=mav_type, hover_thrust=hover)
+        # the airframe's geometry, as its parameter file would set it
+        geom = self.plant.rotors
+        if cfg.dialect == "px4":
+            km = cfg.vehicle.rotors.torque_coeff_nm_per_rad2_s2 / cfg.vehicle.rotors.thrust_coeff_n_per_rad2_s2
+            self.autopilot.params.set("CA_ROTOR_COUNT", geom.count)
+            for j in range(geom.count):
+                self.autopilot.params.set(f"CA_ROTOR{j}_PX", float(geom.positions_frd_m[j, 0]))
+                self.autopilot.params.set(f"CA_ROTOR{j}_PY", float(geom.positions_frd_m[j, 1]))
+                self.autopilot.params.set(f"CA_ROTOR{j}_KM", float(geom.spin[j]) * km)
+        else:
+            self.autopilot.params.set("FRAME_CLASS", 2 if geom.count == 6 else 1)
         for name, value in cfg.params:
             try:
                 self.autopilot.params.set(name, value)

@@ -4,9 +4,9 @@
   q_e.xyz`` with ``q_e = q^-1 q_sp``), rates limited to ``MC_*RATE_MAX``;
 * rate PID (PX4 ``RateControl``: ``out = K (P e + I int(e) - D d(rate)/dt)``, D on the
   measurement, integrator clamped to ``MC_*R_INT_LIM``), output a normalised torque in [-1, 1];
-* the control allocator: normalised torque x the airframe's largest torque per axis (from the
-  rotor geometry), normalised thrust x the rotors' total thrust (a linear thrust curve,
-  PX4's ``THR_MDL_FAC = 0``);
+* the control allocator: the firmware's own normalisation of the rotor geometry (PX4's
+  pseudo-inverse, ArduPilot's +-0.5 motor factors), normalised thrust x the rotors' total
+  thrust (linear in thrust: ``THR_MDL_FAC 1`` / ``MOT_THST_EXPO 1`` on thrust-squared rotors);
 * position hold (PX4 ``PositionControl``): position P -> velocity PID -> acceleration ->
   thrust vector scaled by the hover thrust ``MPC_THR_HOVER`` -> attitude and thrust.
 
@@ -106,23 +106,50 @@ def rate_control(rate_sp: np.ndarray, rate: np.ndarray, g: InnerGains, mem: Rate
 
 @dataclass(frozen=True, eq=False)
 class Allocator:
-    """Normalised commands -> physical thrust and torque for the airframe."""
+    """Normalised commands -> physical thrust (N) and torque (N m) for the airframe, as the
+    firmware's mixer does it: ``torque = M @ torque_norm`` with M (3, 3) from the firmware's
+    normalisation of the rotor geometry (:meth:`for_firmware`); thrust is the normalised thrust
+    times all rotors' full thrust (linear: PX4 ``THR_MDL_FAC 1`` / ArduPilot ``MOT_THST_EXPO 1``
+    on the plant's thrust-squared rotors)."""
 
     max_thrust_n: float
-    max_torque_frd_nm: np.ndarray  # (3,)
+    torque_map_nm: np.ndarray  # (3, 3): N m per unit normalised torque
 
     @staticmethod
-    def for_rotors(geom: RotorGeometry) -> Allocator:
+    def for_firmware(firmware: str, geom: RotorGeometry) -> Allocator:
+        """``firmware`` "px4": ``ControlAllocationPseudoInverse`` - mix = pinv(effectiveness),
+        the roll and pitch columns divided by the larger of sqrt(|col|^2 / (nonzero / 2)), the yaw
+        column by its largest entry (``updateControlAllocationMatrixScale``,
+        ``normalizeControlAllocationMatrix``). "ardupilot": ``AP_MotorsMatrix`` - each rotor's
+        roll / pitch / yaw factor (``cos(angle + 90)``, ``cos(angle)``, +-1) scaled so each
+        axis's largest is 0.5 (``normalise_rpy_factors``); a rotor's thrust fraction moves by
+        ``torque_norm . factors``."""
         tmax = geom.params.max_thrust_per_rotor_n
-        A = geom.allocation
-        return Allocator(tmax * geom.count,
-                         np.array([np.clip(A[j + 1], 0.0, None).sum() * tmax for j in range(3)]))
+        A = geom.allocation  # (4, k): thrust, tau_x, tau_y, tau_z per newton of each rotor
+        per_rotor = A[1:4] * tmax  # N m per unit thrust fraction of each rotor
+        if firmware == "px4":
+            eff = np.vstack((per_rotor, np.zeros((2, geom.count)), -A[0:1] * tmax))  # rows tau(3), F_xyz(3)
+            mix = np.linalg.pinv(eff)[:, :3]
+            nz = [int(np.count_nonzero(np.abs(mix[:, j]) > 1e-3 / tmax)) for j in range(2)]
+            sc = [math.sqrt(float(mix[:, j] @ mix[:, j]) / (nz[j] / 2.0)) if nz[j] else 1.0 for j in range(2)]
+            scale = np.array([max(sc), max(sc), float(mix[:, 2].max())])
+            factors = mix / scale
+        elif firmware == "ardupilot":
+            x, y = geom.positions_frd_m[:, 0], geom.positions_frd_m[:, 1]
+            L = float(np.hypot(x, y).max())
+            raw = np.column_stack((-y / L, x / L, geom.spin.astype(float)))  # cos(angle+90), cos(angle), yaw
+            factors = 0.5 * raw / np.abs(raw).max(axis=0)
+        else:
+            raise ValueError(f"firmware must be px4 or ardupilot, got {firmware!r}")
+        return Allocator(tmax * geom.count, per_rotor @ factors)
+
+    @property
+    def max_torque_frd_nm(self) -> np.ndarray:
+        """N m per unit normalised torque on each axis alone."""
+        return np.diag(self.torque_map_nm).copy()
 
     def physical(self, thrust_norm: float, torque_norm: np.ndarray) -> tuple[float, np.ndarray]:
-        return float(np.clip(thrust_norm, 0.0, 1.0)) * self.max_thrust_n, torque_norm * self.max_torque_frd_nm
-
-    def normalised_thrust(self, thrust_n: float) -> float:
-        return thrust_n / self.max_thrust_n
+        return float(np.clip(thrust_norm, 0.0, 1.0)) * self.max_thrust_n, self.torque_map_nm @ torque_norm
 
 
 @dataclass(frozen=True, eq=False)

@@ -72,6 +72,10 @@ PX4_PARAMS = (
     _i("COM_OBL_RC_ACT", 0, 0, 7, "offboard loss action: 0 Position, 1 Altitude, 2 Stabilized, "
        "3 Return, 4 Land, 5 Hold, 6 Terminate, 7 Disarm"),
     _r("COM_DISARM_LAND", 2.0, -1.0, 20.0, "disarm after landing, s (-1 off)"),
+    _r("MC_YAW_TQ_CUTOFF", 0.0, 0.0, 0.0, "yaw torque low-pass, Hz; the emulator has none (PX4's default is 2)"),
+    _i("CA_ROTOR_COUNT", 0, 0, 8, "rotors of the allocation geometry (set from the plant at start)"),
+    *(_r(f"CA_ROTOR{j}_{c}", 0.0, -10.0, 10.0, f"rotor {j} {doc} (set from the plant at start)")
+      for j in range(8) for c, doc in (("PX", "x, m FRD"), ("PY", "y, m FRD"), ("KM", "moment ratio, m; > 0 CCW"))),
     _r("COM_SPOOLUP_TIME", 1.0, 0.0, 30.0, "time after arming before lift-off is allowed, s (commander_params.c)"),
     _i("MAV_SYS_ID", 1, 1, 250, "system id"),
 )
@@ -129,6 +133,15 @@ ARDUCOPTER_PARAMS = (
     _r("ATC_RATE_P_MAX", 0.0, 0.0, 1080.0, "pitch rate limit of the angle loop, deg/s (0: none)"),
     _r("ATC_RATE_Y_MAX", 0.0, 0.0, 1080.0, "yaw rate limit of the angle loop, deg/s (0: none)"),
     _r("MOT_THST_HOVER", 0.35, 0.2, 0.8, "hover thrust, normalised"),
+    _i("FRAME_CLASS", 0, 0, 2, "1 quad, 2 hexa (set from the plant at start)"),
+    _i("FRAME_TYPE", 1, 1, 1, "1 X"),
+    _r("ATC_ACCEL_R_MAX", 0.0, 0.0, 0.0, "roll accel limit of the input shaping, cdeg/s^2; the emulator has none"),
+    _r("ATC_ACCEL_P_MAX", 0.0, 0.0, 0.0, "pitch accel limit, cdeg/s^2; the emulator has none"),
+    _r("ATC_ACCEL_Y_MAX", 0.0, 0.0, 0.0, "yaw accel limit, cdeg/s^2; the emulator has none"),
+    _r("ATC_RAT_YAW_FLTE", 0.0, 0.0, 0.0, "yaw rate error low-pass, Hz; the emulator has none"),
+    _r("MOT_SPIN_MIN", 0.0, 0.0, 0.0, "thrust-curve start; the emulator's curve is linear in thrust"),
+    _r("MOT_SPIN_MAX", 1.0, 1.0, 1.0, "thrust-curve end"),
+    _r("MOT_THST_EXPO", 1.0, 1.0, 1.0, "thrust-curve expo (1: thrust-squared rotors)"),
     _r("MOT_SPOOL_TIME", 0.5, 0.05, 2.0, "spool-up time, s (AP_MotorsMulticopter.cpp SPOOL_TIME)"),
     _r("PSC_POSXY_P", 1.0, 0.5, 2.0, "(m/s)/m"),
     _r("PSC_VELXY_P", 2.0, 0.1, 6.0, "(m/s^2)/(m/s)"),

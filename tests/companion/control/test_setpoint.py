@@ -1,56 +1,113 @@
-"""The companion's torque -> setpoint mapping against the emulated autopilot's own loops
-(sim_bridge.autopilot.inner_loop, written separately): the torque the autopilot then applies
-is the torque the controller wanted."""
+"""The companion's torque -> setpoint mapping, checked against closed forms derived here from
+the firmware's mixer definitions (PX4 ControlAllocationPseudoInverse, ArduPilot AP_MotorsMatrix)
+and against a rate PID written in the test - never against the emulator's code."""
+
+import math
 
 import numpy as np
+import pytest
 from numpy.testing import assert_allclose
 
-from companion.control.setpoint import RateLoopModel, attitude_for_rates, torque_authority_frd_nm
-from sim_bridge.autopilot.inner_loop import (
-    Allocator,
-    InnerGains,
-    attitude_to_rates,
-    rate_control,
-    rate_memory,
+from companion.control.setpoint import RateLoopModel, RateLoopState, attitude_for_rates
+from companion.control.torque_path import (
+    TorquePathError,
+    ardupilot_torque_per_unit_nm,
+    px4_torque_per_unit_nm,
 )
-from sim_bridge.plant.rotors import rotor_geometry
+
+TMAX, KM = 18.0625, 0.016
 
 
-def _gains():
-    return InnerGains(att_p=np.array([4.0, 4.0, 2.8]), rate_p=np.array([0.15, 0.15, 0.2]),
-                      rate_i=np.array([0.2, 0.2, 0.1]), rate_d=np.zeros(3), rate_k=np.ones(3),
-                      int_lim=np.array([0.3, 0.3, 0.3]), rate_max_rad_s=np.radians([220.0, 220.0, 200.0]))
+def test_px4_quad_x_gains_are_the_normalised_pseudo_inverse():
+    # symmetric quad X at arm L: pinv gives +-1/(4 l T) on roll/pitch (l = L/sqrt2) and
+    # +-1/(4 km T) on yaw; roll/pitch normalised by sqrt(|col|^2 / 2) = 1/(2 sqrt2 l T),
+    # yaw by its max 1/(4 km T): G = (2 sqrt2 l T, 2 sqrt2 l T, 4 km T)
+    L = 0.275
+    c = L / math.sqrt(2)
+    pos = [[c, c], [-c, -c], [c, -c], [-c, c]]
+    g = px4_torque_per_unit_nm(pos, [KM, KM, -KM, -KM], TMAX)
+    assert_allclose(g, [2 * math.sqrt(2) * c * TMAX, 2 * math.sqrt(2) * c * TMAX, 4 * KM * TMAX], rtol=1e-9)
+    # "half the rotors full, half off" (the old model): 2 l T and 2 km T - PX4 gives 1.41x and 2x
+    assert_allclose(g / [2 * c * TMAX, 2 * c * TMAX, 2 * KM * TMAX], [math.sqrt(2), math.sqrt(2), 2.0], rtol=1e-9)
 
 
-def test_torque_authority_matches_the_autopilot_allocator(hexa_vehicle):
-    alloc = Allocator.for_rotors(rotor_geometry(hexa_vehicle.rotors))
-    assert_allclose(torque_authority_frd_nm(hexa_vehicle.rotors), alloc.max_torque_frd_nm, rtol=1e-12)
+def test_px4_hexa_x_gains_and_the_firmware_vs_physical_moment_ratio():
+    L, t = 0.275, 12.15
+    ang = np.radians([90, -90, -30, 150, 30, -150])
+    pos = np.column_stack((L * np.cos(ang), L * np.sin(ang)))
+    spin = np.array([-1, 1, -1, 1, 1, -1])
+    g = px4_torque_per_unit_nm(pos, spin * KM, t)
+    # roll column of pinv: -y_i / sum(y^2) = -y_i / (3 L^2); 6 nonzero -> scale sqrt(|col|^2/3)
+    # = 1/(3 L); pitch x_i / (3 L^2) with 4 nonzero -> sqrt(|col|^2/2) = 1/(sqrt6 L): the
+    # larger (pitch) scales both: G_roll = G_pitch = sqrt6 L T; yaw 6 km T
+    assert_allclose(g, [math.sqrt(6) * L * t, math.sqrt(6) * L * t, 6 * KM * t], rtol=1e-9)
+    # against "half the rotors full" (roll 2 L T, pitch sqrt3 L T, yaw 3 km T): 1.22 / 1.41 / 2.0
+    assert_allclose(g / [2 * L * t, math.sqrt(3) * L * t, 3 * KM * t], [math.sqrt(1.5), math.sqrt(2), 2.0], rtol=1e-9)
+    # the firmware allocating with the iris's KM 0.05 while the rotors' ratio is 0.016
+    g2 = px4_torque_per_unit_nm(pos, spin * 0.05, t, km_phys_m=KM)
+    assert_allclose(g2[2], 6 * KM * t, rtol=1e-9)
 
 
-def test_inverse_rate_pid_delivers_the_wanted_torque_over_time(hexa_vehicle):
-    g = _gains()
-    alloc = Allocator.for_rotors(rotor_geometry(hexa_vehicle.rotors))
-    model = RateLoopModel(g.rate_p, g.rate_i, g.rate_k, g.int_lim, torque_authority_frd_nm(hexa_vehicle.rotors),
-                          g.rate_max_rad_s)
+def test_ardupilot_hexa_and_quad_gains_from_the_half_scaled_factors():
+    L, t = 0.275, 12.15
+    # hexa X: roll factors 0.5 on the two side motors (|y| = L), 0.25 on four (|y| = L/2)
+    # -> 1.5 L T; pitch 0.5 on four at |x| = 0.866 L -> 1.732 L T; yaw 6 x 0.5 km T
+    assert_allclose(ardupilot_torque_per_unit_nm(2, 1, L, KM, t),
+                    [1.5 * L * t, 2 * math.sqrt(3) / 2 * L * t, 3 * KM * t], rtol=1e-9)
+    # quad X: every factor 0.5 at |x| = |y| = L / sqrt2 -> 4 x 0.5 x L/sqrt2 T = sqrt2 L T
+    assert_allclose(ardupilot_torque_per_unit_nm(1, 1, L, KM, TMAX),
+                    [math.sqrt(2) * L * TMAX, math.sqrt(2) * L * TMAX, 2 * KM * TMAX], rtol=1e-9)
+    with pytest.raises(TorquePathError, match="FRAME_CLASS 3"):
+        ardupilot_torque_per_unit_nm(3, 1, L, KM, t)
+
+
+def _pid(p, i, lim):
+    """A rate PID as both firmwares document it (no D), written here."""
+    state = {"i": np.zeros(3)}
+
+    def step(target, w, dt):
+        e = target - w
+        out = p * e + state["i"]
+        state["i"] = np.clip(state["i"] + i * e * dt, -lim, lim)
+        return out
+
+    return step
+
+
+@pytest.mark.parametrize("angle_p", [np.zeros(3), np.array([4.5, 4.5, 4.5])])
+def test_inverse_rate_loop_delivers_the_wanted_torque_every_cycle(angle_p):
+    """PX4 (angle_p 0): the rate setpoint goes straight to the PID. ArduCopter: the setpoint is
+    integrated into an attitude target whose lead over the vehicle, times ATC_ANG_*_P, adds to
+    the PID's target - simulated here with its own attitude-lead state."""
+    p, i, lim = np.array([0.15, 0.15, 0.2]), np.array([0.2, 0.2, 0.1]), np.array([0.3, 0.3, 0.3])
+    G = np.array([8.18, 8.18, 1.17])
+    model = RateLoopModel(p, i, np.ones(3), lim, G, np.radians([220.0, 220.0, 200.0]), angle_p)
+    pid = _pid(p, i, lim)
     rng = np.random.default_rng(0)
-    integ, mem = np.zeros(3), rate_memory()
-    dt = 0.004
-    for k in range(500):  # 2 s of a varying torque demand, a steady part included
+    st, lead, dt = RateLoopState.zero(), np.zeros(3), 0.004
+    for k in range(500):
         w = rng.normal(0, 0.2, 3)
-        tau = np.array([0.15, -0.1, 0.02]) + 0.05 * np.sin(0.01 * k) * np.ones(3)
-        w_sp, integ = model.rates_for_torque(w, tau, integ, dt)
-        mem = type(mem)(mem.i_rate, w.copy())  # D is zero here; keep the derivative quiet
-        torque_norm, mem = rate_control(w_sp, w, g, mem, dt)
-        _, torque = alloc.physical(0.5, torque_norm)
-        assert_allclose(torque, tau, atol=1e-9)  # every cycle, not on average
+        tau = np.array([0.15, -0.1, 0.02]) + 0.05 * np.sin(0.01 * k)
+        w_sp, st = model.rates_for_torque(w, tau, st, dt)
+        target = w_sp + angle_p * lead
+        lead = lead + (w_sp - w) * dt
+        assert_allclose(G * pid(target, w, dt), tau, atol=1e-9)
 
 
 def test_attitude_setpoint_gives_the_wanted_rates():
-    g = _gains()
+    """PX4 / ArduPilot attitude P: rate_sp = 2 K (q^-1 q_sp).xyz, computed here."""
+    att_p = np.array([4.0, 4.0, 2.8])
     rng = np.random.default_rng(1)
     for _ in range(100):
         q = rng.normal(size=4)
         q /= np.linalg.norm(q)
         w_sp = rng.normal(0, 1.0, 3)
-        q_sp = attitude_for_rates(q, w_sp, g.att_p)
-        assert_allclose(attitude_to_rates(q_sp, q, g), w_sp, atol=1e-9)
+        q_sp = attitude_for_rates(q, w_sp, att_p)
+        w0, x0, y0, z0 = q
+        qc = np.array([w0, -x0, -y0, -z0])
+        a, b = qc, q_sp
+        qe = np.array([a[0] * b[0] - a[1] * b[1] - a[2] * b[2] - a[3] * b[3],
+                       a[0] * b[1] + a[1] * b[0] + a[2] * b[3] - a[3] * b[2],
+                       a[0] * b[2] - a[1] * b[3] + a[2] * b[0] + a[3] * b[1],
+                       a[0] * b[3] + a[1] * b[2] - a[2] * b[1] + a[3] * b[0]])
+        assert_allclose(2 * att_p * np.sign(qe[0]) * qe[1:], w_sp, atol=1e-9)

@@ -37,7 +37,7 @@ def _tilted(plant, angle_rad):
 
 @pytest.mark.parametrize("kind", ["px4", "ardupilot"])
 def test_arming_refused_with_a_reason_when_not_level(plant, kind):
-    alloc = Allocator.for_rotors(plant.rotors)
+    alloc = Allocator.for_firmware("px4", plant.rotors)
     ap = Px4Autopilot(alloc, 9.81) if kind == "px4" else ArduCopterAutopilot(alloc, 9.81)
     ap.observe(_tilted(plant, math.radians(40)), True, 0.0)
     out = ap.on_message(GCS.command_long_encode(1, 1, 400, 0, 1, 0, 0, 0, 0, 0, 0), 0.0)
@@ -52,7 +52,7 @@ def test_arming_refused_with_a_reason_when_not_level(plant, kind):
 
 
 def test_commands_for_other_systems_are_ignored_and_bad_params_do_not_crash(plant):
-    ap = Px4Autopilot(Allocator.for_rotors(plant.rotors), 9.81)
+    ap = Px4Autopilot(Allocator.for_firmware("px4", plant.rotors), 9.81)
     ap.observe(initial_state(plant, [0, 0, 0], 0.0, np.zeros(4), hover=False), True, 0.0)
     assert ap.on_message(GCS.command_long_encode(7, 1, 400, 0, 1, 0, 0, 0, 0, 0, 0), 0.0) == []
     assert not ap.armed

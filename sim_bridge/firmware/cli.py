@@ -1,0 +1,52 @@
+"""``sim-bridge firmware-flight``: one companion flight through real ArduCopter or PX4 SITL."""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import sys
+from pathlib import Path
+
+
+def add_firmware_parser(sub) -> None:
+    p = sub.add_parser("firmware-flight", help="fly the companion through real ArduCopter / PX4 SITL binaries",
+                       description="Start sim-bridge physics, the firmware's SITL binary (fresh run folder) "
+                                   "and companion fly; stop them all; write OUT/{fly.txt,flight/,firmware_log/,...}.")
+    p.add_argument("firmware", choices=("arducopter", "px4"))
+    p.add_argument("vehicle", help="configs/vehicles/*.yaml (the plant, and the companion's model)")
+    p.add_argument("controller", help="annb, pid, pid_ff, annb_noff, or autopilot (the firmware's own hold)")
+    p.add_argument("mission", help="configs/missions/*.yaml")
+    p.add_argument("out", help="output folder (replaced)")
+    p.add_argument("--firmware-dir", default=None,
+                   help="folder with arducopter/arducopter and px4/bin/px4 (default: $FIRMWARE_DIR)")
+    p.add_argument("--instance", type=int, default=0,
+                   help="firmware instance: shifts its ports (PX4 +N, ArduCopter +10N) so flights can run side by side")
+    p.add_argument("--speed", type=float, default=1.0, help="simulated s per wall s (default 1: real time)")
+    p.add_argument("--sensors", default="firmware", help="sim-bridge physics --sensors (default firmware)")
+    p.add_argument("--config", default=None, help="companion config (default configs/companion/sitl_<dialect>.yaml)")
+    p.add_argument("--params", action="append", default=[],
+                   help="firmware parameter file(s) (default configs/firmware/<firmware>_<frame>.*)")
+    p.add_argument("--timeout", type=float, default=900.0, help="wall-time limit of the whole flight, s")
+    p.set_defaults(func=_run)
+
+
+def _run(args: argparse.Namespace) -> int:
+    from sim_bridge.firmware.flight import FlightSpec, fly
+    from sim_bridge.firmware.sitl import FirmwareError, find_firmware_dir
+
+    if not args.speed > 0:
+        print(f"error: --speed must be > 0, got {args.speed}", file=sys.stderr)
+        return 2
+    for name in ("vehicle", "mission"):
+        if not Path(getattr(args, name)).is_file():
+            print(f"error: {name} file {getattr(args, name)} not found", file=sys.stderr)
+            return 2
+    try:
+        spec = FlightSpec(args.firmware, Path(args.vehicle), args.controller, Path(args.mission), Path(args.out),
+                          find_firmware_dir(args.firmware_dir), args.instance, args.speed, args.sensors,
+                          Path(args.config) if args.config else None, tuple(Path(p) for p in args.params),
+                          args.timeout)
+        return asyncio.run(fly(spec))
+    except FirmwareError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2

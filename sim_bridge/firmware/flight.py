@@ -1,0 +1,194 @@
+"""One companion flight through real firmware: ``sim-bridge physics`` (the truth plant and the
+virtual arm), the firmware's SITL binary in a fresh run folder, and ``companion fly``, each a
+process of its own with its output in OUT; all stopped at the end whatever happened.
+
+OUT holds ``physics.txt``, ``firmware.txt``, ``fly.txt``, ``truth.csv``, ``flight/`` (the
+companion's ``flight_log.parquet``, ``flight.json``, ``results.json``, ``table.md``),
+``firmware_log/`` (the firmware's own ULog or dataflash log) and ``firmware_flight.json``
+(what ran: binaries, parameter files, ports, exit codes, wall time).
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import json
+import os
+import shutil
+import signal
+import sys
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+from sim_bridge.firmware.sitl import FIRMWARES, FirmwareError, FirmwareProcess, binary
+
+ROOT = Path(__file__).resolve().parents[2]
+#: the firmware's frame parameters per vehicle frame (configs/firmware/)
+PARAM_FILES = {("arducopter", "quad_x"): "arducopter_quad_x.parm", ("arducopter", "hexa_x"): "arducopter_hexa_x.parm",
+               ("px4", "quad_x"): "px4_quad_x.params", ("px4", "hexa_x"): "px4_hexa_x.params"}
+COMPANION_CONFIGS = {"arducopter": "sitl_ardupilot.yaml", "px4": "sitl_px4.yaml"}
+
+
+@dataclass(frozen=True)
+class FlightSpec:
+    firmware: str  # "arducopter" | "px4"
+    vehicle: Path  # configs/vehicles/*.yaml: the plant and the companion's model
+    controller: str  # a controller of the companion config, or "autopilot" (the firmware's own hold)
+    mission: Path
+    out: Path
+    fw_dir: Path
+    instance: int = 0
+    speed: float = 1.0  # simulated s per wall s (ArduCopter --speedup; PX4 lockstep pacing)
+    sensors: str = "firmware"  # sim-bridge physics --sensors
+    companion_config: Path | None = None
+    param_files: tuple[Path, ...] = ()  # () = configs/firmware/<firmware>_<frame>
+    timeout_s: float = 900.0  # wall time for the whole flight
+    fly_args: tuple[str, ...] = ()
+    physics_args: tuple[str, ...] = ()
+
+
+@dataclass
+class FlightRecord:
+    spec: dict
+    argv: dict = field(default_factory=dict)
+    exit_codes: dict = field(default_factory=dict)
+    firmware_logs: list = field(default_factory=list)
+    wall_s: float = 0.0
+    error: str | None = None
+
+
+def default_param_files(firmware: str, vehicle: Path) -> tuple[Path, ...]:
+    from companion.config.vehicle import load_vehicle
+
+    frame = load_vehicle(vehicle).rotors.frame
+    name = PARAM_FILES.get((firmware, frame))
+    if name is None:
+        raise FirmwareError(f"no {firmware} parameter file for frame {frame!r} ({vehicle})")
+    return (ROOT / "configs/firmware" / name,)
+
+
+def _say(text: str) -> None:
+    print(f"[firmware-flight] {text}", flush=True)
+
+
+async def _wait_for(pred, timeout_s: float, what: str, procs: dict) -> None:
+    t0 = time.monotonic()
+    while not pred():
+        for name, p in procs.items():
+            if p is not None and p.returncode is not None:
+                raise FirmwareError(f"{name} exited with {p.returncode} while waiting for {what}")
+        if time.monotonic() - t0 > timeout_s:
+            raise FirmwareError(f"no {what} within {timeout_s:.0f} s")
+        await asyncio.sleep(0.05)
+
+
+async def _stop(proc: asyncio.subprocess.Process | None, grace_s: float = 10.0) -> None:
+    if proc is None or proc.returncode is not None:
+        return
+    with contextlib.suppress(ProcessLookupError):
+        proc.send_signal(signal.SIGINT)
+    try:
+        await asyncio.wait_for(proc.wait(), grace_s)
+    except TimeoutError:
+        with contextlib.suppress(ProcessLookupError):
+            proc.kill()
+        await proc.wait()
+
+
+async def _pump(stream: asyncio.StreamReader, path: Path, prefix: str) -> None:
+    """The companion's output to its file, and its event lines to our console (progress)."""
+    with open(path, "wb") as f:
+        while line := await stream.readline():
+            f.write(line)
+            f.flush()
+            text = line.decode(errors="replace").rstrip()
+            if " companion.app: " in text:
+                text = text.split(" companion.app: ", 1)[1]
+            print(f"{prefix}{text}", flush=True)
+
+
+async def fly(spec: FlightSpec) -> int:
+    """Run the flight; returns the companion's exit code (0 = landed and disarmed), 3 when the
+    set-up failed (named in the record and on stderr)."""
+    if spec.firmware not in FIRMWARES:
+        raise FirmwareError(f"firmware must be one of {FIRMWARES}, got {spec.firmware!r}")
+    binary(spec.fw_dir, spec.firmware)  # fail before anything starts
+    out = spec.out.resolve()
+    if out.exists():
+        shutil.rmtree(out)
+    out.mkdir(parents=True)
+    params = spec.param_files or default_param_files(spec.firmware, spec.vehicle)
+    cfg = spec.companion_config or ROOT / "configs/companion" / COMPANION_CONFIGS[spec.firmware]
+    rec = FlightRecord(spec={k: str(v) for k, v in asdict(spec).items()})
+    rec.spec["param_files"] = [str(p) for p in params]
+    fw = FirmwareProcess(spec.firmware, spec.fw_dir, out / "firmware_run", params, spec.instance,
+                         speedup=spec.speed, log_path=out / "firmware.txt")
+    backend = "ardupilot-json" if spec.firmware == "arducopter" else "px4-hil"
+    bridge = Path(sys.executable).parent
+    phys_argv = [str(bridge / "sim-bridge"), "physics", "--vehicle", str(spec.vehicle), "--backend", backend,
+                 "--host", "127.0.0.1", "--port", str(fw.ports.physics), "--arm-pty", str(out / "omx"),
+                 "--log", str(out / "truth.csv"), "--sensors", spec.sensors, *spec.physics_args]
+    if backend == "px4-hil":
+        phys_argv += ["--speed", f"{spec.speed:g}"]
+    fly_argv = [str(bridge / "companion"), "fly", "--config", str(cfg), "--vehicle", str(spec.vehicle),
+                "--mission", str(spec.mission), "--controller", spec.controller, "--mavlink", fw.ports.mavlink,
+                "--arm-port", str(out / "omx"), "--truth-log", str(out / "truth.csv"), "--out", str(out / "flight"),
+                *spec.fly_args]
+    rec.argv = {"physics": phys_argv, "firmware": fw.command()[0] if spec.firmware == "arducopter" else None,
+                "companion": fly_argv}
+    t0 = time.monotonic()
+    physics = companion = None
+    rc = 3
+    env = {**os.environ, "PYTHONUNBUFFERED": "1"}
+    try:
+        _say(f"{spec.firmware} {spec.vehicle.stem} {spec.controller} {spec.mission.stem} -> {out}")
+        fw.check_ports()
+        with open(out / "physics.txt", "wb") as plog:
+            physics = await asyncio.create_subprocess_exec(*phys_argv, stdout=plog, stderr=asyncio.subprocess.STDOUT,
+                                                           stdin=asyncio.subprocess.DEVNULL, env=env)
+        await _wait_for(lambda: (out / "omx").exists() and b"sim-bridge physics:" in (out / "physics.txt").read_bytes(),
+                        60.0, "physics backend banner", {"sim-bridge physics": physics})
+        async with fw:
+            rec.argv["firmware"] = fw.command()[0]
+            _say(f"{spec.firmware} started in {fw.run_dir} (physics port {fw.ports.physics}, MAVLink {fw.ports.mavlink})")
+            if spec.firmware == "arducopter":  # it listens on SERIAL0 once it is up; the companion connects there
+                port = int(fw.ports.mavlink.rsplit(":", 1)[1])
+                await _wait_for(lambda: b"SERIAL0 on TCP" in (out / "firmware.txt").read_bytes()
+                                or b"Waiting for connection" in (out / "firmware.txt").read_bytes(),
+                                60.0, f"ArduCopter listening on TCP {port}", {"arducopter": fw.proc})
+            companion = await asyncio.create_subprocess_exec(*fly_argv, stdout=asyncio.subprocess.PIPE,
+                                                             stderr=asyncio.subprocess.STDOUT,
+                                                             stdin=asyncio.subprocess.DEVNULL, env=env)
+            pump = asyncio.create_task(_pump(companion.stdout, out / "fly.txt", "  companion: "))
+            try:
+                left = spec.timeout_s - (time.monotonic() - t0)
+                rc = await asyncio.wait_for(companion.wait(), max(left, 1.0))
+            except TimeoutError:
+                rec.error = f"companion still running after {spec.timeout_s:.0f} s"
+                await _stop(companion)
+                rc = 3
+            finally:
+                await pump
+            rec.exit_codes["companion"] = companion.returncode
+            rec.exit_codes["firmware_before_stop"] = fw.proc.returncode
+        rec.exit_codes["firmware"] = fw.proc.returncode
+    except FirmwareError as exc:
+        rec.error = str(exc)
+        print(f"error: {exc}", file=sys.stderr)
+        rc = 3
+    finally:
+        await _stop(companion)
+        await _stop(physics)
+        if physics is not None:
+            rec.exit_codes["physics"] = physics.returncode
+        logs = fw.logs() if fw.run_dir.exists() else []
+        if logs:
+            (out / "firmware_log").mkdir(exist_ok=True)
+            for p in logs:
+                shutil.copy(p, out / "firmware_log" / p.name)
+        rec.firmware_logs = [p.name for p in logs]
+        rec.wall_s = round(time.monotonic() - t0, 1)
+        (out / "firmware_flight.json").write_text(json.dumps(asdict(rec), indent=2) + "\n")
+    _say(f"done in {rec.wall_s:.0f} s wall, companion exit {rc}" + (f" ({rec.error})" if rec.error else ""))
+    return rc
