@@ -12,6 +12,7 @@ and is cancelled on exit.
 from __future__ import annotations
 
 import asyncio
+import struct
 import logging
 import math
 import os
@@ -27,6 +28,24 @@ from pymavlink.dialects.v20 import common as mavlink  # noqa: E402
 log = logging.getLogger(__name__)
 
 COMPANION_COMPID = mavlink.MAV_COMP_ID_ONBOARD_COMPUTER  # 191
+
+
+_INT_TYPES = {mavlink.MAV_PARAM_TYPE_UINT8: "<B", mavlink.MAV_PARAM_TYPE_INT8: "<b",
+              mavlink.MAV_PARAM_TYPE_UINT16: "<H", mavlink.MAV_PARAM_TYPE_INT16: "<h",
+              mavlink.MAV_PARAM_TYPE_UINT32: "<I", mavlink.MAV_PARAM_TYPE_INT32: "<i"}
+
+
+def param_value_of(msg, bytewise: bool) -> float:
+    """PARAM_VALUE -> its value. ``bytewise``: an integer parameter's bits sit in the float
+    field (PX4); otherwise the float is the value (ArduPilot's C cast). MAVLink parameter
+    protocol, "Parameter Encoding"."""
+    v = float(msg.param_value)
+    fmt = _INT_TYPES.get(int(msg.param_type))
+    if bytewise and fmt is not None:
+        raw = struct.pack("<f", v)
+        size = struct.calcsize(fmt)
+        return float(struct.unpack(fmt, raw[:size])[0])
+    return v
 
 
 class LinkError(RuntimeError):
@@ -72,6 +91,7 @@ class MavLink:
                  signing_key: bytes | None = None):
         self.url = url
         self.target_system, self.target_component = target_system, target_component
+        self.param_bytewise = False  # set from the heartbeat: how integer parameters are encoded
         self.clock = clock
         self.heartbeat_hz = heartbeat_hz
         self._signing_key = signing_key
@@ -203,7 +223,11 @@ class MavLink:
                 raise LinkError(f"no heartbeat from system {self.target_system} on {self.url} "
                                 f"within {timeout_s} s")
             await asyncio.sleep(0.01)
-        return self.latest["HEARTBEAT"][1]
+        hb = self.latest["HEARTBEAT"][1]
+        # PX4 sends integer parameters bytewise (MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE:
+        # the int32's bits in the float field), ArduPilot C-cast (the value as a float)
+        self.param_bytewise = hb.autopilot == mavlink.MAV_AUTOPILOT_PX4
+        return hb
 
     async def command(self, cmd: int, *params: float, timeout_s: float = 1.0, retries: int = 3):
         """COMMAND_LONG, resent on timeout (confirmation field counting up); raises
@@ -242,7 +266,7 @@ class MavLink:
             while self.clock() - t_req < timeout_s:
                 got = self.latest.get("PARAM_VALUE")
                 if got and got[0] >= t_req and got[1].param_id == name:
-                    v = float(got[1].param_value)
+                    v = param_value_of(got[1], self.param_bytewise)
                     if not math.isfinite(v):
                         raise LinkError(f"parameter {name} is not finite: {v}")
                     return v

@@ -7,6 +7,7 @@ semantics and control. No I/O here: messages in, messages out.
 from __future__ import annotations
 
 import math
+import struct
 from collections import deque
 from dataclasses import dataclass
 
@@ -279,9 +280,16 @@ class AutopilotBase:
         self.armed = False
         self.rate_mem, self.pos_mem = rate_memory(), pos_memory()
 
+    #: PX4 puts an integer parameter's int32 bits in PARAM_VALUE's float (bytewise encoding,
+    #: MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE); ArduPilot casts the value to float
+    PARAM_BYTEWISE = False
+
     def _param_value(self, name: str):
         d = self.params.defs[name]
-        return self.mav.param_value_encode(name.encode(), self.params[name], d.ptype,
+        v = self.params[name]
+        if self.PARAM_BYTEWISE and d.ptype == mavlink.MAV_PARAM_TYPE_INT32:
+            v = struct.unpack("<f", struct.pack("<i", int(v)))[0]
+        return self.mav.param_value_encode(name.encode(), v, d.ptype,
                                            len(self.params.names), self.params.index(name))
 
     def _on_param_read(self, msg) -> list:
@@ -302,8 +310,12 @@ class AutopilotBase:
         if not self._for_me(msg):
             return []
         name = msg.param_id.rstrip("\x00") if isinstance(msg.param_id, str) else msg.param_id.decode().rstrip("\x00")
+        value = float(msg.param_value)
+        d = self.params.defs.get(name)
+        if self.PARAM_BYTEWISE and d is not None and d.ptype == mavlink.MAV_PARAM_TYPE_INT32:
+            value = float(struct.unpack("<i", struct.pack("<f", value))[0])
         try:
-            self.params.set(name, float(msg.param_value))
+            self.params.set(name, value)
         except ParamError as exc:
             self.counters["param_errors"] += 1
             out = [self._text(mavlink.MAV_SEVERITY_WARNING, str(exc))]

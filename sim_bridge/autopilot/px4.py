@@ -64,6 +64,7 @@ DEFAULT_RATES_HZ = {
 
 class Px4Autopilot(AutopilotBase):
     AUTOPILOT = mavlink.MAV_AUTOPILOT_PX4
+    PARAM_BYTEWISE = True
     HOVER_PARAM = "MPC_THR_HOVER"
 
     def __init__(self, allocator: Allocator, gravity_m_s2: float, sysid: int = 1, compid: int = 1,
