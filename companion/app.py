@@ -56,7 +56,13 @@ from companion.link.state import StaleState, StateAssembler
 from companion.mission.payload import with_payload
 from companion.mission.plan import MissionPlan, RunnerState, runner_step
 from companion.model.arm import build_vehicle_model
-from companion.model.frames import quat_wxyz_from_rpy, tilt_rad
+from companion.model.frames import (
+    R_frd2ned,
+    R_from_quat_wxyz,
+    quat_wxyz_from_rpy,
+    rotvec_from_R,
+    tilt_rad,
+)
 from companion.supervisor import (
     Saturation,
     SupervisedMemory,
@@ -72,7 +78,7 @@ PX4_OFFBOARD = 6
 PX4_AUTO, PX4_AUTO_LAND = 4, 6
 PX4_MAIN_MODES = {1: "MANUAL", 2: "ALTCTL", 3: "POSCTL", 4: "AUTO", 5: "ACRO", 6: "OFFBOARD", 7: "STABILIZED"}
 PX4_AUTO_SUB = {1: "READY", 2: "TAKEOFF", 3: "LOITER", 4: "MISSION", 5: "RTL", 6: "LAND"}
-AP_GUIDED_NOGPS, AP_LAND = 20, 9
+AP_GUIDED, AP_GUIDED_NOGPS, AP_LAND = 4, 20, 9
 STATE_MSGS = (mavlink.MAVLINK_MSG_ID_ATTITUDE_QUATERNION, mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED,
               mavlink.MAVLINK_MSG_ID_HIGHRES_IMU)
 LOG_COLUMNS = ("t_ap_s", "t_mission_s", "phase", "controller", "x_m", "y_m", "z_m", "vx_m_s", "vy_m_s", "vz_m_s",
@@ -145,6 +151,7 @@ class FlightSummary:
     outcome: str = "not started"
     cycles: int = 0
     stale_cycles: int = 0
+    stale_before_flight: int = 0  # state incomplete or old before arming (estimator settling)
     mission_start_ap_s: float | None = None
     mission_end_ap_s: float | None = None
     period_ms: Histogram = field(default_factory=Histogram)  # autopilot-time period between cycles
@@ -168,7 +175,8 @@ class FlightSummary:
     def as_dict(self) -> dict:
         p, c, w = self.period_ms, self.compute_ms, self.wall_period_ms
         return {"controller": self.controller, "dialect": self.dialect, "outcome": self.outcome,
-                "cycles": self.cycles, "stale_cycles": self.stale_cycles, "log_rows": self.log_rows,
+                "cycles": self.cycles, "stale_cycles": self.stale_cycles,
+                "stale_before_flight": self.stale_before_flight, "log_rows": self.log_rows,
                 "saturated_cycles": self.saturated_cycles, "airborne_mission_s": self.airborne_mission_s,
                 "forced_disarm": self.forced_disarm, "saturation_cycles": dict(self.saturation_cycles),
                 "stale_episodes": self.stale_episodes,
@@ -176,7 +184,8 @@ class FlightSummary:
                 "mission_start_autopilot_s": self.mission_start_ap_s,
                 "mission_end_autopilot_s": self.mission_end_ap_s,
                 "loop_rate_hz_mean": float(1e3 / p.mean) if p.mean > 0 else None,
-                "period_ms_p50": p.percentile(50), "period_ms_p99": p.percentile(99),
+                "period_ms_p50": p.percentile(50), "period_ms_p99": p.percentile(99), "period_ms_max": p.max,
+                "wall_period_ms_max": w.max,
                 "jitter_ms_p99": p.jitter_percentile(99),
                 "compute_ms_p50": c.percentile(50), "compute_ms_p99": c.percentile(99),
                 "wall_period_ms_p50": w.percentile(50), "wall_period_ms_p99": w.percentile(99),
@@ -193,8 +202,6 @@ class OffboardApp:
         self.baseline = controller == AUTOPILOT_BASELINE
         if not self.baseline and controller not in cfg.controllers:
             raise ValueError(f"controller {controller!r} not in {sorted(cfg.controllers)} ({cfg.path})")
-        if self.baseline and cfg.dialect != "px4":
-            raise ValueError("the autopilot position-hold baseline is for the PX4 dialect")
         if cfg.safety is None:
             raise ValueError(f"{cfg.path}: the companion needs a safety section to fly")
         for kind, _ in drills:
@@ -416,6 +423,11 @@ class OffboardApp:
         link.add_listener(assembler.on_message)
         for mid in STATE_MSGS:
             await link.set_message_interval(mid, self.cfg.control_rate_hz)
+        if self.cfg.dialect == "ardupilot":  # its attitude target, for the rate mapping (RateLoopState)
+            try:
+                await link.set_message_interval(mavlink.MAVLINK_MSG_ID_ATTITUDE_TARGET, self.cfg.control_rate_hz)
+            except LinkError as exc:
+                self._event(f"no ATTITUDE_TARGET stream ({exc}): the attitude target's lead is integrated")
         try:  # a mode switch by the operator shows in the heartbeat: 10 Hz sees it in 0.1 s, not 1 s
             await link.set_message_interval(mavlink.MAVLINK_MSG_ID_HEARTBEAT, 10.0)
         except LinkError as exc:
@@ -529,6 +541,36 @@ class OffboardApp:
                 return reading, "hardware error " + ", ".join(f"ID {i}: {e!r}" for i, e in errs.items())
         return reading, None
 
+    async def _take_over(self, link: MavLink) -> None:
+        """Mode and arming (raises CommandRefused while the firmware refuses). The companion's
+        controllers: PX4 OFFBOARD / ArduCopter GUIDED_NOGPS, then arm. The baseline: the
+        firmware's own take-off and position hold at the take-off point - PX4 AUTO.TAKEOFF to
+        MIS_TAKEOFF_ALT, ArduCopter GUIDED + MAV_CMD_NAV_TAKEOFF (param 7 = altitude)."""
+        ms = self.mission
+        if self.baseline:
+            alt = float(-ms.takeoff.p1[2]) if ms.takeoff is not None else 1.0
+            if self.cfg.dialect == "px4":
+                link.send(link.mav.param_set_encode(link.target_system, link.target_component,
+                                                    b"MIS_TAKEOFF_ALT", alt, mavlink.MAV_PARAM_TYPE_REAL32))
+                if abs(await link.read_param("MIS_TAKEOFF_ALT") - alt) > 1e-3:
+                    raise FlightAborted("MIS_TAKEOFF_ALT could not be set")
+                await link.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1)
+                await link.command(mavlink.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, math.nan, math.nan, math.nan, math.nan)
+                self._event("baseline: armed, AUTO.TAKEOFF; the autopilot holds position")
+            else:
+                await link.command(mavlink.MAV_CMD_DO_SET_MODE, 1, AP_GUIDED)
+                await link.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1)
+                await link.command(mavlink.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, alt)
+                self._event(f"baseline: armed, GUIDED take-off to {alt:.2f} m; the autopilot holds position")
+            return
+        if self.cfg.dialect == "px4":
+            await link.command(mavlink.MAV_CMD_DO_SET_MODE, 1, PX4_OFFBOARD, 0)
+            self._event("OFFBOARD accepted")
+        else:
+            await link.command(mavlink.MAV_CMD_DO_SET_MODE, 1, AP_GUIDED_NOGPS)
+            self._event("GUIDED_NOGPS accepted")
+        await link.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1)
+
     def _drill_due(self, kind: str, tm: float) -> bool:
         for k, (d, t) in enumerate(self.drills):
             if d == kind and tm >= t and k not in self._drills_done:
@@ -583,10 +625,13 @@ class OffboardApp:
             try:
                 meas = assembler.measurement(now)
             except StaleState as exc:
-                self.summary.stale_cycles += 1
-                if phase == "stream":  # idle setpoints carry nothing computed from the state
+                if phase == "stream":  # idle setpoints carry nothing computed from the state;
+                    # a firmware whose estimator has no position yet (ArduCopter before GPS) lands here
+                    self.summary.stale_before_flight += 1
                     _send_idle(link, 0.0)
-                elif self.summary.stale_cycles % 50 == 1:
+                    continue
+                self.summary.stale_cycles += 1
+                if self.summary.stale_cycles % 50 == 1:
                     self._event(f"stale state, no setpoint sent: {exc}")
                 continue
             t0 = self.clock()
@@ -607,30 +652,12 @@ class OffboardApp:
                         self._event(f"arm at start pose {np.round(r.q_rad, 3).tolist()}")
                     elif meas.t_s - t_stream0 > 15.0:
                         raise FlightAborted(f"arm did not reach the start pose: at {np.round(r.q_rad, 3).tolist()}")
-                if arm_ready and self.baseline:
-                    alt = float(-ms.takeoff.p1[2]) if ms.takeoff is not None else 1.0
-                    link.send(link.mav.param_set_encode(link.target_system, link.target_component,
-                                                        b"MIS_TAKEOFF_ALT", alt, mavlink.MAV_PARAM_TYPE_REAL32))
-                    if abs(await link.read_param("MIS_TAKEOFF_ALT") - alt) > 1e-3:
-                        raise FlightAborted("MIS_TAKEOFF_ALT could not be set")
-                    await link.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1)
-                    await link.command(mavlink.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, math.nan, math.nan, math.nan, math.nan)
-                    self._event("baseline: armed, AUTO.TAKEOFF; the autopilot holds position")
-                    phase = "mission"
-                    t_phase = self.clock()
-                    continue
                 if arm_ready and n_stream >= int(1.2 * cfg.control_rate_hz) and meas.t_s >= t_next_try:
                     # > 1 s of setpoints. A firmware still settling (EKF, sensors) refuses the
                     # mode or the arming with its reason: keep streaming and try again each second
                     t_try0 = meas.t_s if t_try0 is None else t_try0
                     try:
-                        if cfg.dialect == "px4":
-                            await link.command(mavlink.MAV_CMD_DO_SET_MODE, 1, PX4_OFFBOARD, 0)
-                            self._event("OFFBOARD accepted")
-                        else:
-                            await link.command(mavlink.MAV_CMD_DO_SET_MODE, 1, AP_GUIDED_NOGPS)
-                            self._event("GUIDED_NOGPS accepted")
-                        await link.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1)
+                        await self._take_over(link)
                     except CommandRefused as exc:
                         if meas.t_s - t_try0 > ARMING_WAIT_S:
                             raise FlightAborted(f"not armable after {ARMING_WAIT_S:.0f} s: {exc}") from exc
@@ -640,10 +667,13 @@ class OffboardApp:
                         t_next_try = meas.t_s + 1.0
                         _send_idle(link, meas.t_s)
                         continue
+                    t_phase = self.clock()
+                    if self.baseline:  # the firmware flies its own take-off and hold from here
+                        phase = "mission"
+                        continue
                     self._event(f"armed {meas.t_s - t_try0:.1f} s after the first try; waiting "
                                 f"{self.spool_s:.1f} s for the motors to spool up")
                     phase = "spool"
-                    t_phase = self.clock()
                     t_spool0 = meas.t_s
                 _send_idle(link, meas.t_s)
                 continue
@@ -751,6 +781,15 @@ class OffboardApp:
             thrust_norm = hover.normalised(out.thrust_n, m_now, g)
             if tm > t_airborne:  # airborne and settled: learn the hover thrust
                 hover = hover.update(thrust_norm, float(vs.acc_ned_m_s2[2]), tilt, g, dt)
+            if rate_model.angle_p.any():
+                # ArduCopter: its attitude target's lead over the vehicle as the firmware reports
+                # it (ATTITUDE_TARGET, AC_AttitudeControl::get_attitude_target_quat), not our
+                # integral of it (which drifts with the gyro bias the EKF removes)
+                at = link.latest.get("ATTITUDE_TARGET")
+                if at is not None and now - at[0] < sf.link_stale_periods * period:
+                    R_t = R_from_quat_wxyz(np.array(at[1].q, dtype=float))
+                    lead = rotvec_from_R(R_frd2ned(meas.rpy_rad).T @ R_t)
+                    ap_state = RateLoopState(ap_state.integ, lead)
             rates_sp, ap_next = rate_model.rates_for_torque(vs.rates_frd_rad_s, out.torque_frd_nm, ap_state, dt)
             if airborne:  # on the ground the autopilots hold their rate integrators at zero
                 ap_state = ap_next

@@ -19,7 +19,7 @@ def add_fly_parser(sub) -> None:
     p.add_argument("--controller", default=None,
                    help="a name from the config's controllers (annb, pid, pid_ff, annb_noff), or "
                         "'autopilot': the autopilot's own position hold flies, the companion moves "
-                        "the arm (PX4; the baseline). Default: the config's")
+                        "the arm (PX4 AUTO.TAKEOFF hold, ArduCopter GUIDED take-off hold; the baseline). Default: the config's")
     p.add_argument("--mavlink", default=None, help="override the config's MAVLink endpoint")
     p.add_argument("--vehicle", default=None,
                    help="override the config's vehicle file (the companion's model), e.g. configs/vehicles/paper_quad.yaml")
@@ -33,8 +33,10 @@ def add_fly_parser(sub) -> None:
                         "freezes); repeatable")
     p.set_defaults(func=_fly)
     t = sub.add_parser("sitl-table", help="one table from several `companion fly` output directories")
-    t.add_argument("dirs", nargs="+")
+    t.add_argument("dirs", nargs="+", help="flight output folders; LABEL=DIR names a row (e.g. 'PX4 quad annb (real)=out/')")
     t.add_argument("--window", default="arm_motion")
+    t.add_argument("--compact", action="store_true",
+                   help="one row per flight: X / Y / Z / yaw RMSE, saturated cycles, outcome")
     t.set_defaults(func=_table)
 
 
@@ -98,11 +100,32 @@ def _fly(args: argparse.Namespace) -> int:
 def _table(args: argparse.Namespace) -> int:
     from companion.flight_results import table_md
 
-    merged, name = {}, "sitl"
+    merged, name, rows = {}, "sitl", []
     for d in args.dirs:
-        r = json.loads((Path(d) / "results.json").read_text())
-        merged.update(r["controllers"])
+        label, _, path = d.rpartition("=")
+        try:
+            r = json.loads((Path(path) / "results.json").read_text())
+        except (OSError, json.JSONDecodeError) as exc:
+            rows.append(f"| {label or path} | - | - | - | - | - | no results ({type(exc).__name__}) |")
+            continue
+        ctrls = r["controllers"]
+        if label:
+            ctrls = {label: next(iter(ctrls.values()))}
+        merged.update(ctrls)
         name = r["scenario"]
+        if args.compact:
+            fl = json.loads((Path(path) / "flight.json").read_text())
+            for c, s in ctrls.items():
+                m = s["metrics"].get(args.window, {})
+                rmse = [f"{m[a]['rmse']:.4f}" if a in m else "-" for a in ("x", "y", "z", "psi")]
+                sat = f"{fl['saturated_cycles']} / {fl['cycles']}"
+                rows.append(f"| {c} | {' | '.join(rmse)} | {sat} | {fl['outcome']} |")
+    if args.compact:
+        print(f"## {name}: RMSE over the window '{args.window}' (truth log)\n")
+        print("| flight | x (m) | y (m) | z (m) | yaw (rad) | saturated cycles | outcome |")
+        print("|---|---|---|---|---|---|---|")
+        print("\n".join(rows))
+        return 0
     print(table_md(name, merged, args.window))
     for c, s in merged.items():
         print(f"{c}: loop {s['loop']['loop_rate_hz_mean']:.1f} Hz, period p99 {s['loop']['period_ms_p99']:.2f} ms, "

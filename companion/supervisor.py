@@ -100,12 +100,13 @@ class Supervisor:
             raise ValueError(f"safety.fallback_controller {fb!r} is not one of the controllers {sorted(self.controllers)}")
         for name, c in self.controllers.items():
             twin = self.safety.arm_fault_controllers.get(name)
-            if c.coupling_model != "none" and twin is None:
+            if c.coupling_model not in ("none", "static") and twin is None:
                 raise ValueError(f"safety.arm_fault_controllers: controller {name!r} feeds the coupling "
                                  f"forward and has no twin without it")
-            if twin is not None and (twin not in self.controllers or self.controllers[twin].coupling_model != "none"):
+            if twin is not None and (twin not in self.controllers
+                                     or self.controllers[twin].coupling_model not in ("none", "static")):
                 raise ValueError(f"safety.arm_fault_controllers: {name!r} -> {twin!r} must name a controller "
-                                 f"with coupling_model none")
+                                 f"with coupling_model none or static")
         if self.controllers[self.safety.fallback_controller].kind != "pid":
             raise ValueError("safety.fallback_controller must be a PID controller (no network to diverge)")
 

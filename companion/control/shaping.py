@@ -14,9 +14,12 @@ from companion.model.coupling import coupling_wrench_exact, coupling_wrench_pape
 from companion.model.frames import R_frd2ned
 from companion.model.inertia import variable_inertia_parameters
 from companion.model.linalg import cross3
-from companion.model.types import CouplingWrench, UavMotion
+from companion.model.types import ArmJointState, CouplingWrench, UavMotion
 
-COUPLING_MODELS = ("paper", "exact", "none")
+#: "static": the paper's form with the joints held still (dq = ddq = 0) at their measured angles:
+#: for an arm frozen after a bus fault, whose servos hold their last goal - its weight and
+#: offset centre of mass still act on the vehicle, but no joint motion can be trusted
+COUPLING_MODELS = ("paper", "exact", "static", "none")
 
 
 def wrap_pi(a: np.ndarray) -> np.ndarray:
@@ -99,7 +102,7 @@ class FeedForward:
 
 def coupling_feedforward(model: VehicleModel, mode: str, state: VehicleState,
                          acc0_ned_m_s2: np.ndarray, R: np.ndarray | None = None) -> FeedForward | None:
-    """The feed-forward of ``mode`` ('paper', 'exact'; None for 'none') for the current
+    """The feed-forward of ``mode`` ('paper', 'exact', 'static'; None for 'none') for the current
     measured attitude, rates and joints. Which accelerations it is then evaluated at is the
     controller's choice (design note 8): never measured ones, see :meth:`FeedForward.at`."""
     if mode == "none":
@@ -108,8 +111,12 @@ def coupling_feedforward(model: VehicleModel, mode: str, state: VehicleState,
         R = R_frd2ned(state.rpy_rad)
     uav = UavMotion(state.rpy_rad, R.T @ state.vel_ned_m_s, state.rates_frd_rad_s,
                     R.T @ acc0_ned_m_s2, np.zeros(3))
-    vip = variable_inertia_parameters(model, state.arm)
-    if mode == "paper":
+    arm = state.arm
+    if mode == "static":
+        z = np.zeros_like(arm.q_rad)
+        arm = ArmJointState(arm.q_rad, z, z)
+    vip = variable_inertia_parameters(model, arm)
+    if mode in ("paper", "static"):
         w0 = coupling_wrench_paper_from_vip(model, uav, vip)
     elif mode == "exact":
         w0 = coupling_wrench_exact(model, uav, state.arm)

@@ -12,10 +12,10 @@ and is cancelled on exit.
 from __future__ import annotations
 
 import asyncio
-import struct
 import logging
 import math
 import os
+import struct
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field

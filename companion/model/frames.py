@@ -109,3 +109,14 @@ def geodetic_from_ned(pos_ned_m: np.ndarray, origin_lat_deg: float, origin_lon_d
 def isa_pressure_hpa(alt_msl_m: float) -> float:
     """International Standard Atmosphere static pressure (hPa) at an altitude (m, < 11 km)."""
     return 1013.25 * (1.0 - 2.25577e-5 * alt_msl_m) ** 5.25588
+
+
+def rotvec_from_R(R: np.ndarray) -> np.ndarray:
+    """Rotation vector (3,) rad of the rotation matrix R (3, 3): axis x angle, angle in [0, pi)."""
+    c = max(-1.0, min(1.0, (float(np.trace(R)) - 1.0) / 2.0))
+    v = np.array((R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]))
+    angle = math.acos(c)
+    s = math.sin(angle)
+    if s < 1e-9:  # identity (a half turn does not occur between an attitude and its target)
+        return 0.5 * v
+    return v * (angle / (2.0 * s))

@@ -10,6 +10,7 @@ controllers:
   pid: ../controllers/pid.yaml
   pid_ff: ../controllers/pid_ff.yaml
   annb_noff: ../controllers/annb_realistic_noff.yaml   # ANNB without the coupling feed-forward
+  annb_frozen: ../controllers/annb_realistic_frozen.yaml   # ANNB with the frozen arm's static coupling (arm faults)
 control_rate_hz: 250                  # Hz; one cycle per fresh ATTITUDE_QUATERNION at this rate
 state_timeout_s: 0.05                 # s; older state is stale: no setpoint is computed from it
 estimator:                            # companion/estimation/estimator.py
@@ -26,7 +27,7 @@ safety:                               # companion/supervisor.py; every key requi
   arm_tracking_limit_rad: 0.3         # rad; |q - q_goal| past this is a failed cycle (a limp or blocked joint)
   arm_timeout_s: 0.01                 # s per Dynamixel transaction (a 4-servo sync read takes ~1 ms at 1 Mbps)
   on_arm_fault: land               # continue: hover on with the arm frozen | land
-  arm_fault_controllers: {annb: annb_noff, pid_ff: pid}   # twins without coupling feed-forward
+  arm_fault_controllers: {annb: annb_frozen, pid_ff: pid}   # twins trusting no joint motion
   fallback_controller: pid            # after a NaN / Inf anywhere in the controller
   max_tilt_rad: 0.6                   # rad (34 deg); past it roll / pitch rates level the vehicle
   max_rates_rad_s: [3.0, 3.0, 1.5]    # rad/s body roll, pitch, yaw

@@ -1,7 +1,8 @@
-# ANNB for the realistic scenario: the paper's gains k1..k12 unchanged; learning rates raised
-# (chosen, not the paper's) because a grasped payload puts ~1 N m on the vehicle that moves
-# with the arm: with the paper's eta the attitude NNs adapt in ~0.3 s x 10 and lag the arm
-# (measured: x RMSE 0.42 m after the grasp with the paper's eta, 0.016 m with these).
+# ANNB for the realistic scenario: the paper's gains k1..k12 unchanged; position learning rates
+# raised (chosen, not the paper's) because a grasped payload puts ~1 N m on the vehicle that
+# moves with the arm. The attitude rates were raised x10 too (emulator: x RMSE 0.42 m after the
+# grasp with the paper's eta, 0.016 m with x10) until real firmware showed x10 unstable through
+# its torque path; they are the paper's again (learning_rates below).
 type: annb
 coupling_model: none             # ANNB without the coupling feed-forward (ablation)
 gains:
@@ -17,13 +18,14 @@ gains:
   k10: 2.5                       # 1/s, pitch rate; paper table
   k11: 9.2                       # 1/s, yaw; paper table
   k12: 3.56                      # 1/s, yaw rate; paper table
-learning_rates:                  # eta_i; paper table x5 (x, y) and x10 (attitude); chosen
+learning_rates:                  # eta_i; paper table x5 (x, y); attitude the paper's (x10 before: see below)
   x: 0.03
   y: 0.03
   z: 0.04
-  phi: 0.3
-  theta: 0.3
-  psi: 0.3
+  phi: 0.03                      # x10 (0.3) adapted faster than the real firmware's torque path answers: on
+  theta: 0.03                    # real ArduCopter the attitude NNs limit-cycled and the hexa fell (abort at 6 s),
+  psi: 0.03                      # on real PX4 the yaw rate sat at its limit 65 % of cycles; with 0.03 both fly
+                                 # (sim-bridge firmware-flight ... paper_sim_short: 2 / 0 saturated cycles)
 rbf:                             # design note 6: not in the paper, all chosen
   nodes_per_dim: 11              # grid of 11 x 11 centres over the normalised (z_odd, z_even) input
   width: 3.0                     # b, normalised units; |S|^2 ~ 100 at the origin

@@ -152,11 +152,11 @@ async def fly(spec: FlightSpec) -> int:
         async with fw:
             rec.argv["firmware"] = fw.command()[0]
             _say(f"{spec.firmware} started in {fw.run_dir} (physics port {fw.ports.physics}, MAVLink {fw.ports.mavlink})")
-            if spec.firmware == "arducopter":  # it listens on SERIAL0 once it is up; the companion connects there
-                port = int(fw.ports.mavlink.rsplit(":", 1)[1])
-                await _wait_for(lambda: b"SERIAL0 on TCP" in (out / "firmware.txt").read_bytes()
-                                or b"Waiting for connection" in (out / "firmware.txt").read_bytes(),
-                                60.0, f"ArduCopter listening on TCP {port}", {"arducopter": fw.proc})
+            # start the companion once the firmware's MAVLink is up (a loaded machine boots PX4 in
+            # 5-20 s; ArduCopter listens on SERIAL0 at once and waits there for its one client)
+            ready = b"SERIAL0 on TCP" if spec.firmware == "arducopter" else b"Startup script returned successfully"
+            await _wait_for(lambda: ready in (out / "firmware.txt").read_bytes(), 120.0,
+                            f"{spec.firmware} start-up ({ready.decode()!r} in firmware.txt)", {spec.firmware: fw.proc})
             companion = await asyncio.create_subprocess_exec(*fly_argv, stdout=asyncio.subprocess.PIPE,
                                                              stderr=asyncio.subprocess.STDOUT,
                                                              stdin=asyncio.subprocess.DEVNULL, env=env)

@@ -71,8 +71,8 @@ def test_arm_fault_twin_keeps_what_the_network_learned(sup):
     smem = s.initial("annb")
     smem = SupervisedMemory("annb", dataclasses.replace(smem.mem, W=smem.mem.W + 0.01))
     twin = s.without_feedforward(smem)
-    assert twin.active == "annb_noff" and twin.mem is smem.mem
-    assert s.controllers["annb_noff"].coupling_model == "none"
+    assert twin.active == "annb_frozen" and twin.mem is smem.mem
+    assert s.controllers["annb_frozen"].coupling_model == "static"
     pid = s.without_feedforward(s.initial("pid_ff"))
     assert pid.active == "pid"
     assert s.without_feedforward(s.initial("pid")).active == "pid"  # nothing to drop

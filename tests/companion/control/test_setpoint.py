@@ -111,3 +111,29 @@ def test_attitude_setpoint_gives_the_wanted_rates():
                        a[0] * b[2] - a[1] * b[3] + a[2] * b[0] + a[3] * b[1],
                        a[0] * b[3] + a[1] * b[2] - a[2] * b[1] + a[3] * b[0]])
         assert_allclose(2 * att_p * np.sign(qe[0]) * qe[1:], w_sp, atol=1e-9)
+
+
+def test_static_coupling_is_the_frozen_arms_weight_whatever_the_joints_did(hexa_model):
+    """coupling_model 'static' (the arm-fault twin): the weight of the arm at its measured pose,
+    no joint motion. At rest and level that is no force beyond the weight (m_s g holds the arm's
+    mass: design.md's F_dis) and the torque of the weight about o, r_omc x m_man g, computed
+    here from the model's centre of mass alone."""
+    from companion.control.shaping import coupling_feedforward
+    from companion.control.types import VehicleState
+    from companion.model.inertia import variable_inertia_parameters
+    from companion.model.types import ArmJointState
+
+    q = np.array([0.4, -0.3, -1.2, 0.5])
+    moving = ArmJointState(q, np.array([1.0, -0.8, 0.6, 0.3]), np.array([3.0, 2.0, -1.0, 0.5]))
+    z3 = np.zeros(3)
+    st = VehicleState(0.0, z3, z3, z3, z3, z3, z3, moving)
+    ff = coupling_feedforward(hexa_model, "static", st, z3)
+    still = ArmJointState(q, np.zeros(4), np.zeros(4))
+    r_omc = variable_inertia_parameters(hexa_model, still).r_omc_frd_m
+    m, g = hexa_model.mass_arm_kg, hexa_model.gravity_m_s2
+    weight = np.array([0.0, 0.0, m * g])  # FRD = NED when level
+    assert_allclose(ff.w0.force_ned_n, z3, atol=1e-9)
+    assert_allclose(ff.w0.torque_frd_nm, np.cross(r_omc, weight), atol=1e-9)
+    # the paper form with the same joints moving differs by the motion terms
+    moving_ff = coupling_feedforward(hexa_model, "paper", st, z3)
+    assert np.linalg.norm(moving_ff.w0.torque_frd_nm - ff.w0.torque_frd_nm) > 1e-3

@@ -103,13 +103,15 @@ def test_arm_bus_failure_freezes_the_arm_drops_the_feedforward_and_holds_positio
     r = analyse("dxl_silent", out, t_fault, "arm fault")
     assert meta["outcome"] == "landed and disarmed"
     assert r["detect_ms"] is not None and r["detect_ms"] < 100, r  # 3 failed cycles
-    assert any("arm frozen" in e and "annb -> annb_noff" in e for _, e in meta["safety_events"])
+    assert any("arm frozen" in e and "annb -> annb_frozen" in e for _, e in meta["safety_events"])
     log, _ = read_flight_log(out / "flight/flight_log.parquet")
     late = log["t_ap_s"] > t_fault + 0.1
-    assert set(log["controller"][late]) == {"annb_noff"}
+    assert set(log["controller"][late]) == {"annb_frozen"}
     # the joints the controller uses are frozen at the last good reading
     assert np.ptp(log["q1_rad"][late]) == 0.0
-    assert r["max_pos_err_m"] < 0.1, r  # bounded: 10 cm with the arm stopped mid-swing (7.6 cm measured)
+    # bounded: 10 cm with the arm stopped mid-swing (1.2 cm measured with the frozen pose's static
+    # coupling; 0.50 m and a mission abort without it at the attitude learning rates real firmware takes)
+    assert r["max_pos_err_m"] < 0.1, r
     assert r["records_lost"] == 0
 
 

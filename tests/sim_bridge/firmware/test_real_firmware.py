@@ -1,0 +1,111 @@
+"""Short flights through the real ArduCopter and PX4 SITL binaries (not our emulator), as a user
+runs them: ``sim-bridge firmware-flight`` starting the physics backend, the firmware in a fresh
+folder and ``companion fly``. Each flight must arm, take off, fly every mission step, land and
+disarm, with no abort and no control-loop gap (the flight log's writer included), and hold X/Y
+within a bound that the torque-path work tightens.
+
+The binaries are found through ``FIRMWARE_DIR`` or the shared folder beside the project; where
+they are absent every test here skips with a message saying so.
+
+Findings each flight guards (issue 15): ArduCopter holds its motors off for 2 s after arming
+(an ANNB flown from arming flipped on spool-up), PX4's validators refuse exactly constant
+sensors, PX4's lockstep runs ahead of a companion outside it unless paced, and the first
+Parquet flush blocked the loop 350-520 ms (real PX4 then flew a stale saturated setpoint).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[3]
+FW = Path(os.environ.get("FIRMWARE_DIR", ROOT.parent / "shared" / "firmware"))
+BIN = {"px4": FW / "px4/bin/px4", "arducopter": FW / "arducopter/arducopter"}
+MISSION = ROOT / "configs/missions/paper_sim_short.yaml"
+PERIOD_MS = 4.0  # companion control period (250 Hz)
+#: X / Y RMSE bound over the arm motion (m); measured 0.016-0.062 m on these flights
+XY_RMSE_BOUND_M = 0.10
+
+pytestmark = [pytest.mark.sitl, pytest.mark.firmware]
+
+
+def _need(fw: str) -> None:
+    if not (BIN[fw].is_file() and os.access(BIN[fw], os.X_OK)):
+        pytest.skip(f"real {fw} SITL binary not found at {BIN[fw]} (set FIRMWARE_DIR to the folder holding "
+                    f"arducopter/arducopter and px4/bin/px4)")
+
+
+def _fly(tmp_path: Path, fw: str, vehicle: str, controller: str, instance: int) -> tuple[Path, dict]:
+    _need(fw)
+    out = tmp_path / f"{fw}_{controller}"
+    cmd = [str(Path(sys.executable).parent / "sim-bridge"), "firmware-flight", fw,
+           str(ROOT / "configs/vehicles" / vehicle), controller, str(MISSION), str(out),
+           "--firmware-dir", str(FW), "--instance", str(instance), "--timeout", "600"]
+    r = subprocess.run(cmd, capture_output=True, text=True, timeout=700, cwd=ROOT)
+    tail = "\n".join((r.stdout + r.stderr).splitlines()[-40:])
+    assert r.returncode == 0, tail
+    flight = json.loads((out / "flight" / "flight.json").read_text())
+    return out, flight
+
+
+def _check_flight(out: Path, flight: dict, controller: str, fw: str) -> dict:
+    events = flight["events"]
+    text = "\n".join(events)
+    assert flight["outcome"] == "landed and disarmed", text
+    if controller != "autopilot":
+        assert any(e.startswith("armed") for e in events), text
+        assert flight["airborne_mission_s"] is not None, text  # took off
+    for step in ("step 2: hover", "step 3: arm_joints", "step 4: land"):
+        assert step in text, f"{step!r} not flown:\n{text}"
+    assert "mission aborted" not in text and "controller fault" not in text, text
+    assert flight["forced_disarm"] is None
+    assert flight["counters"]["log_rows_dropped"] == 0
+    assert flight["log_rows"] == flight["cycles"] > 2000
+    # no loop gap: 99 % of periods within 3 control periods; the worst under 100 ms (a loaded CI
+    # machine schedules late now and then; the Parquet stall this guards was 350-520 ms)
+    assert flight["period_ms_p99"] <= 3 * PERIOD_MS + 0.5, flight["period_ms_p99"]
+    assert flight["period_ms_max"] < 100.0, flight["period_ms_max"]
+    res = json.loads((out / "flight" / "results.json").read_text())["controllers"][controller]
+    m = res["metrics"]["arm_motion"]
+    assert m["x"]["rmse"] < XY_RMSE_BOUND_M and m["y"]["rmse"] < XY_RMSE_BOUND_M, m
+    logs = list((out / "firmware_log").iterdir())
+    assert logs and logs[0].suffix.lower() in (".ulg", ".bin") and logs[0].stat().st_size > 10_000
+    rec = json.loads((out / "firmware_flight.json").read_text())
+    assert rec["exit_codes"]["firmware_before_stop"] is None  # the firmware ran to the end
+    return m
+
+
+@pytest.mark.parametrize("controller", ["annb", "pid"])
+def test_px4_quad_real_firmware_short_flight(tmp_path, controller):
+    out, flight = _fly(tmp_path, "px4", "paper_quad.yaml", controller, instance=3)
+    _check_flight(out, flight, controller, "px4")
+    fw = flight["firmware"]
+    assert fw["mixer"].startswith("PX4 pseudo-inverse over CA_ROTOR0..3")
+    assert fw["cautions"] == []  # the parameter file removes what the companion cannot invert
+    # 1 s after arming (COM_SPOOLUP_TIME) + margin before the mission clock starts
+    assert any("waiting 1.5 s for the motors" in e for e in flight["events"])
+
+
+@pytest.mark.parametrize("controller", ["annb", "pid"])
+def test_arducopter_hexa_real_firmware_short_flight(tmp_path, controller):
+    out, flight = _fly(tmp_path, "arducopter", "paper_hexa.yaml", controller, instance=3)
+    _check_flight(out, flight, controller, "arducopter")
+    fw = flight["firmware"]
+    assert fw["mixer"] == "ArduPilot matrix, FRAME_CLASS 2 FRAME_TYPE 1" and fw["cautions"] == []
+    # ARMING_DELAY_SEC 2 s + MOT_SPOOL_TIME 0.5 s + margin: no mission clock while the motors are off
+    assert any("waiting 3.0 s for the motors" in e for e in flight["events"])
+    assert flight["airborne_mission_s"] < 3.0
+
+
+def test_arducopter_firmware_hold_baseline(tmp_path):
+    """ArduCopter's own position hold (GUIDED take-off, then it holds) with the arm moving: the
+    baseline every firmware row carries beside ANNB and PID."""
+    out, flight = _fly(tmp_path, "arducopter", "paper_hexa.yaml", "autopilot", instance=4)
+    assert any("GUIDED take-off to 1.00 m" in e for e in flight["events"])
+    m = json.loads((out / "flight" / "results.json").read_text())["controllers"]["autopilot"]["metrics"]["arm_motion"]
+    assert flight["outcome"] == "landed and disarmed" and m["z"]["rmse"] < 0.1, m
