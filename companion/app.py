@@ -393,7 +393,8 @@ class OffboardApp:
                 self._event(f"MAVLink signing on (key {fingerprint(key)})")
             with ParquetFlightLog(self.out / "flight_log.parquet", LOG_COLUMNS, ("phase", "controller"),
                                   self._metadata()) as self.log:
-                async with MavLink(self.cfg.mavlink, clock=self.clock, signing_key=key) as link:
+                async with MavLink(self.cfg.mavlink, target_system=self.cfg.target_system, clock=self.clock,
+                                   signing_key=key) as link:
                     self._link = link
                     link.add_listener(self._on_message)
                     try:

@@ -32,6 +32,7 @@ class CompanionConfig:
     set_guided_options: bool
     setpoint_mode: str = "rates"  # "rates" (body rates + thrust) | "attitude" (attitude + thrust)
     safety: SafetyConfig | None = None
+    target_system: int = 1  # the autopilot's MAVLink system id (PX4 SITL instance N: N + 1)
 
 
 def load_companion_config(path: str | Path) -> CompanionConfig:
@@ -41,7 +42,7 @@ def load_companion_config(path: str | Path) -> CompanionConfig:
         raise doc.error((), "expected a mapping at the top level")
     r.unknown_keys((), ("dialect", "mavlink", "arm_port", "vehicle", "controller", "controllers",
                         "control_rate_hz", "state_timeout_s", "estimator", "set_guided_options",
-                        "setpoint_mode", "safety"))
+                        "setpoint_mode", "safety", "target_system"))
     base = Path(path).resolve().parent
     controllers = {n: load_controller_params(base / r.string(("controllers", n)))
                    for n in r.mapping(("controllers",))}
@@ -69,6 +70,7 @@ def load_companion_config(path: str | Path) -> CompanionConfig:
         set_guided_options=sgo,
         setpoint_mode=r.string(("setpoint_mode",), choices=("rates", "attitude")) if r.has(("setpoint_mode",)) else "rates",
         safety=safety,
+        target_system=int(r.number(("target_system",), positive=True, maximum=255)) if r.has(("target_system",)) else 1,
     )
 
 

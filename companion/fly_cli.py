@@ -24,6 +24,9 @@ def add_fly_parser(sub) -> None:
     p.add_argument("--vehicle", default=None,
                    help="override the config's vehicle file (the companion's model), e.g. configs/vehicles/paper_quad.yaml")
     p.add_argument("--arm-port", default=None, help="override the config's arm serial port")
+    p.add_argument("--sysid", type=int, default=None,
+                   help="the autopilot's MAVLink system id (default: the config's target_system, else 1; "
+                        "PX4 SITL instance N has N + 1)")
     p.add_argument("--no-arm", action="store_true", help="fly without the arm bus")
     p.add_argument("--truth-log", default=None, help="the bridge's --log CSV: write results.json/table.md")
     p.add_argument("--out", required=True, help="output directory")
@@ -71,6 +74,11 @@ def _fly(args: argparse.Namespace) -> int:
         changes["mavlink"] = args.mavlink
     if args.arm_port:
         changes["arm_port"] = args.arm_port
+    if args.sysid is not None:
+        if not 1 <= args.sysid <= 255:
+            print(f"error: --sysid must be 1-255, got {args.sysid}", file=sys.stderr)
+            return 2
+        changes["target_system"] = args.sysid
     if args.no_arm:
         changes["arm_port"] = None
     cfg = dataclasses.replace(cfg, **changes)

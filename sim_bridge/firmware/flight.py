@@ -134,7 +134,8 @@ async def fly(spec: FlightSpec) -> int:
     fly_argv = [str(bridge / "companion"), "fly", "--config", str(cfg), "--vehicle", str(spec.vehicle),
                 "--mission", str(spec.mission), "--controller", spec.controller, "--mavlink", fw.ports.mavlink,
                 "--arm-port", str(out / "omx"), "--truth-log", str(out / "truth.csv"), "--out", str(out / "flight"),
-                *spec.fly_args]
+                # PX4 SITL sets MAV_SYS_ID to instance + 1 (rcS); ArduCopter keeps SYSID_THISMAV 1
+                "--sysid", str(spec.instance + 1 if spec.firmware == "px4" else 1), *spec.fly_args]
     rec.argv = {"physics": phys_argv, "firmware": fw.command()[0] if spec.firmware == "arducopter" else None,
                 "companion": fly_argv}
     t0 = time.monotonic()

@@ -234,3 +234,39 @@ def test_official_robotis_sdk_against_virtual_servos(tmp_path):
     finally:
         stop.set()
         th.join(5)
+
+
+def test_official_sdk_after_an_idle_bus_gets_its_reply_in_time(tmp_path):
+    """A real XM430 answers within its return delay however long the bus was idle. The virtual
+    servos used to catch their 1 kHz model up inside the request: after 0.3 s of silence the
+    SDK's ~34 ms packet timeout expired (COMM_RX_TIMEOUT), and a 4-servo GroupSyncRead after 3 s
+    failed the same way. Run as a user runs it: `sim-bridge dxl --pty` in its own process."""
+    import subprocess
+    import sys
+    import time
+
+    dxl = pytest.importorskip("dynamixel_sdk")
+    path = tmp_path / "omx_idle"
+    srv = subprocess.Popen([sys.executable, "-m", "sim_bridge.cli", "dxl", "--pty", str(path), "--return-delay-us", "0"],
+                           stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + 30
+        while not path.is_symlink() and time.monotonic() < deadline:
+            time.sleep(0.05)
+        port = dxl.PortHandler(str(path))
+        assert port.openPort() and port.setBaudRate(1_000_000)
+        ph = dxl.PacketHandler(2.0)
+        gsr = dxl.GroupSyncRead(port, ph, 132, 4)
+        for i in (11, 12, 13, 14):
+            assert gsr.addParam(i)
+        results = []
+        for idle_s in (0.1, 0.3, 0.6, 1.5, 3.0):
+            time.sleep(idle_s)
+            _, res, err = ph.read4ByteTxRx(port, 11, 132)
+            time.sleep(idle_s)
+            results.append((idle_s, res, err, gsr.txRxPacket()))
+        port.closePort()
+    finally:
+        srv.terminate()
+        srv.communicate(timeout=10)
+    assert all(r[1:] == (dxl.COMM_SUCCESS, 0, dxl.COMM_SUCCESS) for r in results), results
