@@ -9,6 +9,7 @@ set raw so bytes pass unchanged. Time: by default the servos advance on the inje
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import logging
 import os
 import time
@@ -20,6 +21,8 @@ from arm_driver.protocol import StreamParser
 from sim_bridge.dxl.bus import VirtualDxlBus
 
 log = logging.getLogger(__name__)
+#: the servo models are advanced this often between requests (real-time clock only)
+ADVANCE_PERIOD_S = 0.005
 
 
 class PtyDxlServer:
@@ -34,6 +37,7 @@ class PtyDxlServer:
         self._loop: asyncio.AbstractEventLoop | None = None
         self._t0: float | None = None
         self._pending: set[asyncio.TimerHandle] = set()
+        self._ticker: asyncio.Task | None = None
 
     async def __aenter__(self) -> PtyDxlServer:
         self._master, self._slave = os.openpty()
@@ -49,9 +53,23 @@ class PtyDxlServer:
         self._loop.add_reader(self._master, self._on_readable)
         if self.clock is not None:
             self._t0 = self.clock()
+            # the servos run on their own clock, not only when asked: after an idle bus the
+            # reply must not wait for seconds of model catch-up (0.3 s idle made the official
+            # SDK time out; a real XM430 answers within its return delay whatever came before)
+            self._ticker = asyncio.create_task(self._tick(), name=f"dxl servos {self.link_path.name}")
         return self
 
+    async def _tick(self) -> None:
+        while True:
+            await asyncio.sleep(ADVANCE_PERIOD_S)
+            self.bus.advance_to(self.clock() - self._t0)
+
     async def __aexit__(self, *exc) -> None:
+        if self._ticker is not None:
+            self._ticker.cancel()
+            with contextlib.suppress(asyncio.CancelledError):
+                await self._ticker
+            self._ticker = None
         for h in self._pending:
             h.cancel()
         if self._master is not None:
