@@ -96,8 +96,14 @@ class ArduCopterAutopilot(AutopilotBase):
     def _setpoint_in_use(self) -> bool:
         return self.mode in GUIDED_MODES
 
+    def _guided_position(self) -> bool:
+        """GUIDED flying its own position target (a take-off, then holding where it ended) because
+        no attitude target ever came: ModeGuided's position sub-mode (mode_guided.cpp pos_control_run)."""
+        return self.mode == GUIDED and self.setpoint is None
+
     def runs_autonomously(self) -> bool:
-        return self.mode in (LAND, LOITER, RTL) or (self.mode == ALT_HOLD and self.failsafe is not None)
+        return (self.mode in (LAND, LOITER, RTL) or (self.mode == ALT_HOLD and self.failsafe is not None)
+                or self._guided_position())
 
     def _auto_disarm_due(self, t: float) -> bool:
         return self.mode == LAND and t - self.landed_since >= LAND_DISARM_DELAY_S
@@ -171,6 +177,8 @@ class ArduCopterAutopilot(AutopilotBase):
         self.failsafe = None
         self.att_target = None
         if mode != self.mode:
+            self.setpoint = None  # a new mode starts without the old mode's targets (ModeGuided::init)
+        if mode != self.mode:
             self.pos_mem = pos_memory()
             self.vz_hold_i = 0.0
         self.mode = mode
@@ -208,7 +216,7 @@ class ArduCopterAutopilot(AutopilotBase):
                 self.att_target = None
                 rate_sp = attitude_to_rates(q_sp, q, inner)
             self.last_q_sp = q_sp
-        elif self.mode in GUIDED_MODES and self.takeoff_z is None:
+        elif self.mode in GUIDED_MODES and self.takeoff_z is None and not self._guided_position():
             # GUID_TIMEOUT: level, hold the altitude (climb rate 0), stay in the mode
             q_sp = quat_from_z_axis_yaw(np.array([0.0, 0.0, 1.0]), self._yaw)
             thrust = self._climb_rate_thrust(0.5, q_sp, posg, dt_s)
