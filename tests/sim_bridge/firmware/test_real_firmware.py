@@ -40,13 +40,14 @@ def _need(fw: str) -> None:
                     f"arducopter/arducopter and px4/bin/px4)")
 
 
-def _fly(tmp_path: Path, fw: str, vehicle: str, controller: str, instance: int) -> tuple[Path, dict]:
+def _fly(tmp_path: Path, fw: str, vehicle: str, controller: str, instance: int,
+         speed: float = 1.0) -> tuple[Path, dict]:
     _need(fw)
     out = tmp_path / f"{fw}_{controller}"
     cmd = [str(Path(sys.executable).parent / "sim-bridge"), "firmware-flight", fw,
            str(ROOT / "configs/vehicles" / vehicle), controller, str(MISSION), str(out),
-           "--firmware-dir", str(FW), "--instance", str(instance), "--timeout", "600"]
-    r = subprocess.run(cmd, capture_output=True, text=True, timeout=700, cwd=ROOT)
+           "--firmware-dir", str(FW), "--instance", str(instance), "--timeout", "900", "--speed", str(speed)]
+    r = subprocess.run(cmd, capture_output=True, text=True, timeout=1000, cwd=ROOT)
     tail = "\n".join((r.stdout + r.stderr).splitlines()[-40:])
     assert r.returncode == 0, tail
     flight = json.loads((out / "flight" / "flight.json").read_text())
@@ -82,7 +83,9 @@ def _check_flight(out: Path, flight: dict, controller: str, fw: str) -> dict:
 
 @pytest.mark.parametrize("controller", ["annb", "pid"])
 def test_px4_quad_real_firmware_short_flight(tmp_path, controller):
-    out, flight = _fly(tmp_path, "px4", "paper_quad.yaml", controller, instance=3)
+    # half real time: PX4 does not wait for the companion, and with two CPU hogs beside it the
+    # companion's 250 Hz loop fell to 140 Hz at real time (period p99 16 ms); the demo flies 1x
+    out, flight = _fly(tmp_path, "px4", "paper_quad.yaml", controller, instance=3, speed=0.5)
     _check_flight(out, flight, controller, "px4")
     fw = flight["firmware"]
     assert fw["mixer"].startswith("PX4 pseudo-inverse over CA_ROTOR0..3")
