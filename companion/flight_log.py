@@ -7,6 +7,8 @@ the companion by hundreds of MB. Rows go to disk as they are produced (a Parquet
 
 from __future__ import annotations
 
+import queue
+import threading
 from pathlib import Path
 
 import numpy as np
@@ -109,8 +111,6 @@ class ParquetFlightLog:
 
     def __enter__(self) -> ParquetFlightLog:
         import json
-        import queue
-        import threading
 
         import pyarrow as pa
         import pyarrow.parquet as pq
@@ -156,8 +156,6 @@ class ParquetFlightLog:
             self._hand_over()
 
     def _hand_over(self) -> None:
-        import queue
-
         if self._k == 0:
             return
         batch = (self._num[:self._k], self._text)
@@ -199,8 +197,6 @@ class ParquetFlightLog:
         if self._writer is None:
             return
         self._hand_over()
-        import queue
-
         while self._thread.is_alive():  # the sentinel goes after every batch: all are written
             try:
                 self._queue.put(None, timeout=0.1)

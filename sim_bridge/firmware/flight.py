@@ -136,8 +136,7 @@ async def fly(spec: FlightSpec) -> int:
                 "--arm-port", str(out / "omx"), "--truth-log", str(out / "truth.csv"), "--out", str(out / "flight"),
                 # PX4 SITL sets MAV_SYS_ID to instance + 1 (rcS); ArduCopter keeps SYSID_THISMAV 1
                 "--sysid", str(spec.instance + 1 if spec.firmware == "px4" else 1), *spec.fly_args]
-    rec.argv = {"physics": phys_argv, "firmware": fw.command()[0] if spec.firmware == "arducopter" else None,
-                "companion": fly_argv}
+    rec.argv = {"physics": phys_argv, "firmware": None, "companion": fly_argv}  # firmware: once laid out
     t0 = time.monotonic()
     physics = companion = None
     rc = 3
