@@ -15,7 +15,8 @@ BIN = Path(sys.executable).parent
 pytestmark = pytest.mark.sitl
 
 
-def _fly(tmp_path: Path, dialect: str, controller: str) -> tuple[dict, dict, subprocess.CompletedProcess]:
+def _fly(tmp_path: Path, dialect: str, controller: str,
+         bridge_args: tuple[str, ...] = ()) -> tuple[dict, dict, subprocess.CompletedProcess]:
     port = random.randint(20000, 40000)
     tmp_path.mkdir(parents=True, exist_ok=True)
     pty = tmp_path / "omx"
@@ -25,7 +26,7 @@ def _fly(tmp_path: Path, dialect: str, controller: str) -> tuple[dict, dict, sub
         [str(BIN / "sim-bridge"), "run", "--vehicle", str(ROOT / "configs/vehicles/paper_hexa.yaml"),
          "--dialect", dialect, "--lockstep", "--mavlink", f"udpout:127.0.0.1:{port}",
          "--arm-pty", str(pty), "--log", str(truth),
-         "--sensors", str(ROOT / "configs/sensors/realistic.yaml")],
+         "--sensors", str(ROOT / "configs/sensors/realistic.yaml"), *bridge_args],
         cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     try:
         t0 = time.monotonic()
@@ -118,3 +119,13 @@ def test_operator_mode_switch_is_respected_at_once(tmp_path):
     flight = json.loads((tmp_path / "f" / "flight.json").read_text())
     assert flight["outcome"].startswith("operator took control"), out[-2000:]
     assert comp.returncode == 1
+
+
+def test_a_land_that_never_disarms_ends_in_the_companions_own_disarm(tmp_path):
+    """Issue 15 finding 8: after a crash real ArduCopter's LAND never disarmed and the companion
+    waited 120 s. Here the emulated PX4's auto-disarm is off (COM_DISARM_LAND -1): the companion
+    disarms itself once the vehicle has stood still on the ground for 5 s, and says why."""
+    _, flight, _ = _fly(tmp_path, "px4", "pid", ("--param", "COM_DISARM_LAND=-1"))
+    assert flight["outcome"].startswith("landed and disarmed by the companion"), flight["outcome"]
+    assert "5 s after touch-down" in flight["forced_disarm"]
+    assert any(e.startswith("disarming: on the ground") for _, e in flight["safety_events"])
