@@ -10,6 +10,7 @@ controllers:
   pid: ../controllers/pid.yaml
   pid_ff: ../controllers/pid_ff.yaml
   annb_noff: ../controllers/annb_realistic_noff.yaml   # ANNB without the coupling feed-forward
+  annb_exact: ../controllers/annb_realistic_exact.yaml   # ANNB with the exact Newton-Euler coupling instead of the paper form
   annb_frozen: ../controllers/annb_realistic_frozen.yaml   # ANNB with the frozen arm's static coupling (arm faults)
 control_rate_hz: 250                  # Hz; one cycle per fresh ATTITUDE_QUATERNION at this rate
 state_timeout_s: 0.05                 # s; older state is stale: no setpoint is computed from it

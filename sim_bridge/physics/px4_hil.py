@@ -67,13 +67,19 @@ def hil_sensor(mav: mavlink.MAVLink, t_s: float, vm: VehicleMeasurement, geo: Ge
                                  isa_pressure_hpa(alt), 0.0, alt, 25.0, HIL_SENSOR_ALL_FIELDS, 0)
 
 
-def hil_gps(mav: mavlink.MAVLink, t_s: float, vm: VehicleMeasurement, geo: Geo):
+def hil_gps(mav: mavlink.MAVLink, t_s: float, vm: VehicleMeasurement, geo: Geo, accuracy_m: float = 0.3):
+    """``accuracy_m``: the receiver's own 1-sigma position accuracy, sent as eph / epv (cm).
+    PX4's simulator_mavlink turns them into ``sensor_gps.eph / epv`` (m) and EKF2 weighs each
+    fix by ``constrain(hacc, max(EKF2_GPS_P_NOISE, 0.01), ...)`` (``gps_fusion.cpp``
+    ``fuseGpsVelPos``): a receiver that reports 0.3 m for a 5 mm fix makes the EKF lean on
+    its IMU and wander by a centimetre."""
+    acc_cm = max(1, min(65534, int(round(accuracy_m * 100.0))))
     lat, lon, alt = geodetic_from_ned(vm.pos_ned_m, geo.lat_deg, geo.lon_deg, geo.alt_m)
     vn, ve, vd = (float(v) for v in vm.vel_ned_m_s)
     ground = math.hypot(vn, ve)
     cog = int(round(math.degrees(math.atan2(ve, vn)) % 360.0 * 100)) % 36000 if ground > 0.05 else 65535
     return mav.hil_gps_encode(int(round(t_s * 1e6)), 3, int(round(lat * 1e7)), int(round(lon * 1e7)),
-                              int(round(alt * 1000)), 30, 40, int(round(ground * 100)),
+                              int(round(alt * 1000)), acc_cm, acc_cm, int(round(ground * 100)),
                               int(round(vn * 100)), int(round(ve * 100)), int(round(vd * 100)), cog, 16, 0, 0)
 
 

@@ -166,6 +166,10 @@ class Px4HilServer:
         self.core, self.host, self.port = core, host, port
         self.dt_s = 1.0 / rate_hz
         self.gps_period_s, self.gt_period_s = 1.0 / gps_rate_hz, 1.0 / ground_truth_rate_hz
+        # the fix's accuracy as a receiver reports it: the position channel's own noise (a
+        # noise-free fix still says 1 cm, the field's resolution)
+        sens = core.cfg.sensors
+        self.gps_accuracy_m = max(0.01, sens.position.noise_std if sens is not None else 0.0)
         self.truth_log = truth_log
         self.clock = clock
         self.stats = HilStats()
@@ -206,7 +210,7 @@ class Px4HilServer:
         out = [px4_hil.hil_sensor(mav, t, vm, self.geo)]
         self.stats.sensors_out += 1
         if t >= self._next_gps - 1e-9:
-            out.append(px4_hil.hil_gps(mav, t, vm, self.geo))
+            out.append(px4_hil.hil_gps(mav, t, vm, self.geo, self.gps_accuracy_m))
             self._next_gps = t + self.gps_period_s
             self.stats.gps_out += 1
         if t >= self._next_gt - 1e-9:
