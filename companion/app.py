@@ -328,7 +328,10 @@ class OffboardApp:
             i = await read([f"ATC_RAT_{a}_I" for a in ax])
             k = np.ones(3)
             lim = await read([f"ATC_RAT_{a}_IMAX" for a in ax])
-            rmax = np.radians([360.0, 360.0, 200.0])
+            # AC_AttitudeControl.cpp ang_vel_limit(): ATC_RATE_R/P/Y_MAX deg/s, 0 = no limit; the
+            # companion's own safety limit (max_rates_rad_s) still applies
+            rmax = np.radians(await read([f"ATC_RATE_{a}_MAX" for a in ("R", "P", "Y")]))
+            rmax = np.where(rmax > 0, rmax, np.inf)
             angle_p = await read([f"ATC_ANG_{a}_P" for a in ax])
             fc, ft = int(await link.read_param("FRAME_CLASS")), int(await link.read_param("FRAME_TYPE"))
             try:
@@ -357,6 +360,9 @@ class OffboardApp:
         self.spool_s += SPOOL_MARGIN_S
         hover_name = "MPC_THR_HOVER" if self.cfg.dialect == "px4" else "MOT_THST_HOVER"
         self.autopilot_hover = await link.read_param(hover_name)
+        # the rate limits a setpoint meets: the firmware's and the companion's own, the lower
+        self.firmware_facts["rate_limits_rad_s"] = np.minimum(
+            rmax, np.asarray(self.cfg.safety.max_rates_frd_rad_s, dtype=float)).tolist()
         self.firmware_facts.update({"rate_p": p.tolist(), "rate_i": i.tolist(), "rate_k": k.tolist(),
                                     "torque_per_unit_nm": np.round(g, 5).tolist(), "angle_p": angle_p.tolist(),
                                     hover_name: self.autopilot_hover, "cautions": cautions})

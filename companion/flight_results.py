@@ -14,9 +14,29 @@ from companion.flight_log import columns_of_table, read_flight_log
 
 AXES = ("x", "y", "z", "phi", "theta", "psi")
 #: what the error tables read of the two logs (not all of it: a 30-minute flight is 450 000 rows)
-TRUTH_COLUMNS = ("t_s", "x_ned_m", "y_ned_m", "z_ned_m", "roll_rad", "pitch_rad", "yaw_rad")
+TRUTH_COLUMNS = ("t_s", "x_ned_m", "y_ned_m", "z_ned_m", "vx_ned_m_s", "vy_ned_m_s", "vz_ned_m_s",
+                 "roll_rad", "pitch_rad", "yaw_rad")
 LOG_COLUMNS_USED = ("t_ap_s", "t_mission_s", "ref_x_m", "ref_y_m", "ref_z_m", "roll_d_rad", "pitch_d_rad",
-                    "yaw_d_rad")
+                    "yaw_d_rad", "x_m", "y_m", "z_m", "vx_m_s", "vy_m_s", "vz_m_s",
+                    "p_sp_rad_s", "q_sp_rad_s", "r_sp_rad_s")
+#: the estimate's axes: the autopilot's position (m) and velocity (m/s) estimate against the truth
+EST_AXES = ("x", "y", "z", "vx", "vy", "vz")
+RATE_AXES = ("p", "q", "r")
+
+
+def setpoint_quality(rates_sp: np.ndarray, limits_rad_s: np.ndarray | None) -> dict:
+    """Per body axis (FRD p, q, r) of the rate setpoints sent (n, 3) rad/s, one row per cycle:
+    the fraction of cycles at the rate limit (``|w_sp| >= 0.999 limit``; None without limits)
+    and the RMS change per cycle (rad/s): what a vehicle's motors and its rate loop are asked
+    to follow."""
+    out = {}
+    d = np.diff(rates_sp, axis=0)
+    for i, ax in enumerate(RATE_AXES):
+        at = (float(np.mean(np.abs(rates_sp[:, i]) >= 0.999 * limits_rad_s[i]))
+              if limits_rad_s is not None and len(rates_sp) else None)
+        out[ax] = {"at_limit_fraction": at,
+                   "rms_change_per_cycle_rad_s": float(np.sqrt(np.mean(d[:, i] ** 2))) if len(d) else 0.0}
+    return out
 
 
 def _read_csv(path: Path, columns: tuple[str, ...] | None = None) -> dict[str, np.ndarray]:
@@ -62,14 +82,29 @@ def flight_metrics(truth_csv: Path, flight_dir: Path, windows: dict[str, tuple[f
     att_d = np.stack([fl["roll_d_rad"][k], fl["pitch_d_rad"][k], fl["yaw_d_rad"][k]], axis=1)
     att = np.stack([tr["roll_rad"], tr["pitch_rad"], tr["yaw_rad"]], axis=1)
     e = np.hstack((pos - ref, (att - att_d + np.pi) % (2 * np.pi) - np.pi))
-    metrics = {}
+    # the autopilot's estimate (what the companion flew on) against the truth: a truth error
+    # that the estimate does not see is the estimator's, not the controller's
+    est = np.stack([fl[c][k] for c in ("x_m", "y_m", "z_m", "vx_m_s", "vy_m_s", "vz_m_s")], axis=1)
+    true = np.stack([tr[c] for c in ("x_ned_m", "y_ned_m", "z_ned_m", "vx_ned_m_s", "vy_ned_m_s", "vz_ned_m_s")],
+                    axis=1)
+    e_est = est - true
+    sp = np.stack([fl["p_sp_rad_s"], fl["q_sp_rad_s"], fl["r_sp_rad_s"]], axis=1)
+    lim = (meta.get("firmware") or {}).get("rate_limits_rad_s")
+    lim = np.asarray(lim, dtype=float) if lim else None
+    metrics, estimate, setpoints = {}, {}, {}
     for name, (a, b) in windows.items():
         m = (tm >= a) & (tm <= b)
         if m.any():
             ea = np.abs(e[m])
             metrics[name] = {ax: {"mean": float(ea[:, i].mean()), "max": float(ea[:, i].max()),
                                   "rmse": float(np.sqrt((e[m, i] ** 2).mean()))} for i, ax in enumerate(AXES)}
-    return {"metrics": metrics, "loop": {k: meta[k] for k in ("loop_rate_hz_mean", "period_ms_p99",
+            estimate[name] = {ax: {"mean": float(e_est[m, i].mean()),
+                                   "rmse": float(np.sqrt((e_est[m, i] ** 2).mean()))}
+                              for i, ax in enumerate(EST_AXES)}
+        ml = (fl["t_mission_s"] >= a) & (fl["t_mission_s"] <= b)
+        if ml.any():
+            setpoints[name] = setpoint_quality(sp[ml], lim)
+    return {"metrics": metrics, "estimate_error": estimate, "setpoints": setpoints, "loop": {k: meta[k] for k in ("loop_rate_hz_mean", "period_ms_p99",
                                                                "jitter_ms_p99", "compute_ms_p50",
                                                                "compute_ms_p99", "cycles", "stale_cycles")},
             "outcome": meta["outcome"], "coupling_model": meta.get("coupling_model")}

@@ -114,7 +114,7 @@ def _table(args: argparse.Namespace) -> int:
         try:
             r = json.loads((Path(path) / "results.json").read_text())
         except (OSError, json.JSONDecodeError) as exc:
-            rows.append(f"| {label or path} | - | - | - | - | - | no results ({type(exc).__name__}) |")
+            rows.append(f"| {label or path} | - | - | - | - | - | - | - | no results ({type(exc).__name__}) |")
             continue
         ctrls = r["controllers"]
         if label:
@@ -126,12 +126,18 @@ def _table(args: argparse.Namespace) -> int:
             for c, s in ctrls.items():
                 m = s["metrics"].get(args.window, {})
                 rmse = [f"{m[a]['rmse']:.4f}" if a in m else "-" for a in ("x", "y", "z", "psi")]
+                est = s.get("estimate_error", {}).get(args.window, {})
+                est_xy = (f"{est['x']['rmse']:.4f} / {est['y']['rmse']:.4f}" if est else "-")
+                sp = s.get("setpoints", {}).get(args.window, {})
+                at = [sp[a]["at_limit_fraction"] for a in ("p", "q", "r")] if sp else []
+                at_s = f"{100 * max(at):.1f}" if at and None not in at else "-"
                 sat = f"{fl['saturated_cycles']} / {fl['cycles']}"
-                rows.append(f"| {c} | {' | '.join(rmse)} | {sat} | {fl['outcome']} |")
+                rows.append(f"| {c} | {' | '.join(rmse)} | {est_xy} | {at_s} | {sat} | {fl['outcome']} |")
     if args.compact:
         print(f"## {name}: RMSE over the window '{args.window}' (truth log)\n")
-        print("| flight | x (m) | y (m) | z (m) | yaw (rad) | saturated cycles | outcome |")
-        print("|---|---|---|---|---|---|---|")
+        print("| flight | x (m) | y (m) | z (m) | yaw (rad) | estimate error x / y (m) | at a rate limit (% cycles) "
+              "| saturated cycles | outcome |")
+        print("|---|---|---|---|---|---|---|---|---|")
         print("\n".join(rows))
         return 0
     print(table_md(name, merged, args.window))

@@ -402,11 +402,30 @@ async def test_px4_lockstep_free_fall_then_hover_with_sensor_fields_per_spec():
             assert_allclose(core.state.vel_ned_m_s[2], vz, atol=1e-6)  # velocity held
             gps = await px4.next("HIL_GPS")
             assert gps.fix_type == 3 and abs(gps.lat - 473977420) <= 1 and abs(gps.lon - 85455940) <= 1
+            # an exact fix still reports the field's 1 cm resolution as its accuracy
+            assert (gps.eph, gps.epv) == (1, 1)
             gt = await px4.next("HIL_STATE_QUATERNION")
             assert_allclose(gt.vz, vz * 100, atol=1.0)  # cm/s
             assert server.stats.free_frames == free  # lockstep: nothing stepped on its own
         finally:
             await px4.close()
+
+
+def test_px4_gps_reports_the_accuracy_of_the_sensor_model():
+    """EKF2 weighs a fix by the eph it reports (gps_fusion.cpp: constrain(hacc, max(EKF2_GPS_P_NOISE,
+    0.01), ...)); a receiver saying 0.3 m for a 5 mm fix made PX4's estimate wander ~1 cm."""
+    from sim_bridge.physics import px4_hil
+    from sim_bridge.plant.sensors import Channel, SensorConfig
+
+    v = light_arm(HEXA)
+    for noise_m, want_cm in ((0.005, 1), (0.05, 5), (1.234, 123)):
+        sens = SensorConfig(position=Channel(noise_std=noise_m))
+        core = PhysicsCore(PhysicsConfig(v, "px4", sensors=sens, ground=False))
+        server = Px4HilServer(core, "127.0.0.1", 0)
+        assert_allclose(server.gps_accuracy_m, max(0.01, noise_m))
+        mav = mavlink.MAVLink(None)
+        msg = px4_hil.hil_gps(mav, 0.0, core.measurement, server.geo, server.gps_accuracy_m)
+        assert (msg.eph, msg.epv) == (want_cm, want_cm)
 
 
 async def test_px4_repeated_and_malformed_input_is_counted_and_survived():
