@@ -34,12 +34,19 @@ from arm_driver.bus import DxlError
 from arm_driver.manipulator import ArmFaultError, JointLimitError
 from arm_driver.transport import TransportError
 from companion.app_config import CompanionConfig
+from companion.arm_worker import ArmResult, ArmWorker
 from companion.control.controller import Controller
 from companion.control.setpoint import (
     HoverThrustEstimate,
     RateLoopModel,
     RateLoopState,
     attitude_for_rates,
+)
+from companion.control.torque_id import (
+    TorqueIdMemory,
+    realised_torque_nm,
+    torque_id_report,
+    torque_id_step,
 )
 from companion.control.torque_path import (
     TorquePathError,
@@ -87,7 +94,9 @@ LOG_COLUMNS = ("t_ap_s", "t_mission_s", "phase", "controller", "x_m", "y_m", "z_
                "thrust_norm", "p_sp_rad_s", "q_sp_rad_s", "r_sp_rad_s", "tau_dis_x_nm", "tau_dis_y_nm",
                "tau_dis_z_nm", "nn_x", "nn_y", "nn_z", "nn_phi", "nn_theta", "nn_psi", "nn_weight_norm", "q1_rad", "q2_rad",
                "q3_rad", "q4_rad", "q1_goal_rad", "q2_goal_rad", "q3_goal_rad", "q4_goal_rad",
-               "hover_norm", "saturation", "period_ms", "compute_ms")
+               "hover_norm", "saturation", "period_ms", "compute_ms", "tq_gain_x", "tq_gain_y", "tq_gain_z",
+               "tq_real_x_nm", "tq_real_y_nm", "tq_real_z_nm")
+ZERO3 = np.zeros(3)
 #: fault drills the companion can run on itself (``companion fly --drill KIND:T``)
 DRILLS = ("nn_nan", "arm_silent")
 #: (bit, name) of each limit, for the per-limit counts (an enum walk per cycle costs more)
@@ -115,9 +124,10 @@ FORCE_DISARM_MAGIC = 21196.0
 
 def _log_row(meas, tm: float, phase: str, controller: str, ref: Reference, out, thrust_norm: float,
              rates_sp: np.ndarray, q_rad: np.ndarray, goal_q: np.ndarray, hover_norm: float, saturation: int,
-             period_ms: float, compute_ms: float) -> list:
+             period_ms: float, compute_ms: float, tq_gain=(1.0, 1.0, 1.0), tq_real_nm=(0.0, 0.0, 0.0)) -> list:
     """One row of LOG_COLUMNS, in its order. ``out`` None (the autopilot baseline: no controller
-    runs): its columns are zero."""
+    runs): its columns are zero. tq_gain (3,): the torque-path gain applied
+    (:mod:`companion.control.torque_id`); tq_real_nm (3,): the torque the motion implied."""
     z3 = (0.0, 0.0, 0.0)
     if out is None:
         ctrl = [*z3, 0.0, *z3]
@@ -128,7 +138,7 @@ def _log_row(meas, tm: float, phase: str, controller: str, ref: Reference, out, 
         nn, wn = out.nn_output, float(np.max(out.nn_weight_norm))
     return [meas.t_s, tm, phase, controller, *meas.pos_ned_m, *meas.vel_ned_m_s, *meas.rpy_rad,
             *meas.rates_frd_rad_s, *ref.pos_ned_m, *ctrl, thrust_norm, *rates_sp, *dis, *nn, wn, *q_rad,
-            *goal_q, hover_norm, saturation, period_ms, compute_ms]
+            *goal_q, hover_norm, saturation, period_ms, compute_ms, *tq_gain, *tq_real_nm]
 
 
 class FlightAborted(RuntimeError):
@@ -171,6 +181,7 @@ class FlightSummary:
     log_rows: int = 0
     nn_weight_bound_ratio_max: float = 0.0  # max over cycles and channels of |W_c| / bound_c
     counters: dict = field(default_factory=dict)
+    torque_id: dict = field(default_factory=dict)  # what the torque-path identification found
 
     def as_dict(self) -> dict:
         p, c, w = self.period_ms, self.compute_ms, self.wall_period_ms
@@ -190,7 +201,7 @@ class FlightSummary:
                 "compute_ms_p50": c.percentile(50), "compute_ms_p99": c.percentile(99),
                 "wall_period_ms_p50": w.percentile(50), "wall_period_ms_p99": w.percentile(99),
                 "wall_jitter_ms_p99": w.jitter_percentile(99),
-                "safety_events": self.safety_events, "counters": self.counters,
+                "safety_events": self.safety_events, "counters": self.counters, "torque_id": self.torque_id,
                 "events": self.events}
 
 
@@ -447,7 +458,13 @@ class OffboardApp:
                 raise FlightAborted("GUID_OPTIONS bit 3 (thrust is thrust) could not be set")
         async with contextlib.AsyncExitStack() as stack:
             arm = await self._open_arm(stack)
-            await self._control(link, assembler, rate_model, arm)
+            # the arm's bus cycles run beside the control loop (companion/arm_worker.py)
+            worker = await stack.enter_async_context(ArmWorker(lambda q, tm, t: self._arm_cycle(arm, q, tm, t))) \
+                if arm is not None else None
+            await self._control(link, assembler, rate_model, arm, worker)
+            if worker is not None:
+                self.summary.counters["arm_worker_cycles"] = worker.cycles
+                self.summary.counters["arm_results_dropped"] = worker.dropped
 
     async def _open_arm(self, stack: contextlib.AsyncExitStack):
         if not self.cfg.arm_port:
@@ -585,7 +602,8 @@ class OffboardApp:
                 return True
         return False
 
-    async def _control(self, link: MavLink, assembler: StateAssembler, rate_model: RateLoopModel, arm) -> None:
+    async def _control(self, link: MavLink, assembler: StateAssembler, rate_model: RateLoopModel, arm,
+                       worker: ArmWorker | None = None) -> None:
         cfg, ms, sf = self.cfg, self.mission, self.cfg.safety
         m_model, g = self.model.mass_total_kg, self.model.gravity_m_s2
         rot = cfg.vehicle.rotors
@@ -618,6 +636,9 @@ class OffboardApp:
         _send_idle(link, 0.0)
         n_stream = 0
         ap_state = RateLoopState.zero()  # the companion's model of the firmware's rate-loop states
+        tid_p = cfg.torque_id
+        tid = TorqueIdMemory.initial(tid_p)  # the torque path's gain and lag, identified in flight
+        tq_scale = cfg.torque_scale  # the share of the controller's torque asked of the firmware
         arm_ready = arm is None
         t_stream0 = None
         while True:
@@ -733,11 +754,22 @@ class OffboardApp:
             # ---- arm
             goal_q, goal_dq = plan_s.q_rad, plan_s.dq_rad_s
             if arm is not None and not arm_frozen:
-                reading, why = await self._arm_cycle(arm, goal_q, tm, meas.t_s)
-                if why is None:
-                    arm_fails, last_reading = 0, reading
+                # post this cycle's goal; account the bus cycles that completed since the last
+                # control cycle (none, when the bus is slower than the loop: the reading ages)
+                if worker is not None:
+                    worker.post(goal_q, tm, meas.t_s)
+                    results = worker.take()
                 else:
+                    reading, why = await self._arm_cycle(arm, goal_q, tm, meas.t_s)
+                    results = [ArmResult(goal_q, reading, why)]
+                for res in results:
+                    if arm_frozen:
+                        break
+                    if res.why is None:
+                        arm_fails, last_reading = 0, res.reading
+                        continue
                     arm_fails += 1
+                    why = res.why
                     if arm_fails >= sf.arm_fault_cycles or why.startswith(("hardware", "ArmFault")):
                         arm_frozen = True
                         before = smem.active
@@ -797,7 +829,20 @@ class OffboardApp:
                     R_t = R_from_quat_wxyz(np.array(at[1].q, dtype=float))
                     lead = rotvec_from_R(R_frd2ned(meas.rpy_rad).T @ R_t)
                     ap_state = RateLoopState(ap_state.integ, lead)
-            rates_sp, ap_next = rate_model.rates_for_torque(vs.rates_frd_rad_s, out.torque_frd_nm, ap_state, dt)
+            y_nm = ZERO3
+            if airborne and tid_p.enabled:
+                # what the last commands realised, against what they asked (the network's and the
+                # integrators' learning starts at the same moment, for the same reason)
+                J_b = self.controllers[smem.active].model.J_b_kgm2
+                y_nm = realised_torque_nm(J_b, out.coupling_inertia_frd_kgm2, vs.rates_frd_rad_s,
+                                          vs.ang_acc_frd_rad_s2,
+                                          out.coupling.torque_frd_nm if out.coupling is not None else None,
+                                          out.ang_acc_desired_frd_rad_s2)
+                u_nm = tid.torque_to_ask_nm(out.torque_frd_nm)  # asked of the nominal path
+                tid = torque_id_step(tid_p, tid, y_nm, u_nm, dt)
+            # the nominal path gives gain x the torque asked (+ offset): ask for what realises it
+            rates_sp, ap_next = rate_model.rates_for_torque(vs.rates_frd_rad_s, tid.torque_to_ask_nm(out.torque_frd_nm) * tq_scale,
+                                                            ap_state, dt)
             if airborne:  # on the ground the autopilots hold their rate integrators at zero
                 ap_state = ap_next
             if not (math.isfinite(float(rates_sp.sum())) and math.isfinite(thrust_norm)):
@@ -833,7 +878,8 @@ class OffboardApp:
                 ratio = float(np.max(out.nn_weight_norm / w_max))
                 self.summary.nn_weight_bound_ratio_max = max(self.summary.nn_weight_bound_ratio_max, ratio)
             self.log.write(_log_row(meas, tm, phase, smem.active, ref, out, thrust_norm, rates_sp, jm.q_rad,
-                                    goal_q, hover.hover_norm, int(sat), p_ms, compute_ms))
+                                    goal_q, hover.hover_norm, int(sat), p_ms, compute_ms, tid.gain, y_nm))
+        self.summary.torque_id = torque_id_report(tid_p, tid, period)
         self._tracemalloc_report()
         if land_now:
             self._safety(meas.t_s, f"landing: {land_now}")

@@ -11,6 +11,7 @@ from companion.config.yamlio import Reader, load_yaml
 from companion.control.annb import AnnbParams
 from companion.control.config import load_controller_params
 from companion.control.pid import PidParams
+from companion.control.torque_id import TorqueIdConfigError, TorqueIdParams
 from companion.estimation.estimator import EstimatorParams
 from companion.supervisor import ON_ARM_FAULT, SafetyConfig
 
@@ -33,6 +34,10 @@ class CompanionConfig:
     setpoint_mode: str = "rates"  # "rates" (body rates + thrust) | "attitude" (attitude + thrust)
     safety: SafetyConfig | None = None
     target_system: int = 1  # the autopilot's MAVLink system id (PX4 SITL instance N: N + 1)
+    #: online identification of the firmware's torque path (companion/control/torque_id.py)
+    torque_id: TorqueIdParams = TorqueIdParams()
+    #: the share of the controller's torque the rate mapping asks of the firmware (1 = all of it)
+    torque_scale: float = 1.0
 
 
 def load_companion_config(path: str | Path) -> CompanionConfig:
@@ -42,7 +47,7 @@ def load_companion_config(path: str | Path) -> CompanionConfig:
         raise doc.error((), "expected a mapping at the top level")
     r.unknown_keys((), ("dialect", "mavlink", "arm_port", "vehicle", "controller", "controllers",
                         "control_rate_hz", "state_timeout_s", "estimator", "set_guided_options",
-                        "setpoint_mode", "safety", "target_system"))
+                        "setpoint_mode", "safety", "target_system", "torque_id", "torque_scale"))
     base = Path(path).resolve().parent
     controllers = {n: load_controller_params(base / r.string(("controllers", n)))
                    for n in r.mapping(("controllers",))}
@@ -60,6 +65,7 @@ def load_companion_config(path: str | Path) -> CompanionConfig:
     if not isinstance(sgo, bool):
         raise doc.error(("set_guided_options",), "expected true or false")
     safety = _read_safety(r, base, tuple(controllers))
+    torque_id = _read_torque_id(r)
     return CompanionConfig(
         path=str(path), dialect=r.string(("dialect",), choices=DIALECTS), mavlink=r.string(("mavlink",)),
         arm_port=arm, vehicle=vehicle, controller=ctrl, controllers=controllers,
@@ -71,7 +77,39 @@ def load_companion_config(path: str | Path) -> CompanionConfig:
         setpoint_mode=r.string(("setpoint_mode",), choices=("rates", "attitude")) if r.has(("setpoint_mode",)) else "rates",
         safety=safety,
         target_system=int(r.number(("target_system",), positive=True, maximum=255)) if r.has(("target_system",)) else 1,
+        torque_id=torque_id,
+        torque_scale=r.number(("torque_scale",), positive=True, maximum=1.5) if r.has(("torque_scale",)) else 1.0,
     )
+
+
+_TORQUE_ID_KEYS = ("enabled", "apply", "window_s", "max_lag_cycles", "gain_bounds", "min_excitation_nm", "min_r2",
+                   "trust_after_s", "fit_every", "apply_offset", "offset_max_nm")
+
+
+def _read_torque_id(r: Reader) -> TorqueIdParams:
+    """The optional ``torque_id`` section; absent keys take TorqueIdParams' defaults."""
+    if not r.has(("torque_id",)):
+        return TorqueIdParams()
+    r.unknown_keys(("torque_id",), _TORQUE_ID_KEYS)
+    kw = {}
+    for k in ("enabled", "apply", "apply_offset"):
+        if r.has(("torque_id", k)):
+            v = r.get(("torque_id", k))
+            if not isinstance(v, bool):
+                raise r.doc.error(("torque_id", k), "expected true or false")
+            kw[k] = v
+    for k in ("window_s", "min_excitation_nm", "min_r2", "trust_after_s", "offset_max_nm"):
+        if r.has(("torque_id", k)):
+            kw[k] = r.number(("torque_id", k), nonnegative=True)
+    for k, lo in (("max_lag_cycles", 0), ("fit_every", 1)):
+        if r.has(("torque_id", k)):
+            kw[k] = r.integer(("torque_id", k), minimum=lo)
+    if r.has(("torque_id", "gain_bounds")):
+        kw["gain_bounds"] = tuple(float(x) for x in r.array(("torque_id", "gain_bounds"), (2,)))
+    try:
+        return TorqueIdParams(**kw)
+    except TorqueIdConfigError as exc:
+        raise r.doc.error(("torque_id",), str(exc)) from exc
 
 
 _SAFETY_KEYS = ("link_stale_periods", "link_lost_s", "arm_fault_cycles", "arm_tracking_limit_rad",

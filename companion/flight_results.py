@@ -107,7 +107,8 @@ def flight_metrics(truth_csv: Path, flight_dir: Path, windows: dict[str, tuple[f
     return {"metrics": metrics, "estimate_error": estimate, "setpoints": setpoints, "loop": {k: meta[k] for k in ("loop_rate_hz_mean", "period_ms_p99",
                                                                "jitter_ms_p99", "compute_ms_p50",
                                                                "compute_ms_p99", "cycles", "stale_cycles")},
-            "outcome": meta["outcome"], "coupling_model": meta.get("coupling_model")}
+            "outcome": meta["outcome"], "coupling_model": meta.get("coupling_model"),
+            "torque_id": meta.get("torque_id") or {}}
 
 
 def write_results(out_dir: Path, name: str, summary: dict, window: str) -> str:

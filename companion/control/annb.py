@@ -170,6 +170,7 @@ def annb_step(state: VehicleState, ref: Reference, p: AnnbParams, model: Vehicle
         coupling=cw,
         nn_output=nn,
         nn_weight_norm=np.sqrt(np.einsum("cn,cn->c", W, W)),
+        coupling_inertia_frd_kgm2=ff.inertia_o_frd_kgm2 if ff is not None else None,
     )
     # NaN / Inf anywhere propagates into this sum; one check instead of three
     if not math.isfinite(float(torque.sum()) + thrust + float(W.sum())):

@@ -121,5 +121,6 @@ def pid_step(state: VehicleState, ref: Reference, p: PidParams, model: VehicleMo
         thrust_n=float(thrust), torque_frd_nm=torque, force_ned_n=u, rpy_desired_rad=att_d,
         rates_desired_frd_rad_s=rate_sp, ang_acc_desired_frd_rad_s2=dw_cmd, coupling=cw,
         nn_output=np.zeros(6), nn_weight_norm=np.zeros(6),
+        coupling_inertia_frd_kgm2=ff.inertia_o_frd_kgm2 if ff is not None else None,
     )
     return out, PidMemory(i_vel, i_rate, v, dvel_f, w, drate_f, True)

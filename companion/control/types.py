@@ -56,7 +56,8 @@ class ControlOutput:
     the angular acceleration the torque is designed to produce (for the rate+thrust mapping);
     coupling: feed-forward wrench used (None without feed-forward); nn_output (6,): NN
     outputs [x, y, z] in m/s^2 and [phi, theta, psi] in rad/s^2 (zeros without NN);
-    nn_weight_norm (6,).
+    nn_weight_norm (6,); coupling_inertia_frd_kgm2 (3, 3): the arm's inertia about o that the
+    coupling torque depends on (``tau_hat(dw) = tau_hat(0) - I dw``; None without feed-forward).
     """
 
     thrust_n: float
@@ -68,6 +69,7 @@ class ControlOutput:
     coupling: CouplingWrench | None
     nn_output: np.ndarray
     nn_weight_norm: np.ndarray
+    coupling_inertia_frd_kgm2: np.ndarray | None = None
 
 
 class ControllerFault(RuntimeError):

@@ -21,6 +21,14 @@ estimator:                            # companion/estimation/estimator.py
   joint_bandwidth_rad_s: 30.0
 set_guided_options: false             # ArduPilot only
 setpoint_mode: rates                  # rates | attitude: what SET_ATTITUDE_TARGET carries
+torque_scale: 0.85                    # share of the controller's torque asked of the firmware's rate loop. Measured, real
+                                      # PX4 SITL, paper mission, ANNB X/Y RMSE: quad 1.0 -> 12/21 mm, 0.85 -> 11/12 mm,
+                                      # 0.7 -> 20/13 mm; hexa 1.0 -> 12/22 mm, 0.85 -> 10/13 mm; ArduCopter hexa 1.0 ->
+                                      # 6/7 mm, 0.85 -> 6/7 mm. Why full torque is worse is not yet understood (the
+                                      # identified path gain is 0.97; docs/real_firmware.md). The same on every firmware.
+torque_id:                            # companion/control/torque_id.py: the path's gain and lag identified in flight
+  enabled: true                       # logged (tq_gain_*, tq_real_*_nm) and reported in flight.json
+  apply: false                        # true: divide by the trusted gain (measured: no gain on nominal vehicles; see docs)
 safety:                               # companion/supervisor.py; every key required
   link_stale_periods: 3               # control periods without fresh state: no setpoint is sent
   link_lost_s: 1.0                    # s without state: control given up. SITL: lockstep stops the simulated clock while a starved

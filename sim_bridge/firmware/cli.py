@@ -27,6 +27,9 @@ def add_firmware_parser(sub) -> None:
     p.add_argument("--params", action="append", default=[],
                    help="firmware parameter file(s) (default configs/firmware/<firmware>_<frame>.*)")
     p.add_argument("--timeout", type=float, default=900.0, help="wall-time limit of the whole flight, s")
+    p.add_argument("--plant-vehicle", default=None,
+                   help="the vehicle the plant flies if not VEHICLE (e.g. weaker motors than the file says); the "
+                        "firmware's parameters and the companion's model stay VEHICLE's")
     p.set_defaults(func=_run)
 
 
@@ -37,15 +40,15 @@ def _run(args: argparse.Namespace) -> int:
     if not args.speed > 0:
         print(f"error: --speed must be > 0, got {args.speed}", file=sys.stderr)
         return 2
-    for name in ("vehicle", "mission"):
-        if not Path(getattr(args, name)).is_file():
+    for name in ("vehicle", "mission", "plant_vehicle"):
+        if getattr(args, name) is not None and not Path(getattr(args, name)).is_file():
             print(f"error: {name} file {getattr(args, name)} not found", file=sys.stderr)
             return 2
     try:
         spec = FlightSpec(args.firmware, Path(args.vehicle), args.controller, Path(args.mission), Path(args.out),
                           find_firmware_dir(args.firmware_dir), args.instance, args.speed, args.sensors,
                           Path(args.config) if args.config else None, tuple(Path(p) for p in args.params),
-                          args.timeout)
+                          args.timeout, plant_vehicle=Path(args.plant_vehicle) if args.plant_vehicle else None)
         return asyncio.run(fly(spec))
     except FirmwareError as exc:
         print(f"error: {exc}", file=sys.stderr)

@@ -46,6 +46,9 @@ class FlightSpec:
     timeout_s: float = 900.0  # wall time for the whole flight
     fly_args: tuple[str, ...] = ()
     physics_args: tuple[str, ...] = ()
+    #: the vehicle the plant flies, if not ``vehicle`` (a real aircraft unlike its file: weaker
+    #: motors, another payload); the firmware's parameters and the companion keep ``vehicle``
+    plant_vehicle: Path | None = None
 
 
 @dataclass
@@ -126,7 +129,8 @@ async def fly(spec: FlightSpec) -> int:
                          speedup=spec.speed, log_path=out / "firmware.txt")
     backend = "ardupilot-json" if spec.firmware == "arducopter" else "px4-hil"
     bridge = Path(sys.executable).parent
-    phys_argv = [str(bridge / "sim-bridge"), "physics", "--vehicle", str(spec.vehicle), "--backend", backend,
+    phys_argv = [str(bridge / "sim-bridge"), "physics", "--vehicle", str(spec.plant_vehicle or spec.vehicle),
+                 "--backend", backend,
                  "--host", "127.0.0.1", "--port", str(fw.ports.physics), "--arm-pty", str(out / "omx"),
                  "--log", str(out / "truth.csv"), "--sensors", spec.sensors, *spec.physics_args]
     if backend == "px4-hil":
