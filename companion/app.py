@@ -105,6 +105,8 @@ SATURATION_NAMES = tuple((b, b.name.lower()) for b in Saturation if b)
 #: comes up to 1 ms after its deadline, plus the scheduler's delay: the stale deadline is set 1 ms
 #: + 0.5 ms early, so that stale state is declared within ``link_stale_periods`` periods
 WAKE_MARGIN_S = 1.5e-3
+#: EXTENDED_SYS_STATE rate asked for (Hz): the firmware's land state gates the rate-integrator model
+LAND_STATE_RATE_HZ = 20.0
 #: ArduCopter/config.h ARMING_DELAY_SEC: motors held off this long after arming (compile time)
 ARDUCOPTER_ARMING_DELAY_S = 2.0
 #: waited past the firmware's own spool-up time before the mission clock starts
@@ -450,6 +452,10 @@ class OffboardApp:
             await link.set_message_interval(mavlink.MAVLINK_MSG_ID_HEARTBEAT, 10.0)
         except LinkError as exc:
             self._event(f"heartbeat stays at the autopilot's rate ({exc})")
+        try:  # the firmware's own land detector: its rate integrators run while it says "not on the ground"
+            await link.set_message_interval(mavlink.MAVLINK_MSG_ID_EXTENDED_SYS_STATE, LAND_STATE_RATE_HZ)
+        except LinkError as exc:
+            self._event(f"EXTENDED_SYS_STATE stays at the autopilot's rate ({exc})")
         rate_model = await self._rate_model(link)
         if self.cfg.dialect == "ardupilot" and self.cfg.set_guided_options:
             link.send(link.mav.param_set_encode(link.target_system, link.target_component, b"GUID_OPTIONS", 8,
@@ -564,6 +570,21 @@ class OffboardApp:
             if errs:  # the servo says it is faulted: no point waiting for more cycles
                 return reading, "hardware error " + ", ".join(f"ID {i}: {e!r}" for i, e in errs.items())
         return reading, None
+
+    def _firmware_integrates(self, airborne: bool) -> bool:
+        """Whether the firmware's rate integrators run now, by its own rule: PX4 integrates
+        unless its land detector says landed or maybe-landed (``MulticopterRateControl.cpp``:
+        ``_rate_control.update(..., _maybe_landed || _landed)``, ``rate_control.cpp``: "update
+        integral only if we are not landed"); ArduCopter resets its rate I terms while
+        ``land_complete`` (``make_safe_ground_handling``). Both report that state as
+        EXTENDED_SYS_STATE ``landed_state``. Measured on real PX4: its land detector let go 12 ms
+        after the mission started, 1.2 s before the vehicle was 5 cm up; a model held until then
+        missed 0.02 of normalised pitch torque (0.2 N m) that PX4 integrated against the ground,
+        for the whole flight. Without the message: the companion's own airborne test."""
+        ess = self._link.latest.get("EXTENDED_SYS_STATE") if self._link is not None else None
+        if ess is None:
+            return airborne
+        return int(ess[1].landed_state) not in (mavlink.MAV_LANDED_STATE_UNDEFINED, mavlink.MAV_LANDED_STATE_ON_GROUND)
 
     async def _take_over(self, link: MavLink) -> None:
         """Mode and arming (raises CommandRefused while the firmware refuses). The companion's
@@ -838,12 +859,12 @@ class OffboardApp:
                                           vs.ang_acc_frd_rad_s2,
                                           out.coupling.torque_frd_nm if out.coupling is not None else None,
                                           out.ang_acc_desired_frd_rad_s2)
-                u_nm = tid.torque_to_ask_nm(out.torque_frd_nm)  # asked of the nominal path
+                u_nm = tid.torque_to_ask_nm(out.torque_frd_nm) * tq_scale  # asked of the nominal path
                 tid = torque_id_step(tid_p, tid, y_nm, u_nm, dt)
             # the nominal path gives gain x the torque asked (+ offset): ask for what realises it
             rates_sp, ap_next = rate_model.rates_for_torque(vs.rates_frd_rad_s, tid.torque_to_ask_nm(out.torque_frd_nm) * tq_scale,
                                                             ap_state, dt)
-            if airborne:  # on the ground the autopilots hold their rate integrators at zero
+            if self._firmware_integrates(airborne):
                 ap_state = ap_next
             if not (math.isfinite(float(rates_sp.sum())) and math.isfinite(thrust_norm)):
                 raise ControllerFault(f"non-finite setpoint after the rate mapping at mission t = {tm:.3f} s")

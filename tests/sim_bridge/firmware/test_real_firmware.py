@@ -21,7 +21,9 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
+from numpy.testing import assert_allclose
 
 ROOT = Path(__file__).resolve().parents[3]
 FW = Path(os.environ.get("FIRMWARE_DIR", ROOT.parent / "shared" / "firmware"))
@@ -41,12 +43,13 @@ def _need(fw: str) -> None:
 
 
 def _fly(tmp_path: Path, fw: str, vehicle: str, controller: str, instance: int,
-         speed: float = 1.0) -> tuple[Path, dict]:
+         speed: float = 1.0, extra: tuple[str, ...] = ()) -> tuple[Path, dict]:
     _need(fw)
     out = tmp_path / f"{fw}_{controller}"
     cmd = [str(Path(sys.executable).parent / "sim-bridge"), "firmware-flight", fw,
            str(ROOT / "configs/vehicles" / vehicle), controller, str(MISSION), str(out),
-           "--firmware-dir", str(FW), "--instance", str(instance), "--timeout", "900", "--speed", str(speed)]
+           "--firmware-dir", str(FW), "--instance", str(instance), "--timeout", "900", "--speed", str(speed),
+           *extra]
     r = subprocess.run(cmd, capture_output=True, text=True, timeout=1000, cwd=ROOT)
     tail = "\n".join((r.stdout + r.stderr).splitlines()[-40:])
     assert r.returncode == 0, tail
@@ -74,6 +77,11 @@ def _check_flight(out: Path, flight: dict, controller: str, fw: str) -> dict:
     res = json.loads((out / "flight" / "results.json").read_text())["controllers"][controller]
     m = res["metrics"]["arm_motion"]
     assert m["x"]["rmse"] < XY_RMSE_BOUND_M and m["y"]["rmse"] < XY_RMSE_BOUND_M, m
+    # the firmware's estimator told the bench's sensors (params files): its estimate within 2 cm
+    est = res["estimate_error"]["arm_motion"]
+    assert est["x"]["rmse"] < 0.02 and est["y"]["rmse"] < 0.02, est
+    sp = res["setpoints"]["arm_motion"]
+    assert all(sp[a]["at_limit_fraction"] <= 0.02 for a in ("p", "q", "r")), sp  # issue 16: <= 2 % at a limit
     logs = list((out / "firmware_log").iterdir())
     assert logs and logs[0].suffix.lower() in (".ulg", ".bin") and logs[0].stat().st_size > 10_000
     rec = json.loads((out / "firmware_flight.json").read_text())
@@ -103,6 +111,51 @@ def test_arducopter_hexa_real_firmware_short_flight(tmp_path, controller):
     # ARMING_DELAY_SEC 2 s + MOT_SPOOL_TIME 0.5 s + margin: no mission clock while the motors are off
     assert any("waiting 3.0 s for the motors" in e for e in flight["events"])
     assert flight["airborne_mission_s"] < 3.0
+
+
+def _truth_path_gain(out: Path) -> np.ndarray:
+    """Roll / pitch gain of the torque path from the plant's side, independent of the companion's
+    identification: the plant's rotor torque (truth log) against the torque the companion asked
+    (its flight log), least squares with an offset over the arm motion, the best of lags 0-12
+    cycles."""
+    import pyarrow.csv as pacsv
+
+    from companion.app_config import load_companion_config
+    from companion.flight_log import read_flight_log
+
+    scale = load_companion_config(ROOT / "configs/companion/sitl_px4.yaml").torque_scale
+    tr = pacsv.read_csv(out / "truth.csv").to_pydict()
+    lg, _ = read_flight_log(out / "flight" / "flight_log.parquet",
+                            ("t_ap_s", "t_mission_s", "tau_x_nm", "tau_y_nm", "tq_gain_x", "tq_gain_y"))
+    w = (lg["t_mission_s"] >= 10.0) & (lg["t_mission_s"] <= 25.0)
+    gains = []
+    for ax in ("x", "y"):
+        asked = lg[f"tau_{ax}_nm"][w] * scale / lg[f"tq_gain_{ax}"][w]
+        best = None
+        for lag in range(13):
+            real = np.interp(lg["t_ap_s"][w] + lag * 0.004, np.array(tr["t_s"]), np.array(tr[f"torque_cmd_{ax}_nm"]))
+            A = np.stack((asked, np.ones_like(asked)), axis=1)
+            c, res, *_ = np.linalg.lstsq(A, real, rcond=None)
+            r = float(np.sum((real - A @ c) ** 2))
+            if best is None or r < best[0]:
+                best = (r, c[0])
+        gains.append(best[1])
+    return np.array(gains)
+
+
+def test_px4_quad_weak_motors_the_torque_path_gain_is_identified(tmp_path):
+    """A plant whose motors give 15 % less thrust than the vehicle file (and so the firmware's
+    parameters and the companion's model) says: the companion's identification finds the path's
+    roll and pitch gain, checked against the gain seen from the plant's side."""
+    out, flight = _fly(tmp_path, "px4", "paper_quad.yaml", "annb", instance=3, speed=0.5,
+                       extra=("--plant-vehicle", str(ROOT / "configs/vehicles/variants/paper_quad_weak_motors.yaml")))
+    assert flight["outcome"] == "landed and disarmed", flight["events"]
+    tid = flight["torque_id"]
+    assert tid["enabled"] and tid["trusted_fraction"][0] > 0.3 and tid["trusted_fraction"][1] > 0.3, tid
+    truth = _truth_path_gain(out)
+    assert_allclose(tid["gain_estimate"][:2], truth, rtol=0.08)
+    assert_allclose(tid["gain_estimate"][:2], 0.855, rtol=0.1)  # 786^2 / 850^2: the motors' own ratio
+    assert 4.0 <= min(tid["lag_ms"][:2]) and max(tid["lag_ms"][:2]) <= 40.0, tid
 
 
 def test_arducopter_firmware_hold_baseline(tmp_path):
