@@ -56,6 +56,10 @@ def quat_from_z_axis_yaw(body_z_ned: np.ndarray, yaw_rad: float) -> np.ndarray:
 
 @dataclass(frozen=True, eq=False)
 class InnerGains:
+    """Rate-loop gains per axis (3,); ``gyro_cutoff_hz`` / ``dgyro_cutoff_hz``: the
+    second-order Butterworth low-passes on the gyro the rate loop uses and on its derivative
+    (PX4 ``IMU_GYRO_CUTOFF`` / ``IMU_DGYRO_CUTOFF``; 0 = none)."""
+
     att_p: np.ndarray  # (3,) (rad/s)/rad
     rate_p: np.ndarray
     rate_i: np.ndarray
@@ -63,6 +67,8 @@ class InnerGains:
     rate_k: np.ndarray
     int_lim: np.ndarray
     rate_max_rad_s: np.ndarray
+    gyro_cutoff_hz: float = 0.0
+    dgyro_cutoff_hz: float = 0.0
 
     @staticmethod
     def from_params(p: ParamStore) -> InnerGains:
@@ -72,13 +78,38 @@ class InnerGains:
             att_p=v("MC_{}_P"), rate_p=v("MC_{}RATE_P"), rate_i=v("MC_{}RATE_I"),
             rate_d=v("MC_{}RATE_D"), rate_k=v("MC_{}RATE_K"),
             int_lim=np.array([p["MC_RR_INT_LIM"], p["MC_PR_INT_LIM"], p["MC_YR_INT_LIM"]]),
-            rate_max_rad_s=np.radians(v("MC_{}RATE_MAX")))
+            rate_max_rad_s=np.radians(v("MC_{}RATE_MAX")),
+            gyro_cutoff_hz=p["IMU_GYRO_CUTOFF"], dgyro_cutoff_hz=p["IMU_DGYRO_CUTOFF"])
+
+
+def _lp2p_coeffs(fs_hz: float, fc_hz: float) -> tuple[float, float, float, float, float]:
+    """PX4 ``math::LowPassFilter2p::set_cutoff_frequency`` (second-order Butterworth, direct
+    form II): (b0, b1, b2, a1, a2)."""
+    ohm = math.tan(math.pi * fc_hz / fs_hz)
+    c = 1.0 + 2.0 * math.cos(math.pi / 4.0) * ohm + ohm * ohm
+    b0 = ohm * ohm / c
+    return b0, 2.0 * b0, b0, 2.0 * (ohm * ohm - 1.0) / c, (1.0 - 2.0 * math.cos(math.pi / 4.0) * ohm + ohm * ohm) / c
+
+
+def _lp2p(x: np.ndarray, delay: np.ndarray | None, fs_hz: float, fc_hz: float) -> tuple[np.ndarray, np.ndarray]:
+    """One sample through ``LowPassFilter2p::apply``; ``delay`` (2, 3) or None (first sample:
+    ``reset(x)``, the output starts at x). A cutoff at or past Nyquist passes x through."""
+    if fc_hz <= 0.0 or fc_hz >= 0.5 * fs_hz:
+        return x, np.zeros((2, 3))
+    b0, b1, b2, a1, a2 = _lp2p_coeffs(fs_hz, fc_hz)
+    if delay is None:
+        v = x / (b0 + b1 + b2)
+        delay = np.stack((v, v))
+    d0 = x - delay[0] * a1 - delay[1] * a2
+    return d0 * b0 + delay[0] * b1 + delay[1] * b2, np.stack((d0, delay[0]))
 
 
 @dataclass(frozen=True, eq=False)
 class RateMemory:
     i_rate: np.ndarray  # (3,)
-    rate_prev: np.ndarray  # (3,)
+    rate_prev: np.ndarray  # (3,) the previous raw gyro sample (for the derivative)
+    gyro_delay: np.ndarray | None = None  # (2, 3) filter states; None until the first sample
+    dgyro_delay: np.ndarray | None = None
 
 
 def rate_memory() -> RateMemory:
@@ -94,14 +125,22 @@ def attitude_to_rates(q_sp: np.ndarray, q: np.ndarray, g: InnerGains) -> np.ndar
 def rate_control(rate_sp: np.ndarray, rate: np.ndarray, g: InnerGains, mem: RateMemory,
                  dt_s: float, integrate: bool = True) -> tuple[np.ndarray, RateMemory]:
     """Normalised torque (3,) in [-1, 1]; ``integrate=False`` on the ground (PX4 resets the
-    integrator while landed)."""
-    e = rate_sp - rate
-    d = (rate - mem.rate_prev) / dt_s
+    integrator while landed). ``rate``: the raw gyro. As PX4's ``VehicleAngularVelocity``, the
+    loop runs on the gyro low-passed at ``IMU_GYRO_CUTOFF`` and on the derivative of the raw
+    gyro low-passed at ``IMU_DGYRO_CUTOFF``. Measured against real PX4 (``sim_bridge.firmware.
+    conformance``, open-loop replay of a real flight): roll / pitch torque RMS error 8.2 / 7.4 %
+    without the filters, 4.2 / 3.7 % with them."""
+    fs = 1.0 / dt_s
+    first = mem.gyro_delay is None
+    w, gyro_delay = _lp2p(rate, mem.gyro_delay, fs, g.gyro_cutoff_hz)
+    d_raw = np.zeros(3) if first else (rate - mem.rate_prev) / dt_s
+    d, dgyro_delay = _lp2p(d_raw, mem.dgyro_delay, fs, g.dgyro_cutoff_hz)
+    e = rate_sp - w
     # PX4 RateControl::update order: the output uses the integral so far, then it integrates
     i_prev = mem.i_rate if integrate else np.zeros(3)
     out = g.rate_k * (g.rate_p * e + i_prev - g.rate_d * d)
     i = np.clip(i_prev + g.rate_i * e * dt_s, -g.int_lim, g.int_lim) if integrate else np.zeros(3)
-    return np.clip(out, -1.0, 1.0), RateMemory(i, rate.copy())
+    return np.clip(out, -1.0, 1.0), RateMemory(i, rate.copy(), gyro_delay, dgyro_delay)
 
 
 @dataclass(frozen=True, eq=False)

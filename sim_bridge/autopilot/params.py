@@ -72,6 +72,8 @@ PX4_PARAMS = (
     _i("COM_OBL_RC_ACT", 0, 0, 7, "offboard loss action: 0 Position, 1 Altitude, 2 Stabilized, "
        "3 Return, 4 Land, 5 Hold, 6 Terminate, 7 Disarm"),
     _r("COM_DISARM_LAND", 2.0, -1.0, 20.0, "disarm after landing, s (-1 off)"),
+    _r("IMU_GYRO_CUTOFF", 40.0, 0.0, 1000.0, "Hz, low-pass on the gyro the rate loop uses (VehicleAngularVelocity)"),
+    _r("IMU_DGYRO_CUTOFF", 20.0, 0.0, 1000.0, "Hz, low-pass on the gyro derivative (the D term); this build's default (ULog)"),
     _r("MC_YAW_TQ_CUTOFF", 0.0, 0.0, 0.0, "yaw torque low-pass, Hz; the emulator has none (PX4's default is 2)"),
     _i("CA_ROTOR_COUNT", 0, 0, 8, "rotors of the allocation geometry (set from the plant at start)"),
     *(_r(f"CA_ROTOR{j}_{c}", 0.0, -10.0, 10.0, f"rotor {j} {doc} (set from the plant at start)")

@@ -117,10 +117,11 @@ class Px4Autopilot(AutopilotBase):
 
     # ------------------------------------------------------------------ offboard stream
     def streaming(self, t: float) -> bool:
-        """PX4 wants the setpoint stream alive before OFFBOARD: > 2 Hz over the last second
-        and the newest setpoint fresh."""
-        recent = [s for s in self.sp_times if t - s <= 1.0]
-        return len(recent) >= 3 and t - recent[-1] < 0.5 if recent else False
+        """Offboard is available once a setpoint newer than ``COM_OF_LOSS_T`` exists: one is
+        enough (PX4 ``HealthAndArmingChecks/checks/offboardCheck.cpp``: ``data_is_recent =
+        now < offboard_control_mode.timestamp + COM_OF_LOSS_T``; ``offboard_available`` is
+        that and any control flag set). MAVSDK's ``set_*`` then ``start()`` sends exactly one."""
+        return bool(self.sp_times) and t - self.sp_times[-1] < self.params["COM_OF_LOSS_T"]
 
     def _command(self, cmd: int, p: list[float], t: float) -> list | None:
         if cmd == mavlink.MAV_CMD_COMPONENT_ARM_DISARM:

@@ -76,3 +76,22 @@ def test_quaternion_from_thrust_axis_and_yaw():
     # rotate body z into NED: q (0, 0, 0, 1) q*
     v = quat_mul(quat_mul(q, np.array([0.0, 0.0, 0.0, 1.0])), q * np.array([1, -1, -1, -1]))
     np.testing.assert_allclose(v[1:], z / np.linalg.norm(z), atol=1e-12)
+
+
+def test_offboard_is_available_after_one_setpoint_newer_than_com_of_loss_t(plant):
+    """PX4's offboardCheck.cpp: one offboard_control_mode newer than COM_OF_LOSS_T is enough
+    (MAVSDK's set_* then start() sends exactly one); an older one is not."""
+    ap = Px4Autopilot(Allocator.for_firmware("px4", plant.rotors), 9.81)
+    ap.observe(initial_state(plant, [0, 0, 0], 0.0, np.zeros(4), hover=False), True, 0.0)
+
+    def offboard(t):
+        out = ap.on_message(GCS.command_long_encode(1, 1, 176, 0, 1, 6, 0, 0, 0, 0, 0), t)
+        return [m for m in out if m.get_type() == "COMMAND_ACK"][0].result
+
+    assert offboard(0.0) == mavlink.MAV_RESULT_TEMPORARILY_REJECTED  # nothing yet
+    ap.on_message(GCS.set_attitude_target_encode(0, 1, 1, 0b111, [1.0, 0, 0, 0], 0, 0, 0, 0.1), 1.0)
+    loss_t = ap.params["COM_OF_LOSS_T"]
+    assert offboard(1.0 + loss_t + 0.01) == mavlink.MAV_RESULT_TEMPORARILY_REJECTED  # too old
+    ap.on_message(GCS.set_attitude_target_encode(0, 1, 1, 0b111, [1.0, 0, 0, 0], 0, 0, 0, 0.1), 5.0)
+    assert offboard(5.0 + 0.5 * loss_t) == mavlink.MAV_RESULT_ACCEPTED  # one, and recent
+    assert ap.mode_name == "OFFBOARD"

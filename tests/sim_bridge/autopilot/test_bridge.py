@@ -106,8 +106,10 @@ async def test_mavsdk_flies_the_emulated_px4():
             while not await tel.armed():
                 assert time.monotonic() - t0 < 5
                 await asyncio.sleep(0.05)
+            # exactly as MAVSDK's own examples: one setpoint, then start at once (issue 17: the
+            # emulator wanted 3 in the last second; PX4's offboardCheck needs one newer than
+            # COM_OF_LOSS_T)
             await off.set_attitude(Attitude(0.0, 0.0, 0.0, 0.5))  # hover is ~0.45
-            await asyncio.sleep(0.5)
             await off.start()
             t_sim = br.t
             while br.t - t_sim < 2.0:  # simulated time: robust to a loaded machine

@@ -100,6 +100,15 @@ def test_px4_quad_real_firmware_short_flight(tmp_path, controller):
     assert fw["cautions"] == []  # the parameter file removes what the companion cannot invert
     # 1 s after arming (COM_SPOOLUP_TIME) + margin before the mission clock starts
     assert any("waiting 1.5 s for the motors" in e for e in flight["events"])
+    if controller == "annb":
+        # the emulator's PX4 rate loop and mixer, replayed open loop on this flight's setpoints and
+        # truth rates, give the torque real PX4 gave: within 10 % RMS on roll and pitch (measured
+        # 4-5 % on the paper mission); yaw's 0.01 N m is not held to it (measured 27 %)
+        from sim_bridge.firmware.conformance import replay_px4_rate_loop
+
+        r = replay_px4_rate_loop(out, ROOT / "configs/vehicles/paper_quad.yaml", window_s=(6.0, 14.0))
+        assert (r.rel_rms_error[:2] < 0.10).all(), r.as_dict()
+        assert r.real_rms_nm[:2].min() > 0.1, r.as_dict()  # the arm moved: there was torque to compare
 
 
 @pytest.mark.parametrize("controller", ["annb", "pid"])

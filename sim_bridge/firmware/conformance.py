@@ -1,0 +1,131 @@
+"""Does the emulator's rate loop do what the real firmware did? An open-loop replay.
+
+A real-firmware flight (``sim-bridge firmware-flight``) leaves three records of the same
+seconds: the rate setpoints the companion sent (its flight log), the body rates the plant had
+and the torque the firmware's motor outputs asked of the rotors (the physics' truth log). The
+replay feeds the first two, frame by frame, into the emulator's PX4 rate controller and
+allocator (:mod:`sim_bridge.autopilot.inner_loop`, with the emulator's own parameter table
+overlaid by the flight's firmware parameter files) and compares the torque it computes with the
+torque the real firmware produced.
+
+This isolates the rate loop and the mixer: the plant trajectory is the real one, so nothing
+else (estimator, position loop, companion) can make the two agree or disagree. The emulator's
+integrator starts at the mission start, as PX4's did (its land detector released 12 ms after
+it in the flights measured). Setpoints reach the rate controller ``lag`` frames after the
+companion stamped them; the best of 0-4 frames is reported.
+
+Reads files only; imports nothing from the companion's control code.
+"""
+
+from __future__ import annotations
+
+import json
+import re
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from sim_bridge.autopilot.inner_loop import Allocator, InnerGains, rate_control, rate_memory
+from sim_bridge.autopilot.params import PX4_PARAMS, ParamStore
+from sim_bridge.plant.rotors import rotor_geometry
+
+AXES = ("roll", "pitch", "yaw")
+FRAME_S = 0.004  # the physics' HIL frame (PX4 lockstep)
+
+
+class ConformanceError(ValueError):
+    """A flight folder the replay cannot use, named."""
+
+
+@dataclass(frozen=True)
+class ReplayResult:
+    """Per axis (roll, pitch, yaw): the RMS of the emulated-minus-real torque relative to the
+    real torque's RMS, its mean (N m), the real torque's RMS (N m); the lag used (frames)."""
+
+    rel_rms_error: np.ndarray
+    mean_error_nm: np.ndarray
+    real_rms_nm: np.ndarray
+    lag_frames: int
+    window_s: tuple[float, float]
+
+    def as_dict(self) -> dict:
+        return {"rel_rms_error": dict(zip(AXES, np.round(self.rel_rms_error, 4).tolist())),
+                "mean_error_nm": dict(zip(AXES, np.round(self.mean_error_nm, 5).tolist())),
+                "real_rms_nm": dict(zip(AXES, np.round(self.real_rms_nm, 5).tolist())),
+                "lag_ms": self.lag_frames * FRAME_S * 1e3, "window_mission_s": list(self.window_s)}
+
+
+def _param_file_values(path: Path) -> dict[str, float]:
+    """``NAME value  # comment`` lines of a configs/firmware/*.params file."""
+    out = {}
+    for n, line in enumerate(path.read_text().splitlines(), 1):
+        line = line.split("#", 1)[0].strip()
+        if not line:
+            continue
+        m = re.fullmatch(r"([A-Z0-9_]+)\s+(-?[0-9.eE+-]+)", line)
+        if m is None:
+            raise ConformanceError(f"{path}:{n}: not a 'NAME value' line: {line!r}")
+        out[m.group(1)] = float(m.group(2))
+    return out
+
+
+def px4_gains(param_files: list[Path]) -> InnerGains:
+    """The emulator's PX4 rate gains: its own defaults, overlaid by the flight's parameter files
+    (names the emulator does not model are skipped: they are not rate-loop gains)."""
+    store = ParamStore(PX4_PARAMS)
+    for f in param_files:
+        for name, v in _param_file_values(f).items():
+            if name in store.values:
+                store.values[name] = v
+    return InnerGains.from_params(store)
+
+
+def replay_px4_rate_loop(flight_out: Path, vehicle_path: Path, window_s: tuple[float, float] = (10.0, 40.0),
+                         max_lag_frames: int = 4) -> ReplayResult:
+    """Replay one PX4 firmware flight's folder (``firmware-flight`` OUT) through the emulator's
+    rate loop; compare over ``window_s`` of mission time."""
+    import pyarrow.csv as pacsv
+    import pyarrow.parquet as pq
+
+    from companion.config.vehicle import load_vehicle  # the vehicle file's reader (shared value types)
+
+    flight_out = Path(flight_out)
+    rec_path = flight_out / "firmware_flight.json"
+    if not rec_path.is_file():
+        raise ConformanceError(f"{flight_out}: no firmware_flight.json (not a firmware-flight folder)")
+    rec = json.loads(rec_path.read_text())
+    if rec["spec"]["firmware"] != "px4":
+        raise ConformanceError(f"{flight_out}: a {rec['spec']['firmware']} flight; the replay is PX4's rate loop")
+    gains = px4_gains([Path(p) for p in rec["spec"]["param_files"]])
+    alloc = Allocator.for_firmware("px4", rotor_geometry(load_vehicle(vehicle_path).rotors))
+    tr = pacsv.read_csv(flight_out / "truth.csv").to_pydict()
+    log = pq.read_table(flight_out / "flight" / "flight_log.parquet",
+                        columns=["t_ap_s", "t_mission_s", "p_sp_rad_s", "q_sp_rad_s", "r_sp_rad_s"]).to_pydict()
+    t_ap, tm = np.asarray(log["t_ap_s"]), np.asarray(log["t_mission_s"])
+    if len(t_ap) < 100:
+        raise ConformanceError(f"{flight_out}: the flight log has {len(t_ap)} cycles")
+    sp = np.stack([np.asarray(log[c]) for c in ("p_sp_rad_s", "q_sp_rad_s", "r_sp_rad_s")], axis=1)
+    T = np.asarray(tr["t_s"])
+    w_true = np.stack([np.asarray(tr[c]) for c in ("p_frd_rad_s", "q_frd_rad_s", "r_frd_rad_s")], axis=1)
+    tq_real = np.stack([np.asarray(tr[f"torque_cmd_{a}_nm"]) for a in "xyz"], axis=1)
+    t_start = t_ap[0] - tm[0]  # mission start, autopilot (= physics, lockstep) time
+    run = (T >= t_start) & (T <= t_start + window_s[1])
+    Tr, wr, qr = T[run], w_true[run], tq_real[run]
+    cmp_ = Tr >= t_start + window_s[0]
+    if cmp_.sum() < 100:
+        raise ConformanceError(f"{flight_out}: fewer than 100 truth frames in the window {window_s}")
+    best = None
+    for lag in range(max_lag_frames + 1):
+        mem, out = rate_memory(), np.empty_like(wr)
+        j = np.clip(np.searchsorted(t_ap, Tr - lag * FRAME_S, side="right") - 1, 0, len(t_ap) - 1)
+        for k in range(len(Tr)):
+            u, mem = rate_control(sp[j[k]], wr[k], gains, mem, FRAME_S)
+            out[k] = alloc.torque_map_nm @ u
+        e = out[cmp_] - qr[cmp_]
+        rms = np.sqrt(np.mean(qr[cmp_] ** 2, axis=0))
+        rel = np.sqrt(np.mean(e ** 2, axis=0)) / np.maximum(rms, 1e-9)
+        score = float(rel[:2].sum())  # roll and pitch choose the lag; yaw torque is tiny
+        if best is None or score < best[0]:
+            best = (score, ReplayResult(rel, e.mean(axis=0), rms, lag, window_s))
+    return best[1]
