@@ -88,7 +88,9 @@ def replay_px4_rate_loop(flight_out: Path, vehicle_path: Path, window_s: tuple[f
     import pyarrow.csv as pacsv
     import pyarrow.parquet as pq
 
-    from companion.config.vehicle import load_vehicle  # the vehicle file's reader (shared value types)
+    from companion.config.vehicle import (
+        load_vehicle,  # the vehicle file's reader (shared value types)
+    )
 
     flight_out = Path(flight_out)
     rec_path = flight_out / "firmware_flight.json"
