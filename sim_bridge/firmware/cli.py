@@ -31,6 +31,29 @@ def add_firmware_parser(sub) -> None:
                    help="the vehicle the plant flies if not VEHICLE (e.g. weaker motors than the file says); the "
                         "firmware's parameters and the companion's model stay VEHICLE's")
     p.set_defaults(func=_run)
+    c = sub.add_parser("conformance", help="replay a real PX4 flight through the emulator's rate loop",
+                       description="Open-loop replay of a firmware-flight folder's rate setpoints and truth rates "
+                                   "through the emulator's PX4 rate loop and mixer; prints the torque error "
+                                   "against the real firmware's per axis as JSON (sim_bridge/firmware/conformance.py).")
+    c.add_argument("out", help="a sim-bridge firmware-flight output folder of a PX4 flight")
+    c.add_argument("vehicle", help="the vehicle file the flight used (configs/vehicles/*.yaml)")
+    c.add_argument("--window", type=float, nargs=2, default=(10.0, 40.0), metavar=("T0", "T1"),
+                   help="mission time compared, s (default 10 40: the paper mission's arm motion)")
+    c.set_defaults(func=_conformance)
+
+
+def _conformance(args: argparse.Namespace) -> int:
+    import json
+
+    from sim_bridge.firmware.conformance import ConformanceError, replay_px4_rate_loop
+
+    try:
+        r = replay_px4_rate_loop(Path(args.out), Path(args.vehicle), tuple(args.window))
+    except (ConformanceError, OSError, KeyError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    print(json.dumps(r.as_dict(), indent=2))
+    return 0
 
 
 def _run(args: argparse.Namespace) -> int:
