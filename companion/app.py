@@ -935,8 +935,10 @@ class OffboardApp:
             if meas is not None and self._start_pos_ned_m is not None:
                 down = (self._start_pos_ned_m[2] - meas.pos_ned_m[2] < LANDED_HEIGHT_M
                         and float(np.linalg.norm(meas.vel_ned_m_s)) < LANDED_SPEED_M_S)
-                t_down = (t_down or now) if down else None
-                if t_down is not None and now - t_down > LANDED_DISARM_AFTER_S:
+                # the firmware's own clock: its land detector and disarm delay count in it (a
+                # SITL at half real time took 8 wall seconds to disarm by itself)
+                t_down = (meas.t_s if t_down is None else t_down) if down else None
+                if t_down is not None and meas.t_s - t_down > LANDED_DISARM_AFTER_S:
                     why = (f"on the ground and still armed {LANDED_DISARM_AFTER_S:.0f} s after touch-down "
                            f"(tilt {tilt_rad(meas.rpy_rad):.2f} rad)")
             if why is None and now - t0 > LAND_TIMEOUT_S:

@@ -10,6 +10,8 @@ from pathlib import Path
 
 import pytest
 
+from tests.conftest import machine_saturated
+
 ROOT = Path(__file__).resolve().parents[3]
 BIN = Path(sys.executable).parent
 pytestmark = pytest.mark.sitl
@@ -53,8 +55,12 @@ def test_annb_flies_the_shortened_paper_mission_px4(tmp_path):
     assert flight["outcome"] == "landed and disarmed"
     m = res["controllers"]["annb"]["metrics"]["arm_motion"]
     assert m["x"]["rmse"] <= 0.015 and m["y"]["rmse"] <= 0.015, m
-    # in lockstep a stale episode is wall-clock time the bridge took (CI load), not lost state
-    assert flight["loop_rate_hz_mean"] >= 200.0 and flight["stale_cycles"] <= 0.05 * flight["cycles"]
+    # in lockstep a stale episode is wall-clock time the bridge took (CI load), not lost state:
+    # bounded on a machine with a core to spare (beside two CPU hogs it measured 10-19 %, the
+    # code of session 5 as much)
+    stale_bound = 0.30 if machine_saturated() else 0.05
+    assert flight["loop_rate_hz_mean"] >= 200.0 and flight["stale_cycles"] <= stale_bound * flight["cycles"], flight
+    assert flight["stale_cycles"] <= 0.05 * flight["cycles"] or machine_saturated()
     assert flight["jitter_ms_p99"] <= 2.0
     assert any("OFFBOARD accepted" in e for e in flight["events"])
     pid, _, _ = _fly(tmp_path / "pid", "px4", "pid")

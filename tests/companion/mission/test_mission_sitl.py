@@ -24,6 +24,7 @@ from companion.model.arm import build_vehicle_model
 from companion.preflight import preflight, table
 from scripts.fault_matrix import _read_csv, fly
 from sim_bridge.autopilot.bridge import BridgeConfig, SimBridge
+from tests.conftest import machine_saturated
 
 ROOT = Path(__file__).resolve().parents[3]
 MISSION = ROOT / "configs/missions/all_steps_short.yaml"
@@ -136,10 +137,13 @@ async def test_preflight_table_against_the_emulated_autopilot_and_servos(tmp_pat
                            mavlink_urls=(f"udpout:127.0.0.1:{port}",), arm_pty=str(pty), params=params)
         checks = await _preflight_against_bridge(cc, cfg, tmp_path, "arm servos" not in want_fail)
         failed = {c.name for c in checks if not c.ok}
+        if machine_saturated():  # a round trip on a saturated machine measures the machine
+            failed.discard("time sync")
         assert failed == want_fail, table(checks)
         names = [c.name for c in checks]
         assert names[:3] == ["heartbeat", "autopilot type", "rate-loop gains"] and "disk space" in names
-        assert ("preflight: PASS" in table(checks)) == (not want_fail)
+        assert "time sync" in names and "RTT p50" in next(c.detail for c in checks if c.name == "time sync")
+        assert ("preflight: PASS" in table(checks)) == (not failed)
 
 
 @pytest.mark.asyncio
@@ -155,4 +159,7 @@ async def test_preflight_reads_arducopters_rate_limits_zero_is_none(tmp_path):
         assert c.ok == ok, c
         # 45 deg/s = 0.785 rad/s, below the configured 1.5 rad/s yaw limit
         assert ok or "ATC_RATE_Y_MAX 45 deg/s (0.79 rad/s)" in c.detail
-        assert {x.name for x in checks if not x.ok} == (set() if ok else {"rate limits"}), table(checks)
+        failed = {x.name for x in checks if not x.ok}
+        if machine_saturated():
+            failed.discard("time sync")
+        assert failed == (set() if ok else {"rate limits"}), table(checks)
