@@ -56,8 +56,8 @@ def test_annb_flies_the_shortened_paper_mission_px4(tmp_path):
     m = res["controllers"]["annb"]["metrics"]["arm_motion"]
     assert m["x"]["rmse"] <= 0.015 and m["y"]["rmse"] <= 0.015, m
     # in lockstep a stale episode is wall-clock time the bridge took (CI load), not lost state:
-    # bounded on a machine with a core to spare (beside two CPU hogs it measured 10-19 %, the
-    # code of session 5 as much)
+    # bounded on a machine with a core to spare (beside two CPU hogs it measured 10-19 %, and
+    # as much with the code before the arm worker, 5b84288)
     stale_bound = 0.30 if machine_saturated() else 0.05
     assert flight["loop_rate_hz_mean"] >= 200.0 and flight["stale_cycles"] <= stale_bound * flight["cycles"], flight
     assert flight["stale_cycles"] <= 0.05 * flight["cycles"] or machine_saturated()
