@@ -411,7 +411,7 @@ async def test_px4_lockstep_free_fall_then_hover_with_sensor_fields_per_spec():
             await px4.close()
 
 
-def test_px4_gps_reports_the_accuracy_of_the_sensor_model():
+async def test_px4_gps_reports_the_accuracy_of_the_sensor_model():
     """EKF2 weighs a fix by the eph it reports (gps_fusion.cpp: constrain(hacc, max(EKF2_GPS_P_NOISE,
     0.01), ...)); a receiver saying 0.3 m for a 5 mm fix made PX4's estimate wander ~1 cm."""
     from sim_bridge.physics import px4_hil
