@@ -659,7 +659,6 @@ class OffboardApp:
         ap_state = RateLoopState.zero()  # the companion's model of the firmware's rate-loop states
         tid_p = cfg.torque_id
         tid = TorqueIdMemory.initial(tid_p)  # the torque path's gain and lag, identified in flight
-        tq_scale = cfg.torque_scale  # the share of the controller's torque asked of the firmware
         arm_ready = arm is None
         t_stream0 = None
         while True:
@@ -850,6 +849,7 @@ class OffboardApp:
                     R_t = R_from_quat_wxyz(np.array(at[1].q, dtype=float))
                     lead = rotvec_from_R(R_frd2ned(meas.rpy_rad).T @ R_t)
                     ap_state = RateLoopState(ap_state.integ, lead)
+            tq_scale = cfg.torque_scale_for(smem.active)  # the share of its torque asked of the firmware
             y_nm = ZERO3
             if airborne and tid_p.enabled:
                 # what the last commands realised, against what they asked (the network's and the

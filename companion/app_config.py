@@ -36,8 +36,11 @@ class CompanionConfig:
     target_system: int = 1  # the autopilot's MAVLink system id (PX4 SITL instance N: N + 1)
     #: online identification of the firmware's torque path (companion/control/torque_id.py)
     torque_id: TorqueIdParams = TorqueIdParams()
-    #: the share of the controller's torque the rate mapping asks of the firmware (1 = all of it)
-    torque_scale: float = 1.0
+    #: the share of each controller's torque the rate mapping asks of the firmware (absent: 1 = all)
+    torque_scale: dict = None  # type: ignore[assignment]
+
+    def torque_scale_for(self, controller: str) -> float:
+        return (self.torque_scale or {}).get(controller, 1.0)
 
 
 def load_companion_config(path: str | Path) -> CompanionConfig:
@@ -78,8 +81,17 @@ def load_companion_config(path: str | Path) -> CompanionConfig:
         safety=safety,
         target_system=int(r.number(("target_system",), positive=True, maximum=255)) if r.has(("target_system",)) else 1,
         torque_id=torque_id,
-        torque_scale=r.number(("torque_scale",), positive=True, maximum=1.5) if r.has(("torque_scale",)) else 1.0,
+        torque_scale=_read_torque_scale(r, tuple(controllers)),
     )
+
+
+def _read_torque_scale(r: Reader, controllers: tuple[str, ...]) -> dict[str, float]:
+    """``torque_scale: {controller: share}``; controllers not named ask for all of their torque."""
+    if not r.has(("torque_scale",)):
+        return {}
+    r.mapping(("torque_scale",))
+    r.unknown_keys(("torque_scale",), controllers)
+    return {n: r.number(("torque_scale", n), positive=True, maximum=1.5) for n in r.mapping(("torque_scale",))}
 
 
 _TORQUE_ID_KEYS = ("enabled", "apply", "window_s", "max_lag_cycles", "gain_bounds", "min_excitation_nm", "min_r2",

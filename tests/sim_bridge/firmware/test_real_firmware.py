@@ -132,7 +132,7 @@ def _truth_path_gain(out: Path) -> np.ndarray:
     from companion.app_config import load_companion_config
     from companion.flight_log import read_flight_log
 
-    scale = load_companion_config(ROOT / "configs/companion/sitl_px4.yaml").torque_scale
+    scale = load_companion_config(ROOT / "configs/companion/sitl_px4.yaml").torque_scale_for("annb")
     tr = pacsv.read_csv(out / "truth.csv").to_pydict()
     lg, _ = read_flight_log(out / "flight" / "flight_log.parquet",
                             ("t_ap_s", "t_mission_s", "tau_x_nm", "tau_y_nm", "tq_gain_x", "tq_gain_y"))
