@@ -37,4 +37,4 @@ def machine_saturated() -> bool:
     still holds every bound."""
     import os
 
-    return os.getloadavg()[0] >= 0.9 * (os.cpu_count() or 1)
+    return os.getloadavg()[0] >= 0.75 * (os.cpu_count() or 1)
