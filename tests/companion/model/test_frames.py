@@ -34,7 +34,9 @@ def test_rotation_matches_scipy_zyx(phi, theta, psi):
     assert_allclose(R_frd2ned(np.array([phi, theta, psi])), expected, atol=1e-12)
     q = quat_wxyz_from_rpy(np.array([phi, theta, psi]))
     assert_allclose(R_from_quat_wxyz(q), expected, atol=1e-12)
-    assert_allclose(rpy_from_R(expected), [phi, theta, psi], atol=1e-9)
+    # roll and yaw of +-pi are the same angle: compare on the circle (hypothesis draws the ends)
+    d = (rpy_from_R(expected) - np.array([phi, theta, psi]) + math.pi) % (2 * math.pi) - math.pi
+    assert_allclose(d, 0.0, atol=1e-9)
 
 
 def test_paper_printed_entry_would_not_be_orthonormal():
