@@ -96,7 +96,7 @@ LOG_COLUMNS = ("t_ap_s", "t_mission_s", "phase", "controller", "x_m", "y_m", "z_
                "q3_rad", "q4_rad", "q1_goal_rad", "q2_goal_rad", "q3_goal_rad", "q4_goal_rad",
                "hover_norm", "saturation", "period_ms", "compute_ms", "tq_gain_x", "tq_gain_y", "tq_gain_z",
                "tq_real_x_nm", "tq_real_y_nm", "tq_real_z_nm")
-ZERO3 = np.zeros(3)
+ZERO3 = (0.0, 0.0, 0.0)
 #: fault drills the companion can run on itself (``companion fly --drill KIND:T``)
 DRILLS = ("nn_nan", "arm_silent")
 #: (bit, name) of each limit, for the per-limit counts (an enum walk per cycle costs more)
@@ -849,21 +849,21 @@ class OffboardApp:
                     R_t = R_from_quat_wxyz(np.array(at[1].q, dtype=float))
                     lead = rotvec_from_R(R_frd2ned(meas.rpy_rad).T @ R_t)
                     ap_state = RateLoopState(ap_state.integ, lead)
-            tq_scale = cfg.torque_scale_for(smem.active)  # the share of its torque asked of the firmware
+            # the nominal path gives gain x the torque asked (+ offset): ask for what realises it,
+            # the share of its torque the active controller asks of the firmware (torque_scale)
+            asked_nm = tid.torque_to_ask_nm(out.torque_frd_nm) * cfg.torque_scale_for(smem.active)
             y_nm = ZERO3
             if airborne and tid_p.enabled:
                 # what the last commands realised, against what they asked (the network's and the
-                # integrators' learning starts at the same moment, for the same reason)
+                # integrators' learning starts at the same moment, for the same reason); the
+                # identification learns from exactly this request, its new gain acts next cycle
                 J_b = self.controllers[smem.active].model.J_b_kgm2
                 y_nm = realised_torque_nm(J_b, out.coupling_inertia_frd_kgm2, vs.rates_frd_rad_s,
                                           vs.ang_acc_frd_rad_s2,
                                           out.coupling.torque_frd_nm if out.coupling is not None else None,
                                           out.ang_acc_desired_frd_rad_s2)
-                u_nm = tid.torque_to_ask_nm(out.torque_frd_nm) * tq_scale  # asked of the nominal path
-                tid = torque_id_step(tid_p, tid, y_nm, u_nm, dt)
-            # the nominal path gives gain x the torque asked (+ offset): ask for what realises it
-            rates_sp, ap_next = rate_model.rates_for_torque(vs.rates_frd_rad_s, tid.torque_to_ask_nm(out.torque_frd_nm) * tq_scale,
-                                                            ap_state, dt)
+                tid = torque_id_step(tid_p, tid, y_nm, asked_nm, dt)
+            rates_sp, ap_next = rate_model.rates_for_torque(vs.rates_frd_rad_s, asked_nm, ap_state, dt)
             if self._firmware_integrates(airborne):
                 ap_state = ap_next
             if not (math.isfinite(float(rates_sp.sum())) and math.isfinite(thrust_norm)):

@@ -3,7 +3,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 from companion.config.vehicle import VehicleConfig, load_vehicle
@@ -37,10 +37,10 @@ class CompanionConfig:
     #: online identification of the firmware's torque path (companion/control/torque_id.py)
     torque_id: TorqueIdParams = TorqueIdParams()
     #: the share of each controller's torque the rate mapping asks of the firmware (absent: 1 = all)
-    torque_scale: dict = None  # type: ignore[assignment]
+    torque_scale: dict = field(default_factory=dict)
 
     def torque_scale_for(self, controller: str) -> float:
-        return (self.torque_scale or {}).get(controller, 1.0)
+        return self.torque_scale.get(controller, 1.0)
 
 
 def load_companion_config(path: str | Path) -> CompanionConfig:

@@ -15,6 +15,7 @@ Quaternions are (w, x, y, z), body FRD -> NED.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -82,6 +83,7 @@ class InnerGains:
             gyro_cutoff_hz=p["IMU_GYRO_CUTOFF"], dgyro_cutoff_hz=p["IMU_DGYRO_CUTOFF"])
 
 
+@functools.lru_cache(maxsize=16)  # called every rate-loop step with the same few (fs, fc)
 def _lp2p_coeffs(fs_hz: float, fc_hz: float) -> tuple[float, float, float, float, float]:
     """PX4 ``math::LowPassFilter2p::set_cutoff_frequency`` (second-order Butterworth, direct
     form II): (b0, b1, b2, a1, a2)."""

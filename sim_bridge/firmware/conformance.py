@@ -20,7 +20,6 @@ Reads files only; imports nothing from the companion's control code.
 from __future__ import annotations
 
 import json
-import re
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -28,6 +27,7 @@ import numpy as np
 
 from sim_bridge.autopilot.inner_loop import Allocator, InnerGains, rate_control, rate_memory
 from sim_bridge.autopilot.params import PX4_PARAMS, ParamStore
+from sim_bridge.firmware.sitl import FirmwareError, read_param_file
 from sim_bridge.plant.rotors import rotor_geometry
 
 AXES = ("roll", "pitch", "yaw")
@@ -56,26 +56,16 @@ class ReplayResult:
                 "lag_ms": self.lag_frames * FRAME_S * 1e3, "window_mission_s": list(self.window_s)}
 
 
-def _param_file_values(path: Path) -> dict[str, float]:
-    """``NAME value  # comment`` lines of a configs/firmware/*.params file."""
-    out = {}
-    for n, line in enumerate(path.read_text().splitlines(), 1):
-        line = line.split("#", 1)[0].strip()
-        if not line:
-            continue
-        m = re.fullmatch(r"([A-Z0-9_]+)\s+(-?[0-9.eE+-]+)", line)
-        if m is None:
-            raise ConformanceError(f"{path}:{n}: not a 'NAME value' line: {line!r}")
-        out[m.group(1)] = float(m.group(2))
-    return out
-
-
 def px4_gains(param_files: list[Path]) -> InnerGains:
     """The emulator's PX4 rate gains: its own defaults, overlaid by the flight's parameter files
     (names the emulator does not model are skipped: they are not rate-loop gains)."""
     store = ParamStore(PX4_PARAMS)
     for f in param_files:
-        for name, v in _param_file_values(f).items():
+        try:
+            values = read_param_file(f)
+        except FirmwareError as exc:
+            raise ConformanceError(str(exc)) from exc
+        for name, v in values.items():
             if name in store.values:
                 store.values[name] = v
     return InnerGains.from_params(store)

@@ -13,16 +13,16 @@ import pytest
 
 from sim_bridge.firmware.conformance import (
     ConformanceError,
-    _param_file_values,
     px4_gains,
     replay_px4_rate_loop,
 )
+from sim_bridge.firmware.sitl import read_param_file
 
 ROOT = Path(__file__).resolve().parents[3]
 
 
 def test_the_shipped_px4_parameter_files_parse_and_overlay_the_emulator_table(tmp_path):
-    vals = _param_file_values(ROOT / "configs/firmware/px4_quad_x.params")
+    vals = read_param_file(ROOT / "configs/firmware/px4_quad_x.params")
     assert vals["CA_ROTOR_COUNT"] == 4 and vals["THR_MDL_FAC"] == 1.0 and vals["EKF2_GPS_DELAY"] == 0.0
     f = tmp_path / "rate.params"
     f.write_text("MC_ROLLRATE_P 0.21  # a tuned roll\nIMU_GYRO_CUTOFF 55\nNOT_EMULATED 3\n")
