@@ -89,7 +89,9 @@ def _run(args: argparse.Namespace) -> int:
                   f"({br.t / wall if wall > 0 else 0:.1f}x), {br.stats.messages_in} messages in, "
                   f"{br.stats.bad_data} bad, {br.stats.signing_rejects} signing rejects, "
                   f"truth rows {br._log.rows if br._log else 0} of {br.stats.control_periods} periods, "
-                  f"counters {br.autopilot.counters}", flush=True)
+                  + (f"lockstep {br.stats.lockstep_waits} waits, {br.stats.lockstep_grace_steps} steps "
+                     f"without a setpoint, " if cfg.lockstep else "")
+                  + f"counters {br.autopilot.counters}", flush=True)
             if cfg.object_kg > 0:
                 print(f"sim-bridge: object {cfg.object_kg} kg, gripper {br.stats.gripper_events}", flush=True)
             if br.faults is not None:

@@ -28,13 +28,3 @@ def hexa_model(hexa_vehicle):
 @pytest.fixture(scope="session")
 def quad_path() -> Path:
     return VEHICLES / "paper_quad.yaml"
-
-
-def machine_saturated() -> bool:
-    """True when the runnable load is at or past the cores (the 1-minute load average): wall-clock
-    figures (stale state in lockstep, a timesync round trip) then measure the machine, not the
-    code, and the tests report them instead of bounding them. An idle or lightly loaded machine
-    still holds every bound."""
-    import os
-
-    return os.getloadavg()[0] >= 0.75 * (os.cpu_count() or 1)

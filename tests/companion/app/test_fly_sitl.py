@@ -3,14 +3,13 @@ MAVLink and the arm's pty, the shortened paper mission; checked from the bridge'
 
 import json
 import random
+import re
 import subprocess
 import sys
 import time
 from pathlib import Path
 
 import pytest
-
-from tests.conftest import machine_saturated
 
 ROOT = Path(__file__).resolve().parents[3]
 BIN = Path(sys.executable).parent
@@ -33,7 +32,8 @@ def _fly(tmp_path: Path, dialect: str, controller: str,
     try:
         t0 = time.monotonic()
         while not pty.exists():
-            assert time.monotonic() - t0 < 20, "bridge did not start"
+            assert bridge.poll() is None, bridge.communicate()[0][-3000:]
+            assert time.monotonic() - t0 < 120, "bridge did not open its arm pty in 120 s"
             time.sleep(0.05)
         cfg = "sitl_px4.yaml" if dialect == "px4" else "sitl_ardupilot.yaml"
         p = subprocess.run(
@@ -43,9 +43,13 @@ def _fly(tmp_path: Path, dialect: str, controller: str,
              "--out", str(out)], cwd=ROOT, capture_output=True, text=True, timeout=300)
     finally:
         bridge.terminate()
-        bridge.wait(timeout=10)
+        bridge_out, _ = bridge.communicate(timeout=10)
     assert p.returncode == 0, p.stdout[-3000:] + p.stderr[-3000:]
-    return (json.loads((out / "results.json").read_text()), json.loads((out / "flight.json").read_text()), p)
+    flight = json.loads((out / "flight.json").read_text())
+    m = re.search(r"lockstep (\d+) waits, (\d+) steps without a setpoint", bridge_out)
+    assert m is not None, bridge_out[-2000:]
+    flight["bridge_lockstep_waits"], flight["bridge_steps_without_setpoint"] = int(m.group(1)), int(m.group(2))
+    return json.loads((out / "results.json").read_text()), flight, p
 
 
 def test_annb_flies_the_shortened_paper_mission_px4(tmp_path):
@@ -55,12 +59,13 @@ def test_annb_flies_the_shortened_paper_mission_px4(tmp_path):
     assert flight["outcome"] == "landed and disarmed"
     m = res["controllers"]["annb"]["metrics"]["arm_motion"]
     assert m["x"]["rmse"] <= 0.015 and m["y"]["rmse"] <= 0.015, m
-    # in lockstep a stale episode is wall-clock time the bridge took (CI load), not lost state:
-    # bounded on a machine with a core to spare (beside two CPU hogs it measured 10-19 %, and
-    # as much with the code before the arm worker, 5b84288)
-    stale_bound = 0.30 if machine_saturated() else 0.05
-    assert flight["loop_rate_hz_mean"] >= 200.0 and flight["stale_cycles"] <= stale_bound * flight["cycles"], flight
-    assert flight["stale_cycles"] <= 0.05 * flight["cycles"] or machine_saturated()
+    assert flight["loop_rate_hz_mean"] >= 200.0, flight  # autopilot time: one cycle per state
+    # In lockstep the companion's stale cycles are wall-clock waits for the bridge (they measured
+    # 10-19 % beside two CPU hogs, 7 % on CI), not lost state: the plant does not step until the
+    # setpoint answering its state arrives. What would be lost is a plant step taken without one
+    # (after 100 ms of wall time with no answer): bounded here, with 25 periods of margin.
+    assert flight["bridge_steps_without_setpoint"] <= 0.01 * flight["cycles"], flight
+    assert flight["bridge_lockstep_waits"] >= 0.9 * flight["cycles"], flight
     assert flight["jitter_ms_p99"] <= 2.0
     assert any("OFFBOARD accepted" in e for e in flight["events"])
     pid, _, _ = _fly(tmp_path / "pid", "px4", "pid")
