@@ -19,23 +19,23 @@ the "ArduPilot Ready" boot quirk.
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 from pymavlink.dialects.v20 import common as mavlink
 
+from sim_bridge.autopilot import arducopter_att as att
 from sim_bridge.autopilot.common import ACK, FAILED, FORCE_MAGIC, AutopilotBase, _as_int
 from sim_bridge.autopilot.inner_loop import (
     Allocator,
-    InnerGains,
     PosGains,
-    attitude_to_rates,
     pos_memory,
     position_control,
     quat_from_z_axis_yaw,
-    quat_mul,
 )
 from sim_bridge.autopilot.params import ARDUCOPTER_PARAMS, ParamStore
 from sim_bridge.plant.plant import PlantState
+from sim_bridge.plant.rotors import RotorGeometry
 
 STABILIZE, ALT_HOLD, GUIDED, LOITER, RTL, LAND, GUIDED_NOGPS = 0, 2, 4, 5, 6, 9, 20
 MODE_NAMES = {STABILIZE: "STABILIZE", ALT_HOLD: "ALT_HOLD", GUIDED: "GUIDED", LOITER: "LOITER",
@@ -46,27 +46,12 @@ GUID_OPT_THRUST = 8
 LAND_DISARM_DELAY_S = 2.0  # observed on ArduCopter SITL (reference sec. 10)
 
 
-def _quat_from_rotvec(v: np.ndarray) -> np.ndarray:
-    """Quaternion (w, x, y, z) of the rotation vector ``v`` (rad) - ``Quaternion::from_axis_angle``."""
-    a = float(np.linalg.norm(v))
-    if a < 1e-12:
-        return np.array((1.0, 0.0, 0.0, 0.0))
-    return np.concatenate(((math.cos(a / 2),), math.sin(a / 2) * v / a))
-
-
-def _gains(p: ParamStore) -> tuple[InnerGains, PosGains]:
-    ax = ("RLL", "PIT", "YAW")
-    v = lambda fmt: np.array([p[fmt.format(a)] for a in ax])  # noqa: E731
-    inner = InnerGains(att_p=v("ATC_ANG_{}_P"), rate_p=v("ATC_RAT_{}_P"), rate_i=v("ATC_RAT_{}_I"),
-                       rate_d=v("ATC_RAT_{}_D"), rate_k=np.ones(3), int_lim=v("ATC_RAT_{}_IMAX"),
-                       rate_max_rad_s=np.array([math.radians(r) if r > 0 else math.inf
-                                                for r in (p["ATC_RATE_R_MAX"], p["ATC_RATE_P_MAX"],
-                                                          p["ATC_RATE_Y_MAX"])]))
+def _gains(p: ParamStore) -> tuple[None, PosGains]:
     xyz = lambda xy, z: np.array([p[xy], p[xy], p[z]])  # noqa: E731
     pos = PosGains(xyz("PSC_POSXY_P", "PSC_POSZ_P"), xyz("PSC_VELXY_P", "PSC_VELZ_P"),
                    xyz("PSC_VELXY_I", "PSC_VELZ_I"), np.array([p["PSC_VELXY_D"], p["PSC_VELXY_D"], 0.0]),
                    p["MOT_THST_HOVER"], math.radians(p["ANGLE_MAX"] / 100.0))
-    return inner, pos
+    return None, pos
 
 
 class ArduCopterAutopilot(AutopilotBase):
@@ -74,13 +59,22 @@ class ArduCopterAutopilot(AutopilotBase):
     HOVER_PARAM = "MOT_THST_HOVER"
 
     def __init__(self, allocator: Allocator, gravity_m_s2: float, sysid: int = 1, compid: int = 1,
-                 mav_type: int = mavlink.MAV_TYPE_HEXAROTOR, hover_thrust: float | None = None):
+                 mav_type: int = mavlink.MAV_TYPE_HEXAROTOR, hover_thrust: float | None = None,
+                 rotors: RotorGeometry | None = None):
+        """``rotors``: the airframe the mixer drives (AP_MotorsMatrix: one thrust fraction per
+        motor); without it the loops still answer, through ``allocator``'s linear map."""
         super().__init__(ARDUCOPTER_PARAMS, DEFAULT_RATES_HZ, allocator, gravity_m_s2, sysid, compid, mav_type)
+        self.rotors = rotors
+        if rotors is not None:
+            A = rotors.allocation  # (4, k): thrust, tau_x, tau_y, tau_z per newton of each rotor
+            self._factors = 0.5 * A[1:4].T / np.abs(A[1:4]).max(axis=1)  # normalise_rpy_factors
+        self.ac_mem = att.ac_memory()
+        self._ac_gains: tuple[int, att.AcGains] | None = None
+        self.throttle_rpy_mix = 0.1  # AC_AttitudeControl_Multi: slews to THR_MIX_MAX in flight
         self.params.set("SYSID_THISMAV", sysid)
         if hover_thrust is not None:
             self.params.set("MOT_THST_HOVER", hover_thrust)
         self.mode = STABILIZE
-        self.att_target: np.ndarray | None = None  # the rate input's integrated attitude target
         self.takeoff_z: float | None = None
         self.vz_hold_i = 0.0
 
@@ -159,6 +153,14 @@ class ArduCopterAutopilot(AutopilotBase):
         self._disarm()
         return self._ack(cmd, ACK)
 
+    def _arm_now(self) -> None:
+        super()._arm_now()
+        self.ac_mem, self.throttle_rpy_mix = att.ac_memory(), 0.1
+
+    def _disarm(self) -> None:
+        super()._disarm()
+        self.ac_mem = att.ac_memory()
+
     def _set_mode(self, mode: int, cmd: int) -> list:
         if mode not in MODE_NAMES:
             return self._ack(cmd, FAILED, f"Mode change to {mode} failed")
@@ -175,7 +177,6 @@ class ArduCopterAutopilot(AutopilotBase):
 
     def _enter(self, mode: int) -> None:
         self.failsafe = None
-        self.att_target = None
         if mode != self.mode:
             self.setpoint = None  # a new mode starts without the old mode's targets (ModeGuided::init)
         if mode != self.mode:
@@ -186,47 +187,88 @@ class ArduCopterAutopilot(AutopilotBase):
         self.takeoff_z = None
 
     # ------------------------------------------------------------------ control
+    def loop_period_s(self) -> float:
+        """The firmware runs its attitude and rate loops once per main loop (SCHED_LOOP_RATE)."""
+        return 1.0 / self.params["SCHED_LOOP_RATE"]
+
+    def _att_gains(self) -> att.AcGains:
+        if self._ac_gains is None or self._ac_gains[0] != self.params.version:
+            self._ac_gains = (self.params.version, att.AcGains.from_params(self.params))
+        return self._ac_gains[1]
+
     def control(self, t: float, st: PlantState, dt_s: float) -> tuple[float, np.ndarray]:
+        """Thrust (N) and body torque (N m) for the next ``dt_s`` (one main loop)."""
         if not self.armed:
             self.last_thrust_norm = 0.0
             return 0.0, np.zeros(3)
-        inner, posg = _gains(self.params)
+        _, posg = _gains(self.params)
         q = st.rigid.quat_wxyz
-        rates = st.rigid.rates_frd_rad_s
         sp = self.setpoint
         fresh = sp is not None and t - sp.t_s <= self.params["GUID_TIMEOUT"]
+        rate_in = ff = None
         if self.mode in GUIDED_MODES and self.takeoff_z is None and fresh:
             q_sp = sp.q_wxyz if sp.q_wxyz is not None else q
             if int(self.params["GUID_OPTIONS"]) & GUID_OPT_THRUST:
                 thrust = sp.thrust_norm
             else:
                 thrust = self._climb_rate_thrust(sp.thrust_norm, q_sp, posg, dt_s)
-            if sp.q_wxyz is None and np.isfinite(sp.rates_frd_rad_s).all():
-                # AC_AttitudeControl::input_rate_bf_roll_pitch_yaw_rads: the body rates (unshaped:
-                # ATC_ACCEL_*_MAX 0) are integrated into the attitude target, and
-                # attitude_controller_run_quat feeds them forward plus ATC_ANG_*_P times the
-                # target's lead over the vehicle. Landed, the target follows the vehicle
-                # (relax_attitude_controllers).
-                rate_in = sp.rates_frd_rad_s
-                if self.att_target is None or not self.airborne:
-                    self.att_target = q.copy()
-                self.att_target = quat_mul(self.att_target, _quat_from_rotvec(rate_in * dt_s))
-                rate_sp = rate_in + attitude_to_rates(self.att_target, q, inner)
+            rates_ok = np.isfinite(sp.rates_frd_rad_s).all()
+            if sp.q_wxyz is None and rates_ok:
+                rate_in = sp.rates_frd_rad_s  # ModeGuided::angle_control_run: input_rate_bf_roll_pitch_yaw_rads
             else:
-                self.att_target = None
-                rate_sp = attitude_to_rates(q_sp, q, inner)
-            self.last_q_sp = q_sp
+                ff = sp.rates_frd_rad_s if rates_ok else np.zeros(3)  # input_quaternion
         elif self.mode in GUIDED_MODES and self.takeoff_z is None and not self._guided_position():
             # GUID_TIMEOUT: level, hold the altitude (climb rate 0), stay in the mode
             q_sp = quat_from_z_axis_yaw(np.array([0.0, 0.0, 1.0]), self._yaw)
             thrust = self._climb_rate_thrust(0.5, q_sp, posg, dt_s)
-            rate_sp = attitude_to_rates(q_sp, q, inner)
-            self.last_q_sp = q_sp
         else:
             q_sp, thrust = self._position_modes(posg, dt_s)
-            rate_sp = attitude_to_rates(q_sp, q, inner)
-            self.last_q_sp = q_sp
-        return self._apply(rate_sp, thrust, rates, inner, dt_s)
+        self.last_q_sp = q_sp
+        return self._attitude_and_motors(q, st.rigid.rates_frd_rad_s, rate_in, q_sp, ff, thrust, dt_s)
+
+    def _attitude_and_motors(self, q: np.ndarray, gyro_raw: np.ndarray, rate_in: np.ndarray | None,
+                             q_sp: np.ndarray, ff: np.ndarray | None, thrust_norm: float, dt_s: float
+                             ) -> tuple[float, np.ndarray]:
+        """One main loop of AC_AttitudeControl_Multi and AP_MotorsMatrix
+        (:mod:`sim_bridge.autopilot.arducopter_att`): thrust (N), torque (N m)."""
+        g = self._att_gains()
+        gyro, mem = att.gyro_filter(gyro_raw, g, self.ac_mem, 1.0 / dt_s)
+        if not self.airborne:  # landed: relax_attitude_controllers, I terms reset
+            mem = att.relax(mem, q)
+        if rate_in is not None:
+            rate_tgt, _, ff_scalar, mem = att.input_rate_bf(rate_in, q, gyro, g, mem, dt_s)
+        else:
+            rate_tgt, _, ff_scalar, mem = att.input_quaternion(q_sp, np.zeros(3) if ff is None else ff,
+                                                               q, gyro, g, mem, dt_s)
+        rpy, mem = att.rate_pids(rate_tgt, gyro, g, mem, dt_s, ff_scalar)
+        # AC_AttitudeControl_Multi::set_throttle_out(thrust, apply_angle_boost=true): the
+        # throttle is divided by the cosine of the vehicle's lean (get_throttle_boosted)
+        w, x, y, z = q.tolist()
+        cos_lean = 1.0 - 2.0 * (x * x + y * y)  # body z against the vertical
+        throttle = float(thrust_norm)
+        if int(self.params["ATC_ANGLE_BOOST"]):
+            roll = math.atan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
+            pitch = math.asin(max(-1.0, min(1.0, 2 * (w * y - z * x))))
+            inverted = min(max(10.0 * math.cos(roll) * math.cos(pitch), 0.0), 1.0)
+            throttle *= inverted / min(max(cos_lean, 0.1), 1.0)
+        # update_throttle_rpy_mix: towards THR_MIX_MAX in flight, THR_MIX_MIN landed
+        want = self.params["ATC_THR_MIX_MAX"] if self.airborne else self.params["ATC_THR_MIX_MIN"]
+        if self.throttle_rpy_mix < want:
+            self.throttle_rpy_mix = min(self.throttle_rpy_mix + 2.0 * dt_s, want)
+        else:
+            self.throttle_rpy_mix = max(self.throttle_rpy_mix - 0.5 * dt_s, want)
+        thr_c = min(max(throttle, 0.0), 1.0)
+        mix = self.throttle_rpy_mix
+        avg_max = max(thr_c, thr_c * max(0.0, 1.0 - mix) + self.params["MOT_THST_HOVER"] * mix)
+        self.last_rates_sp = rate_tgt
+        self.last_thrust_norm = float(thrust_norm)
+        if self.rotors is None:
+            self.ac_mem = mem
+            return self.alloc.physical(throttle, np.clip(rpy, -1.0, 1.0))
+        frac, limit = att.mix(rpy, throttle, self._factors, g, avg_max)
+        self.ac_mem = replace(mem, limit=limit)
+        T = frac * self.rotors.params.max_thrust_per_rotor_n
+        return float(T.sum()), self.rotors.allocation[1:4] @ T
 
     def _climb_rate_thrust(self, stick: float, q_sp: np.ndarray, g: PosGains, dt_s: float) -> float:
         """ArduCopter's reading of the thrust field without GUID_OPTIONS bit 3: a climb-rate

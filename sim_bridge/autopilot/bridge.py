@@ -139,7 +139,7 @@ class SimBridge:
             # ArduCopter learns MOT_THST_HOVER in flight; start it at the true value (as learned)
             hover = self.plant.model(0.0).mass_total_kg * cfg.vehicle.gravity_m_s2 / alloc.max_thrust_n
             self.autopilot = ArduCopterAutopilot(alloc, cfg.vehicle.gravity_m_s2, sysid=cfg.sysid,
-                                                 mav_type=mav_type, hover_thrust=hover)
+                                                 mav_type=mav_type, hover_thrust=hover, rotors=self.plant.rotors)
         # the airframe's geometry, as its parameter file would set it
         geom = self.plant.rotors
         if cfg.dialect == "px4":
@@ -161,6 +161,8 @@ class SimBridge:
         self.bus = VirtualDxlBus.open_manipulator_x()
         self.t = 0.0
         self.stats = BridgeStats()
+        self._next_loop_t = 0.0  # the autopilot's next main loop (simulated s), when it has its own
+        self._last_wrench: tuple[float, np.ndarray] = (0.0, np.zeros(3))
         self._conns: list = []
         self._pty: PtyDxlServer | None = None
         self._next_due: dict[str, float] = {}  # name -> simulated time it was last due
@@ -356,11 +358,22 @@ class SimBridge:
                 ap.operator_mode(mode, self.t)
         self._poll()
         ap.observe(self.state, on_ground(self.state, self.plant), self.t)
-        thrust, torque = ap.control(self.t, self.state, dt_c)
-        speeds = mix(self.plant.rotors, thrust, torque) if ap.armed else np.zeros(self.plant.rotors.count)
-        if fi is not None:
-            speeds = speeds * fi.rotor_speed_scale(self.t)
-        self.state = step_with_arm(self.state, self.plant, self.bus, speeds, dt, div)
+        loop_s = ap.loop_period_s() if hasattr(ap, "loop_period_s") else None
+        if loop_s is None:  # the autopilot's loops run once per control period
+            thrust, torque = ap.control(self.t, self.state, dt_c)
+            self.state = step_with_arm(self.state, self.plant, self.bus, self._speeds(thrust, torque), dt, div)
+        else:
+            # its own main loop (ArduCopter: SCHED_LOOP_RATE, 400 Hz), due at the physics step
+            # at or after each loop time; the outputs hold between loops
+            thrust, torque = self._last_wrench
+            speeds = self._speeds(thrust, torque)
+            for _ in range(div):
+                if self.state.t_s >= self._next_loop_t - 1e-9:
+                    thrust, torque = ap.control(self.state.t_s, self.state, loop_s)
+                    speeds = self._speeds(thrust, torque)
+                    self._next_loop_t = max(self._next_loop_t + loop_s, self.state.t_s + 0.5 * loop_s)
+                self.state = step_with_arm(self.state, self.plant, self.bus, speeds, dt, 1)
+            self._last_wrench = (thrust, torque)
         self.t = self.state.t_s
         if self._suite is not None:
             self._meas = self._suite.sample(self.state)[0]
@@ -370,6 +383,11 @@ class SimBridge:
         if self._log is not None:
             self._log.write(self.state, thrust, torque, self.autopilot.armed, self.autopilot.mode_name)
         self.stats.control_periods += 1
+
+    def _speeds(self, thrust: float, torque: np.ndarray) -> np.ndarray:
+        ap, fi = self.autopilot, self.faults
+        speeds = mix(self.plant.rotors, thrust, torque) if ap.armed else np.zeros(self.plant.rotors.count)
+        return speeds * fi.rotor_speed_scale(self.t) if fi is not None else speeds
 
     def _gripper(self) -> None:
         """Attach the object when the gripper closes, drop it when it opens (plant payload)."""

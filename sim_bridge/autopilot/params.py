@@ -94,6 +94,7 @@ class ParamStore:
         self.defs = {d.name: d for d in defs}
         self.names = [d.name for d in defs]
         self.values = {d.name: d.default for d in defs}
+        self.version = 0  # bumped by every set(): lets a caller cache what it derives
 
     def __getitem__(self, name: str) -> float:
         return self.values[name]
@@ -110,6 +111,7 @@ class ParamStore:
         if d.ptype == INT32:
             value = float(int(round(value)))
         self.values[name] = float(value)
+        self.version += 1
         return self.values[name]
 
 
@@ -137,10 +139,35 @@ ARDUCOPTER_PARAMS = (
     _r("MOT_THST_HOVER", 0.35, 0.2, 0.8, "hover thrust, normalised"),
     _i("FRAME_CLASS", 0, 0, 2, "1 quad, 2 hexa (set from the plant at start)"),
     _i("FRAME_TYPE", 1, 1, 1, "1 X"),
-    _r("ATC_ACCEL_R_MAX", 0.0, 0.0, 0.0, "roll accel limit of the input shaping, cdeg/s^2; the emulator has none"),
-    _r("ATC_ACCEL_P_MAX", 0.0, 0.0, 0.0, "pitch accel limit, cdeg/s^2; the emulator has none"),
-    _r("ATC_ACCEL_Y_MAX", 0.0, 0.0, 0.0, "yaw accel limit, cdeg/s^2; the emulator has none"),
-    _r("ATC_RAT_YAW_FLTE", 0.0, 0.0, 0.0, "yaw rate error low-pass, Hz; the emulator has none"),
+    # AC_AttitudeControl.cpp var_info and AC_AttitudeControl_Multi.h (AC_PID defaults); AP_Motors*
+    _r("ATC_ACCEL_R_MAX", 110000.0, 0.0, 180000.0, "roll accel limit of the input shaping, cdeg/s^2 (0: none)"),
+    _r("ATC_ACCEL_P_MAX", 110000.0, 0.0, 180000.0, "pitch accel limit, cdeg/s^2 (0: none)"),
+    _r("ATC_ACCEL_Y_MAX", 27000.0, 0.0, 72000.0, "yaw accel limit, cdeg/s^2 (0: none)"),
+    _r("ATC_INPUT_TC", 0.15, 0.0, 1.0, "attitude input time constant, s"),
+    _i("ATC_RATE_FF_ENAB", 1, 0, 1, "body-rate feed-forward enabled"),
+    _r("ATC_RAT_RLL_FF", 0.0, 0.0, 0.5, "roll rate feed-forward"),
+    _r("ATC_RAT_PIT_FF", 0.0, 0.0, 0.5, "pitch rate feed-forward"),
+    _r("ATC_RAT_YAW_FF", 0.0, 0.0, 0.5, "yaw rate feed-forward"),
+    _r("ATC_RAT_RLL_FLTT", 20.0, 0.0, 100.0, "roll rate target low-pass, Hz"),
+    _r("ATC_RAT_PIT_FLTT", 20.0, 0.0, 100.0, "pitch rate target low-pass, Hz"),
+    _r("ATC_RAT_YAW_FLTT", 20.0, 0.0, 100.0, "yaw rate target low-pass, Hz"),
+    _r("ATC_RAT_RLL_FLTE", 0.0, 0.0, 100.0, "roll rate error low-pass, Hz"),
+    _r("ATC_RAT_PIT_FLTE", 0.0, 0.0, 100.0, "pitch rate error low-pass, Hz"),
+    _r("ATC_RAT_YAW_FLTE", 2.5, 0.0, 100.0, "yaw rate error low-pass, Hz"),
+    _r("ATC_RAT_RLL_FLTD", 20.0, 0.0, 100.0, "roll rate derivative low-pass, Hz"),
+    _r("ATC_RAT_PIT_FLTD", 20.0, 0.0, 100.0, "pitch rate derivative low-pass, Hz"),
+    _r("ATC_RAT_YAW_FLTD", 20.0, 0.0, 100.0, "yaw rate derivative low-pass, Hz"),
+    _r("INS_GYRO_FILTER", 20.0, 0.0, 256.0, "gyro low-pass, Hz (AP_InertialSensor DEFAULT_GYRO_FILTER)"),
+    _i("SCHED_LOOP_RATE", 400, 50, 2000, "main loop rate, Hz (Copter default)"),
+    _i("ATC_ANGLE_BOOST", 1, 0, 1, "throttle boosted by 1 / cos(lean)"),
+    _r("ATC_THR_MIX_MIN", 0.1, 0.1, 0.25, "throttle-vs-attitude mix while landing"),
+    _r("ATC_THR_MIX_MAX", 0.5, 0.5, 0.9, "throttle-vs-attitude mix in flight"),
+    _r("MOT_YAW_HEADROOM", 200.0, 0.0, 500.0, "yaw headroom kept by the mixer, /1000 of the range"),
+    _r("MOT_BAT_VOLT_MAX", 0.0, 0.0, 100.0, "battery voltage of full thrust, V (0: no compensation)"),
+    _r("MOT_BAT_VOLT_MIN", 0.0, 0.0, 100.0, "battery voltage floor of the compensation, V"),
+    _r("SIM_BATT_VOLTAGE", 12.6, 0.0, 100.0, "the simulated battery's voltage, V (SITL default)"),
+    _r("SIM_AIR_DENSITY_RATIO", 1.0, 0.3, 1.5, "emulator only: the barometer's air density ratio the "
+       "mixer compensates (SITL's default home, 584 m AMSL: 0.945)"),
     _r("MOT_SPIN_MIN", 0.0, 0.0, 0.0, "thrust-curve start; the emulator's curve is linear in thrust"),
     _r("MOT_SPIN_MAX", 1.0, 1.0, 1.0, "thrust-curve end"),
     _r("MOT_THST_EXPO", 1.0, 1.0, 1.0, "thrust-curve expo (1: thrust-squared rotors)"),
