@@ -1,0 +1,128 @@
+"""The emulated ArduCopter's attitude controller, rate PIDs and mixer against hand computations of
+the firmware's formulas (AP_Math control.cpp, AC_PID.cpp, AC_AttitudeControl.cpp,
+AP_MotorsMatrix.cpp), not against the module's own output."""
+
+import math
+
+import numpy as np
+import pytest
+from numpy.testing import assert_allclose
+
+from sim_bridge.autopilot import arducopter_att as att
+from sim_bridge.autopilot.params import ARDUCOPTER_PARAMS, ParamStore
+
+
+def _gains(**over) -> att.AcGains:
+    p = ParamStore(ARDUCOPTER_PARAMS)
+    for k, v in over.items():
+        p.set(k, v)
+    return att.AcGains.from_params(p)
+
+
+def test_sqrt_controller_linear_then_square_root_and_its_inverse():
+    # p = 2, limit 8: linear out to 8 / 4 = 2; beyond, sqrt(2 * 8 * (e - 1))
+    assert att.sqrt_controller(1.0, 2.0, 8.0, 0.0) == pytest.approx(2.0)
+    assert att.sqrt_controller(3.0, 2.0, 8.0, 0.0) == pytest.approx(math.sqrt(32.0))
+    assert att.sqrt_controller(-3.0, 2.0, 8.0, 0.0) == pytest.approx(-math.sqrt(32.0))
+    assert att.sqrt_controller(3.0, 2.0, 0.0, 0.0) == pytest.approx(6.0)  # no limit: linear
+    assert att.sqrt_controller(0.01, 2.0, 0.0, 0.1) == pytest.approx(0.02)
+    assert att.sqrt_controller(0.01, 200.0, 0.0, 0.01) == pytest.approx(1.0)  # |e| / dt caps 2.0
+    for out in (0.5, 3.0, 10.0):
+        e = att.inv_sqrt_controller(out, 2.0, 8.0)
+        assert att.sqrt_controller(e, 2.0, 8.0, 0.0) == pytest.approx(out)
+
+
+def test_default_parameters_are_the_firmwares():
+    g = _gains()
+    assert_allclose(g.kp, [0.135, 0.135, 0.18]) and assert_allclose(g.ki, [0.135, 0.135, 0.018])
+    assert_allclose(g.filt_t_hz, [20, 20, 20]) and assert_allclose(g.filt_e_hz, [0, 0, 2.5])
+    assert g.loop_hz == 400 and g.gyro_filter_hz == 20 and g.yaw_headroom == pytest.approx(0.2)
+    # 110000 / 27000 cdeg/s^2
+    assert_allclose(g.accel_max_rad_s2, np.radians([1100.0, 1100.0, 270.0]))
+    assert not np.isfinite(g.rate_max_rad_s).any()
+
+
+def test_compensation_gain_is_one_over_lift_max():
+    g = _gains(MOT_BAT_VOLT_MAX=12.8, MOT_BAT_VOLT_MIN=9.6, SIM_BATT_VOLTAGE=12.6)
+    v = 12.6 / 12.8
+    assert g.compensation_gain == pytest.approx(1.0 / (v * v))  # MOT_THST_EXPO 1: lift = v^2
+    assert _gains().compensation_gain == 1.0  # MOT_BAT_VOLT_MAX 0: off
+    assert _gains(SIM_AIR_DENSITY_RATIO=0.8).compensation_gain == pytest.approx(1.25)
+
+
+def test_rate_pid_first_steps_follow_ac_pid():
+    g = _gains(ATC_RAT_YAW_FLTE=0.0)
+    dt = 1 / 400
+    mem = att.ac_memory()
+    tgt = np.array([1.0, -0.5, 0.2])
+    out, mem = att.rate_pids(tgt, np.zeros(3), g, mem, dt)
+    # first update resets the filters to the input: P e + I (I after one step of e ki dt)
+    assert_allclose(out, g.kp * tgt + g.ki * tgt * dt)
+    out2, mem2 = att.rate_pids(tgt, np.zeros(3), g, mem, dt)
+    a_d = dt / (dt + 1 / (2 * math.pi * 20))
+    # the target did not move: error and derivative unchanged at 0
+    assert_allclose(out2, g.kp * tgt + 2 * g.ki * tgt * dt)
+    gyro = np.array([0.1, 0.0, 0.0])
+    out3, _ = att.rate_pids(tgt, gyro, g, mem2, dt)
+    de = -0.1 / dt
+    assert out3[0] == pytest.approx(g.kp[0] * 0.9 + g.kd[0] * a_d * de + 3 * g.ki[0] * dt - g.ki[0] * dt * 0.1
+                                    + g.ki[0] * dt * 0.0, rel=1e-9)
+
+
+def test_integrator_holds_at_a_mixer_limit_unless_it_unwinds():
+    g = _gains(ATC_RAT_YAW_FLTE=0.0)
+    mem = att.ac_memory()
+    _, mem = att.rate_pids(np.ones(3), np.zeros(3), g, mem, 0.0025)
+    i0 = mem.pid.integrator.copy()
+    from dataclasses import replace
+    held = replace(mem, limit=np.array([True, True, True]))
+    _, m2 = att.rate_pids(np.ones(3), np.zeros(3), g, held, 0.0025)
+    assert_allclose(m2.pid.integrator, i0)  # error would grow it: held
+    _, m3 = att.rate_pids(np.ones(3), 5 * np.ones(3), g, held, 0.0025)  # gyro past the target
+    assert (m3.pid.integrator < i0).all()  # the error unwinds it: allowed
+
+
+def test_body_rate_input_feeds_forward_and_integrates_the_target():
+    g = _gains(ATC_ACCEL_R_MAX=0, ATC_ACCEL_P_MAX=0, ATC_ACCEL_Y_MAX=0)
+    dt = 1 / 400
+    q = np.array([1.0, 0.0, 0.0, 0.0])
+    mem = att.ac_memory()
+    rate = np.array([0.0, 0.0, 0.4])
+    out, _, _, mem = att.input_rate_bf(rate, q, np.zeros(3), g, mem, dt)
+    assert_allclose(out, rate)  # no error yet: the feed-forward alone
+    for _ in range(9):  # the vehicle does not turn: the target runs ahead by rate * dt per loop
+        out, tgt, _, mem = att.input_rate_bf(rate, q, np.zeros(3), g, mem, dt)
+    lead = 0.4 * 9 * dt
+    assert_allclose(out[2], 0.4 + 4.5 * lead, rtol=1e-6)  # ATC_ANG_YAW_P times the lead
+    assert_allclose(2 * math.atan2(tgt[3], tgt[0]), lead, rtol=1e-9)
+
+
+def test_accel_limit_slews_the_rate_input():
+    g = _gains(ATC_ACCEL_R_MAX=36000)  # 360 deg/s^2
+    dt = 1 / 400
+    out, _, _, mem = att.input_rate_bf(np.array([1.0, 0, 0]), np.array([1.0, 0, 0, 0]), np.zeros(3), g,
+                                       att.ac_memory(), dt)
+    assert mem.ang_vel_target[0] == pytest.approx(math.radians(360) * dt)
+
+
+HEXA = np.array([[-0.25, 0.5, 0.5], [-0.5, 0.0, -0.5], [-0.25, -0.5, 0.5],
+                 [0.25, -0.5, -0.5], [0.5, 0.0, 0.5], [0.25, 0.5, -0.5]])
+
+
+def test_mixer_adds_roll_pitch_yaw_around_the_throttle():
+    g = _gains()
+    frac, lim = att.mix(np.array([0.1, -0.2, 0.05]), 0.45, HEXA, g, 0.45)
+    assert_allclose(frac, 0.45 + HEXA @ np.array([0.1, -0.2, 0.05]))
+    assert not lim.any()
+
+
+def test_mixer_limits_yaw_to_the_headroom_and_scales_saturated_roll():
+    g = _gains()
+    # low throttle 0.1: yaw room is 0.1 / 0.5 = 0.2 (= the 0.2 headroom floor) on the motors it lowers
+    frac, lim = att.mix(np.array([0.0, 0.0, 0.6]), 0.1, HEXA, g, 0.1)
+    assert lim[2] and not lim[0]
+    assert_allclose(frac, 0.1 + 0.2 * HEXA[:, 2])
+    # roll 3 spans 3 of range: scaled to fit [0, 1], every axis marked limited
+    frac, lim = att.mix(np.array([3.0, 0.0, 0.0]), 0.5, HEXA, g, 0.5)
+    assert lim.all() and frac.min() == pytest.approx(0.0) and frac.max() == pytest.approx(1.0)
+    assert_allclose(frac, 0.5 + HEXA[:, 0] * 3.0 / 3.0)
