@@ -70,6 +70,10 @@ class ArduCopterAutopilot(AutopilotBase):
             self._factors = 0.5 * A[1:4].T / np.abs(A[1:4]).max(axis=1)  # normalise_rpy_factors
         self.ac_mem = att.ac_memory()
         self._ac_gains: tuple[int, att.AcGains] | None = None
+        #: set by the bridge each period: the sensor model's gyro, what the firmware's loops run on
+        self.sensor_gyro_frd_rad_s: np.ndarray | None = None
+        #: the INS-filtered gyro of the last loop: ArduCopter's ATTITUDE rates (AP_AHRS::get_gyro)
+        self.reported_gyro_frd_rad_s: np.ndarray | None = None
         self.throttle_rpy_mix = 0.1  # AC_AttitudeControl_Multi: slews to THR_MIX_MAX in flight
         self.params.set("SYSID_THISMAV", sysid)
         if hover_thrust is not None:
@@ -160,6 +164,7 @@ class ArduCopterAutopilot(AutopilotBase):
     def _disarm(self) -> None:
         super()._disarm()
         self.ac_mem = att.ac_memory()
+        self.reported_gyro_frd_rad_s = None  # telemetry back to the IMU's own samples
 
     def _set_mode(self, mode: int, cmd: int) -> list:
         if mode not in MODE_NAMES:
@@ -190,6 +195,9 @@ class ArduCopterAutopilot(AutopilotBase):
     def loop_period_s(self) -> float:
         """The firmware runs its attitude and rate loops once per main loop (SCHED_LOOP_RATE)."""
         return 1.0 / self.params["SCHED_LOOP_RATE"]
+
+    def output_delay_s(self) -> float:
+        return self.params["SIM_OUT_DELAY_MS"] * 1e-3
 
     def _att_gains(self) -> att.AcGains:
         if self._ac_gains is None or self._ac_gains[0] != self.params.version:
@@ -232,7 +240,9 @@ class ArduCopterAutopilot(AutopilotBase):
         """One main loop of AC_AttitudeControl_Multi and AP_MotorsMatrix
         (:mod:`sim_bridge.autopilot.arducopter_att`): thrust (N), torque (N m)."""
         g = self._att_gains()
-        gyro, mem = att.gyro_filter(gyro_raw, g, self.ac_mem, 1.0 / dt_s)
+        imu = self.sensor_gyro_frd_rad_s
+        gyro, mem = att.gyro_filter(gyro_raw if imu is None else imu, g, self.ac_mem, 1.0 / dt_s)
+        self.reported_gyro_frd_rad_s = gyro
         if not self.airborne:  # landed: relax_attitude_controllers, I terms reset
             mem = att.relax(mem, q)
         if rate_in is not None:

@@ -23,6 +23,7 @@ import logging
 import math
 import os
 import time
+from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 
@@ -163,6 +164,7 @@ class SimBridge:
         self.stats = BridgeStats()
         self._next_loop_t = 0.0  # the autopilot's next main loop (simulated s), when it has its own
         self._last_wrench: tuple[float, np.ndarray] = (0.0, np.zeros(3))
+        self._out_queue: deque = deque()  # (due simulated s, thrust N, torque N m) the mixer produced
         self._conns: list = []
         self._pty: PtyDxlServer | None = None
         self._next_due: dict[str, float] = {}  # name -> simulated time it was last due
@@ -277,12 +279,14 @@ class SimBridge:
         w = st.rigid.rates_frd_rad_s
         mav = ap.mav
         vm = self._meas
+        # ArduCopter reports its filtered gyro (AP_AHRS get_gyro: INS_GYRO_FILTER) as ATTITUDE's rates
+        reported = getattr(ap, "reported_gyro_frd_rad_s", None)
         if vm is not None and name in ("ATTITUDE", "ATTITUDE_QUATERNION", "LOCAL_POSITION_NED", "HIGHRES_IMU"):
+            wr = vm.rates_frd_rad_s if reported is None else reported
             if name == "ATTITUDE":
-                return mav.attitude_encode(ms, *vm.rpy_rad.tolist(), *vm.rates_frd_rad_s.tolist())
+                return mav.attitude_encode(ms, *vm.rpy_rad.tolist(), *wr.tolist())
             if name == "ATTITUDE_QUATERNION":
-                return mav.attitude_quaternion_encode(ms, *quat_wxyz_from_rpy(vm.rpy_rad).tolist(),
-                                                      *vm.rates_frd_rad_s.tolist())
+                return mav.attitude_quaternion_encode(ms, *quat_wxyz_from_rpy(vm.rpy_rad).tolist(), *wr.tolist())
             if name == "LOCAL_POSITION_NED":
                 return mav.local_position_ned_encode(ms, *vm.pos_ned_m.tolist(), *vm.vel_ned_m_s.tolist())
             return mav.highres_imu_encode(int(self.t * 1e6), *vm.specific_force_frd_m_s2.tolist(),
@@ -358,6 +362,8 @@ class SimBridge:
                 ap.operator_mode(mode, self.t)
         self._poll()
         ap.observe(self.state, on_ground(self.state, self.plant), self.t)
+        # the firmware's rate loop runs on its IMU, not on the truth (the sensor model's gyro)
+        ap.sensor_gyro_frd_rad_s = self._meas.rates_frd_rad_s if self._meas is not None else None
         loop_s = ap.loop_period_s() if hasattr(ap, "loop_period_s") else None
         if loop_s is None:  # the autopilot's loops run once per control period
             thrust, torque = ap.control(self.t, self.state, dt_c)
@@ -367,13 +373,17 @@ class SimBridge:
             # at or after each loop time; the outputs hold between loops
             thrust, torque = self._last_wrench
             speeds = self._speeds(thrust, torque)
+            delay_s = ap.output_delay_s() if hasattr(ap, "output_delay_s") else 0.0
             for _ in range(div):
                 if self.state.t_s >= self._next_loop_t - 1e-9:
                     thrust, torque = ap.control(self.state.t_s, self.state, loop_s)
-                    speeds = self._speeds(thrust, torque)
+                    self._out_queue.append((self.state.t_s + delay_s, thrust, torque))
                     self._next_loop_t = max(self._next_loop_t + loop_s, self.state.t_s + 0.5 * loop_s)
+                while self._out_queue and self._out_queue[0][0] <= self.state.t_s + 1e-9:
+                    _, thrust, torque = self._out_queue.popleft()
+                    speeds = self._speeds(thrust, torque)
+                    self._last_wrench = (thrust, torque)
                 self.state = step_with_arm(self.state, self.plant, self.bus, speeds, dt, 1)
-            self._last_wrench = (thrust, torque)
         self.t = self.state.t_s
         if self._suite is not None:
             self._meas = self._suite.sample(self.state)[0]

@@ -166,6 +166,8 @@ ARDUCOPTER_PARAMS = (
     _r("MOT_BAT_VOLT_MAX", 0.0, 0.0, 100.0, "battery voltage of full thrust, V (0: no compensation)"),
     _r("MOT_BAT_VOLT_MIN", 0.0, 0.0, 100.0, "battery voltage floor of the compensation, V"),
     _r("SIM_BATT_VOLTAGE", 12.6, 0.0, 100.0, "the simulated battery's voltage, V (SITL default)"),
+    _r("SIM_OUT_DELAY_MS", 0.0, 0.0, 100.0, "emulator only: ms from the mixer's output to the rotors "
+       "(the ArduCopter SITL bench measured 26-34 ms: conformance_ac's out_delay)"),
     _r("SIM_AIR_DENSITY_RATIO", 1.0, 0.3, 1.5, "emulator only: the barometer's air density ratio the "
        "mixer compensates (SITL's default home, 584 m AMSL: 0.945)"),
     _r("MOT_SPIN_MIN", 0.0, 0.0, 0.0, "thrust-curve start; the emulator's curve is linear in thrust"),

@@ -15,8 +15,11 @@ real one. The attitude is the plant's true attitude plus the firmware's estimati
 records, 10 Hz), and the attitude target is set to the firmware's own target (relative to its
 estimate) at each ATT record: between records the emulator integrates it. Without that the
 target of an open-loop replay drifts from the real one and the comparison measures the drift.
-Setpoints reach the firmware ``lag`` frames after the companion stamped them; the best of 0-6
-frames is reported. Reads files only; imports nothing from the companion's control code.
+Two delays are searched, each reported: ``lag``, the frames from the companion's stamp to the
+firmware acting on a setpoint (its GUIA records put it at 4 ms), and ``out_delay``, the frames
+from the firmware's output to the torque in the truth log (its RATE records against the truth
+put it at about 30 ms on the SITL bench: measured, source not found). Reads files only;
+imports nothing from the companion's control code.
 """
 
 from __future__ import annotations
@@ -46,6 +49,7 @@ class AcReplayResult:
     frame_s: float
     window_s: tuple[float, float]
     params_from_log: int
+    out_delay_frames: int = 0  # frames from the firmware's output to the plant's torque
     #: (time s, emulated (n, 3), real (n, 3)) torque over the window, N m, for plots
     series: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
 
@@ -53,7 +57,9 @@ class AcReplayResult:
         return {"rel_rms_error": dict(zip(AXES, np.round(self.rel_rms_error, 4).tolist())),
                 "gain_real_over_emulated": dict(zip(AXES, np.round(self.gain_real_over_emulated, 4).tolist())),
                 "real_rms_nm": dict(zip(AXES, np.round(self.real_rms_nm, 5).tolist())),
-                "lag_ms": round(self.lag_frames * self.frame_s * 1e3, 2), "window_mission_s": list(self.window_s),
+                "lag_ms": round(self.lag_frames * self.frame_s * 1e3, 2),
+                "out_delay_ms": round(self.out_delay_frames * self.frame_s * 1e3, 2),
+                "window_mission_s": list(self.window_s),
                 "params_from_log": self.params_from_log}
 
 
@@ -95,6 +101,11 @@ def firmware_log_values(bin_path: Path) -> tuple[dict[str, float], dict]:
     return params, facts
 
 
+def isa_density_ratio(alt_amsl_m: float) -> float:
+    """ISA troposphere density over sea level's: (1 - L h / T0)^(g M / (R L) - 1)."""
+    return (1.0 - 0.0065 * alt_amsl_m / 288.15) ** 4.2559
+
+
 def _quat_from_euler(roll: np.ndarray, pitch: np.ndarray, yaw: np.ndarray) -> np.ndarray:
     cr, sr, cp, sp, cy, sy = (np.cos(roll / 2), np.sin(roll / 2), np.cos(pitch / 2), np.sin(pitch / 2),
                               np.cos(yaw / 2), np.sin(yaw / 2))
@@ -103,11 +114,11 @@ def _quat_from_euler(roll: np.ndarray, pitch: np.ndarray, yaw: np.ndarray) -> np
 
 
 def replay_arducopter(flight_out: Path, vehicle_path: Path, window_s: tuple[float, float] = (10.0, 40.0),
-                      max_lag_frames: int = 6, density_ratio: float | None = None,
-                      lags: tuple[int, ...] | None = None) -> AcReplayResult:
+                      lags: tuple[int, ...] = (4, 5, 6), max_out_delay_frames: int = 60,
+                      density_ratio: float | None = None) -> AcReplayResult:
     """Replay one ArduCopter firmware flight's folder through the emulator's ArduCopter loops;
     compare over ``window_s`` of mission time. ``density_ratio``: the air density ratio the
-    mixer compensates (default 1: what the real flights measured)."""
+    mixer compensates (default: ISA at the log's barometer altitude, SITL's home 584 m: 0.945)."""
     import pyarrow.csv as pacsv
     import pyarrow.parquet as pq
 
@@ -134,9 +145,7 @@ def replay_arducopter(flight_out: Path, vehicle_path: Path, window_s: tuple[floa
             used += 1
     if "volts" in facts:
         store.values["SIM_BATT_VOLTAGE"] = facts["volts"]
-    # measured: the firmware's outputs through the mixer give the real torque with the battery
-    # compensation alone (gain 1.00, 1.00 roll / pitch); AP_Baro's density ratio stays 1 in SITL
-    rho = 1.0 if density_ratio is None else density_ratio
+    rho = isa_density_ratio(facts.get("alt_amsl_m", 0.0)) if density_ratio is None else density_ratio
     store.values["SIM_AIR_DENSITY_RATIO"] = rho
     g = att.AcGains.from_params(store)
     geom = rotor_geometry(load_vehicle(vehicle_path).rotors)
@@ -181,7 +190,7 @@ def replay_arducopter(flight_out: Path, vehicle_path: Path, window_s: tuple[floa
         raise ConformanceError(f"{flight_out}: fewer than 100 truth frames in the window {window_s}")
     loop_s = 1.0 / g.loop_hz
     best = None
-    for lag in (range(max_lag_frames + 1) if lags is None else lags):
+    for lag in lags:
         j = np.clip(np.searchsorted(t_ap, Tr - lag * frame_s, side="right") - 1, 0, len(t_ap) - 1)
         mem, out, held = _start_memory(facts, Tr[0]), np.empty_like(real), np.zeros(3)
         mix_ratio, next_t = 0.5, Tr[0]
@@ -204,13 +213,18 @@ def replay_arducopter(flight_out: Path, vehicle_path: Path, window_s: tuple[floa
                 mem = _with_limit(mem, limit)
                 held = A[1:4] @ (frac * tmax)
             out[k] = held
-        e, r = out[cmp_], real[cmp_]
-        rms = np.sqrt(np.mean(r ** 2, axis=0))
-        rel = np.sqrt(np.mean((e - r) ** 2, axis=0)) / np.maximum(rms, 1e-9)
-        gain = np.sum(e * r, axis=0) / np.maximum(np.sum(e * e, axis=0), 1e-12)
-        score = float(rel[:2].sum())
-        if best is None or score < best[0]:
-            best = (score, AcReplayResult(rel, gain, rms, lag, frame_s, window_s, used, (Tr[cmp_], e, r)))
+        idx = np.nonzero(cmp_)[0]
+        for shift in range(max_out_delay_frames + 1):
+            # the output computed at frame k reaches the plant at frame k + shift
+            k_out = idx[idx + shift < len(Tr)]
+            e, r = out[k_out], real[k_out + shift]
+            rms = np.sqrt(np.mean(r ** 2, axis=0))
+            rel = np.sqrt(np.mean((e - r) ** 2, axis=0)) / np.maximum(rms, 1e-9)
+            gain = np.sum(e * r, axis=0) / np.maximum(np.sum(e * e, axis=0), 1e-12)
+            score = float(rel[:2].sum())
+            if best is None or score < best[0]:
+                best = (score, AcReplayResult(rel, gain, rms, lag, frame_s, window_s, used, shift,
+                                              (Tr[k_out + shift], e, r)))
     return best[1]
 
 
@@ -234,4 +248,4 @@ def _with_target(mem: att.AcMemory, target: np.ndarray) -> att.AcMemory:
     return replace(mem, att_target=target)
 
 
-__all__ = ["AcReplayResult", "firmware_log_values", "replay_arducopter"]
+__all__ = ["AcReplayResult", "firmware_log_values", "isa_density_ratio", "replay_arducopter"]

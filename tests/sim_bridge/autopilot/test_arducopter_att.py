@@ -126,3 +126,23 @@ def test_mixer_limits_yaw_to_the_headroom_and_scales_saturated_roll():
     frac, lim = att.mix(np.array([3.0, 0.0, 0.0]), 0.5, HEXA, g, 0.5)
     assert lim.all() and frac.min() == pytest.approx(0.0) and frac.max() == pytest.approx(1.0)
     assert_allclose(frac, 0.5 + HEXA[:, 0] * 3.0 / 3.0)
+
+
+def test_the_bridge_runs_arducopter_at_its_loop_rate_and_delays_its_output():
+    """SCHED_LOOP_RATE 400 Hz inside the 1 kHz physics: 400 loops in 1 s of simulated time; with
+    SIM_OUT_DELAY_MS 30 the mixer's outputs wait 30 ms (12 loops) before reaching the rotors."""
+    from companion.config.vehicle import load_vehicle
+    from sim_bridge.autopilot.bridge import BridgeConfig, SimBridge
+    from tests.conftest import VEHICLES
+
+    cfg = BridgeConfig(load_vehicle(VEHICLES / "paper_hexa.yaml"), dialect="ardupilot", mavlink_urls=(),
+                       params=(("SIM_OUT_DELAY_MS", 30.0),))
+    br = SimBridge(cfg)
+    ap = br.autopilot
+    calls = []
+    real_control = ap.control
+    ap.control = lambda t, st, dt: (calls.append((t, dt)), real_control(t, st, dt))[1]
+    for _ in range(250):
+        br.step()
+    assert len(calls) == 400 and all(dt == pytest.approx(0.0025) for _, dt in calls)
+    assert len(br._out_queue) == 12  # 30 ms of outputs in flight

@@ -120,6 +120,20 @@ def test_arducopter_hexa_real_firmware_short_flight(tmp_path, controller):
     # ARMING_DELAY_SEC 2 s + MOT_SPOOL_TIME 0.5 s + margin: no mission clock while the motors are off
     assert any("waiting 3.0 s for the motors" in e for e in flight["events"])
     assert flight["airborne_mission_s"] < 3.0
+    # the emulator's ArduCopter loops (AC_AttitudeControl, AC_PID, AP_MotorsMatrix), replayed open
+    # loop on this flight with the firmware's own parameters and attitude target from its
+    # dataflash log, give the torque real ArduCopter gave. Measured on the paper mission: roll /
+    # pitch 8 / 9 % (PID), 14 / 18 % (ANNB); gain real / emulated 0.99-1.00 with the battery
+    # (12.6 V of 12.8) and air-density (584 m) compensation; the output reached the plant
+    # 26-34 ms after the firmware's rate loop computed it
+    from sim_bridge.firmware.conformance_ac import replay_arducopter
+
+    r = replay_arducopter(out, ROOT / "configs/vehicles/paper_hexa.yaml", window_s=(6.0, 14.0))
+    d = r.as_dict()
+    assert (r.rel_rms_error[:2] < 0.25).all(), d
+    assert (np.abs(r.gain_real_over_emulated[:2] - 1.0) < 0.1).all(), d
+    assert 10.0 <= d["out_delay_ms"] <= 50.0 and d["lag_ms"] <= 6.0, d
+    assert r.real_rms_nm[:2].min() > 0.1, d  # the arm moved: there was torque to compare
 
 
 def _truth_path_gain(out: Path) -> np.ndarray:
