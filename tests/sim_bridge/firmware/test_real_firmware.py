@@ -70,9 +70,10 @@ def _check_flight(out: Path, flight: dict, controller: str, fw: str) -> dict:
     assert flight["forced_disarm"] is None
     assert flight["counters"]["log_rows_dropped"] == 0
     assert flight["log_rows"] == flight["cycles"] > 2000
-    # no loop gap: 99 % of periods within 3 control periods; the worst under 100 ms (a loaded CI
-    # machine schedules late now and then; the Parquet stall this guards was 350-520 ms)
-    assert flight["period_ms_p99"] <= 3 * PERIOD_MS + 0.5, flight["period_ms_p99"]
+    # no loop gap: 99 % of periods within 5 control periods; the worst under 100 ms (the Parquet
+    # stall this guards was 350-520 ms). The firmware flies at wall-clock time, so the period is
+    # the machine's: 99th percentile 12-13 ms on real-time ArduCopter beside two CPU hogs
+    assert flight["period_ms_p99"] <= 5 * PERIOD_MS + 0.5, flight["period_ms_p99"]
     assert flight["period_ms_max"] < 100.0, flight["period_ms_max"]
     res = json.loads((out / "flight" / "results.json").read_text())["controllers"][controller]
     m = res["metrics"]["arm_motion"]
