@@ -30,6 +30,9 @@ def add_run_parser(sub) -> None:
     p.add_argument("--faults", default=None, help="faults to inject, configs/faults/*.yaml")
     p.add_argument("--object-kg", type=float, default=0.0,
                    help="an object of this mass within reach: carried while the gripper (ID 15) is closed")
+    p.add_argument("--param-file", action="append", default=[], metavar="FILE",
+                   help="parameter file(s) in the firmware's 'NAME VALUE' form (repeatable, applied in "
+                        "order, before --param): the names the emulator models are set, the others listed")
     p.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
                    help="set an autopilot parameter at boot (repeatable), e.g. COM_OF_LOSS_T=0.3")
     p.add_argument("--signing-key-file", default=None,
@@ -52,7 +55,20 @@ def _run(args: argparse.Namespace) -> int:
         sensors = load_sensors(args.sensors) if args.sensors else None
         faults = load_faults(args.faults) if args.faults else None
         key = load_signing_key(args.signing_key_file) if args.signing_key_file else None
-        params = []
+        params, not_modelled = [], []
+        if args.param_file:
+            from sim_bridge.autopilot.params import ARDUCOPTER_PARAMS, PX4_PARAMS
+            from sim_bridge.firmware.sitl import FirmwareError, read_param_file
+
+            known = {d.name for d in (PX4_PARAMS if args.dialect == "px4" else ARDUCOPTER_PARAMS)}
+            for f in args.param_file:
+                try:
+                    values = read_param_file(f)
+                except (OSError, FirmwareError) as exc:
+                    raise ValueError(f"--param-file {f}: {exc}") from None
+                for name, v in values.items():
+                    (params.append((name, v)) if name in known else not_modelled.append(name))
+        n_from_files = len(params)
         for item in args.param:
             name, _, value = item.partition("=")
             try:
@@ -82,6 +98,11 @@ def _run(args: argparse.Namespace) -> int:
                   + (" (lockstep)" if cfg.lockstep else f" at {cfg.speed:g}x")
                   + (f", faults {faults.name}" if faults else "")
                   + (f", signed (key {fingerprint(key)})" if key else ""), flush=True)
+            if args.param_file:
+                print(f"sim-bridge: parameter files: {n_from_files} set, {len(not_modelled)} not modelled by "
+                      f"the emulator" + (f" ({', '.join(sorted(not_modelled)[:12])}"
+                                         f"{', ...' if len(not_modelled) > 12 else ''})" if not_modelled else ""),
+                      flush=True)
             wall0 = time.monotonic()
             await br.run(duration_s=args.duration, stop=stop)
             wall = time.monotonic() - wall0
