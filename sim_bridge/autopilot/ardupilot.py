@@ -251,6 +251,11 @@ class ArduCopterAutopilot(AutopilotBase):
             rate_tgt, _, ff_scalar, mem = att.input_quaternion(q_sp, np.zeros(3) if ff is None else ff,
                                                                q, gyro, g, mem, dt_s)
         rpy, mem = att.rate_pids(rate_tgt, gyro, g, mem, dt_s, ff_scalar)
+        # ATTITUDE_TARGET reports the attitude target the loop pulls towards, as ArduCopter's does
+        # (GCS_MAVLINK_Copter::send_attitude_target: get_attitude_target_quat), not the setpoint:
+        # on the rate path the companion reads its lead over the vehicle from it
+        self.last_q_sp = mem.att_target.copy()
+        self.last_rates_sp = mem.ang_vel_target.copy()  # get_attitude_target_ang_vel
         # AC_AttitudeControl_Multi::set_throttle_out(thrust, apply_angle_boost=true): the
         # throttle is divided by the cosine of the vehicle's lean (get_throttle_boosted)
         w, x, y, z = q.tolist()
@@ -270,7 +275,6 @@ class ArduCopterAutopilot(AutopilotBase):
         thr_c = min(max(throttle, 0.0), 1.0)
         mix = self.throttle_rpy_mix
         avg_max = max(thr_c, thr_c * max(0.0, 1.0 - mix) + self.params["MOT_THST_HOVER"] * mix)
-        self.last_rates_sp = rate_tgt
         self.last_thrust_norm = float(thrust_norm)
         if self.rotors is None:
             self.ac_mem = mem

@@ -146,3 +146,33 @@ def test_the_bridge_runs_arducopter_at_its_loop_rate_and_delays_its_output():
         br.step()
     assert len(calls) == 400 and all(dt == pytest.approx(0.0025) for _, dt in calls)
     assert len(br._out_queue) == 12  # 30 ms of outputs in flight
+
+
+def test_attitude_target_telemetry_is_the_target_not_the_vehicle():
+    """ArduCopter's ATTITUDE_TARGET is its attitude target (GCS_MAVLINK_Copter::
+    send_attitude_target: get_attitude_target_quat, get_attitude_target_ang_vel). On the body-rate
+    path the companion reads its lead over the vehicle from it; the emulator once sent the
+    vehicle's own attitude there, the companion saw no lead, and the emulated loop's angle P
+    fought the arm by itself (ANNB 72 / 80 mm emulated against 7.4 / 7.4 real)."""
+    from companion.config.vehicle import load_vehicle
+    from sim_bridge.autopilot.ardupilot import GUIDED_NOGPS
+    from sim_bridge.autopilot.bridge import BridgeConfig, SimBridge
+    from sim_bridge.autopilot.common import AttitudeSetpoint
+    from tests.conftest import VEHICLES
+
+    br = SimBridge(BridgeConfig(load_vehicle(VEHICLES / "paper_hexa.yaml"), dialect="ardupilot", mavlink_urls=()))
+    ap = br.autopilot
+    ap._arm_now()
+    ap.airborne = True
+    ap._enter(GUIDED_NOGPS)
+    ap.params.set("GUID_OPTIONS", 8)
+    ap.params.set("ATC_ACCEL_Y_MAX", 0.0)  # no slew of the rate input (as the bench's .parm)
+    st = br.state  # the vehicle held still at yaw 0
+    ap.setpoint = AttitudeSetpoint(0.0, None, np.array([0.0, 0.0, 0.4]), 0.45)
+    for _ in range(40):  # 0.1 s of main loops
+        ap.control(0.0, st, 0.0025)
+    yaw_target = 2 * math.atan2(ap.last_q_sp[3], ap.last_q_sp[0])
+    assert yaw_target == pytest.approx(0.4 * 39 * 0.0025, rel=1e-6)  # integrated, one loop behind
+    assert_allclose(ap.last_rates_sp, [0.0, 0.0, 0.4])
+    msg = br._telemetry("ATTITUDE_TARGET")
+    assert_allclose(msg.q, ap.last_q_sp, atol=1e-7) and msg.body_yaw_rate == pytest.approx(0.4)
