@@ -50,11 +50,20 @@ class AcReplayResult:
     window_s: tuple[float, float]
     params_from_log: int
     out_delay_frames: int = 0  # frames from the firmware's output to the plant's torque
+    #: the relative error of both torques low-passed at 5 Hz (zero phase): the arm's and the
+    #: loops' band, insensitive to a few ms of timing jitter between the two records
+    rel_rms_error_below_5hz: np.ndarray | None = None
+    gain_below_5hz: np.ndarray | None = None  # the least-squares gain real / emulated of those
     #: (time s, emulated (n, 3), real (n, 3)) torque over the window, N m, for plots
     series: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
 
     def as_dict(self) -> dict:
+        low = (dict(zip(AXES, np.round(self.rel_rms_error_below_5hz, 4).tolist()))
+               if self.rel_rms_error_below_5hz is not None else None)
         return {"rel_rms_error": dict(zip(AXES, np.round(self.rel_rms_error, 4).tolist())),
+                "rel_rms_error_below_5hz": low,
+                "gain_below_5hz": (dict(zip(AXES, np.round(self.gain_below_5hz, 4).tolist()))
+                                   if self.gain_below_5hz is not None else None),
                 "gain_real_over_emulated": dict(zip(AXES, np.round(self.gain_real_over_emulated, 4).tolist())),
                 "real_rms_nm": dict(zip(AXES, np.round(self.real_rms_nm, 5).tolist())),
                 "lag_ms": round(self.lag_frames * self.frame_s * 1e3, 2),
@@ -224,8 +233,22 @@ def replay_arducopter(flight_out: Path, vehicle_path: Path, window_s: tuple[floa
             score = float(rel[:2].sum())
             if best is None or score < best[0]:
                 best = (score, AcReplayResult(rel, gain, rms, lag, frame_s, window_s, used, shift,
-                                              (Tr[k_out + shift], e, r)))
-    return best[1]
+                                              series=(Tr[k_out + shift], e, r)))
+    res = best[1]
+    rel_low, gain_low = _lowpass_compare(res.series[1], res.series[2], 1.0 / frame_s)
+    return replace(res, rel_rms_error_below_5hz=rel_low, gain_below_5hz=gain_low)
+
+
+def _lowpass_compare(e: np.ndarray, r: np.ndarray, fs_hz: float, fc_hz: float = 5.0
+                     ) -> tuple[np.ndarray, np.ndarray]:
+    """(relative RMS error against the real torque's full RMS, gain real / emulated) of both
+    torques (n, 3) low-passed at ``fc_hz`` (second-order Butterworth, forward and back)."""
+    from scipy.signal import butter, filtfilt
+
+    b, a = butter(2, fc_hz / (0.5 * fs_hz))
+    el, rl = filtfilt(b, a, e, axis=0), filtfilt(b, a, r, axis=0)
+    rel = np.sqrt(np.mean((el - rl) ** 2, axis=0)) / np.maximum(np.sqrt(np.mean(r ** 2, axis=0)), 1e-9)
+    return rel, np.sum(el * rl, axis=0) / np.maximum(np.sum(el * el, axis=0), 1e-12)
 
 
 def _start_memory(facts: dict, t0: float) -> att.AcMemory:
