@@ -122,7 +122,9 @@ def test_operator_mode_switch_is_respected_at_once(tmp_path):
             if seen_offboard and time.monotonic() - seen_offboard > 2.0:
                 gcs.mav.command_long_send(1, 1, 176, 0, 1, 3, 0, 0, 0, 0, 0)  # POSCTL
                 break
-        out, _ = comp.communicate(timeout=60)
+        # a hang guard, not a speed bound: beside two CPU hogs the companion's wind-down (results,
+        # log, plots) once took past 60 s of wall time after it had handed over at once
+        out, _ = comp.communicate(timeout=300)
     finally:
         bridge.terminate()
         bridge.wait(timeout=10)
