@@ -361,15 +361,31 @@ def rate_pids(target: np.ndarray, gyro: np.ndarray, g: AcGains, mem: AcMemory, d
 
 
 # ---------------------------------------------------------------- mixer
-def motor_factors(positions_frd_m: np.ndarray, spin: np.ndarray) -> np.ndarray:
+def motor_factors(allocation: np.ndarray) -> np.ndarray:
     """``AP_MotorsMatrix::add_motor`` + ``normalise_rpy_factors``: (k, 3) roll / pitch / yaw
-    factors, each axis's largest magnitude 0.5. A motor at bearing a: roll cos(a + 90),
-    pitch cos(a); yaw +1 for a counter-clockwise propeller (``spin`` -1 here is CW, +1 CCW in
-    the plant's convention: the firmware's yaw factor is the reaction torque's sign)."""
-    x, y = positions_frd_m[:, 0], positions_frd_m[:, 1]
-    a = np.arctan2(y, x)
-    raw = np.column_stack((np.cos(a + math.pi / 2), np.cos(a), spin.astype(float)))
-    return 0.5 * raw / np.abs(raw).max(axis=0)
+    factors, each axis's largest magnitude 0.5, from the airframe's allocation (4, k) (thrust,
+    tau_x, tau_y, tau_z per newton of each rotor): a motor at bearing a has roll cos(a + 90),
+    pitch cos(a) and the sign of its reaction torque as yaw, as the firmware's tables set them."""
+    A = allocation[1:4]
+    return 0.5 * A.T / np.abs(A).max(axis=1)
+
+
+def boosted_throttle(thrust_norm: float, q_body: np.ndarray) -> float:
+    """``AC_AttitudeControl_Multi::get_throttle_boosted``: the throttle over the cosine of the
+    vehicle's lean (>= 0.1), faded out past 60 deg of tilt (``inverted_factor``)."""
+    w, x, y, z = q_body.tolist()
+    cos_lean = 1.0 - 2.0 * (x * x + y * y)  # body z against the vertical
+    roll = math.atan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
+    pitch = math.asin(max(-1.0, min(1.0, 2 * (w * y - z * x))))
+    inverted = min(max(10.0 * math.cos(roll) * math.cos(pitch), 0.0), 1.0)
+    return float(thrust_norm) * inverted / min(max(cos_lean, 0.1), 1.0)
+
+
+def throttle_avg_max(throttle: float, rpy_mix: float, hover: float) -> float:
+    """``AC_AttitudeControl_Multi::get_throttle_avg_max``: the average throttle the mixer may
+    raise to for attitude (``rpy_mix`` the throttle-rpy mix, ``hover`` MOT_THST_HOVER)."""
+    t = min(max(throttle, 0.0), 1.0)
+    return max(t, t * max(0.0, 1.0 - rpy_mix) + hover * rpy_mix)
 
 
 def mix(rpy_in: np.ndarray, throttle: float, factors: np.ndarray, g: AcGains, throttle_avg_max: float

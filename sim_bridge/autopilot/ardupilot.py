@@ -46,12 +46,12 @@ GUID_OPT_THRUST = 8
 LAND_DISARM_DELAY_S = 2.0  # observed on ArduCopter SITL (reference sec. 10)
 
 
-def _gains(p: ParamStore) -> tuple[None, PosGains]:
+def _pos_gains(p: ParamStore) -> PosGains:
     xyz = lambda xy, z: np.array([p[xy], p[xy], p[z]])  # noqa: E731
     pos = PosGains(xyz("PSC_POSXY_P", "PSC_POSZ_P"), xyz("PSC_VELXY_P", "PSC_VELZ_P"),
                    xyz("PSC_VELXY_I", "PSC_VELZ_I"), np.array([p["PSC_VELXY_D"], p["PSC_VELXY_D"], 0.0]),
                    p["MOT_THST_HOVER"], math.radians(p["ANGLE_MAX"] / 100.0))
-    return None, pos
+    return pos
 
 
 class ArduCopterAutopilot(AutopilotBase):
@@ -66,8 +66,7 @@ class ArduCopterAutopilot(AutopilotBase):
         super().__init__(ARDUCOPTER_PARAMS, DEFAULT_RATES_HZ, allocator, gravity_m_s2, sysid, compid, mav_type)
         self.rotors = rotors
         if rotors is not None:
-            A = rotors.allocation  # (4, k): thrust, tau_x, tau_y, tau_z per newton of each rotor
-            self._factors = 0.5 * A[1:4].T / np.abs(A[1:4]).max(axis=1)  # normalise_rpy_factors
+            self._factors = att.motor_factors(rotors.allocation)
         self.ac_mem = att.ac_memory()
         self._ac_gains: tuple[int, att.AcGains] | None = None
         #: set by the bridge each period: the sensor model's gyro, what the firmware's loops run on
@@ -209,7 +208,7 @@ class ArduCopterAutopilot(AutopilotBase):
         if not self.armed:
             self.last_thrust_norm = 0.0
             return 0.0, np.zeros(3)
-        _, posg = _gains(self.params)
+        posg = _pos_gains(self.params)
         q = st.rigid.quat_wxyz
         sp = self.setpoint
         fresh = sp is not None and t - sp.t_s <= self.params["GUID_TIMEOUT"]
@@ -256,25 +255,15 @@ class ArduCopterAutopilot(AutopilotBase):
         # on the rate path the companion reads its lead over the vehicle from it
         self.last_q_sp = mem.att_target.copy()
         self.last_rates_sp = mem.ang_vel_target.copy()  # get_attitude_target_ang_vel
-        # AC_AttitudeControl_Multi::set_throttle_out(thrust, apply_angle_boost=true): the
-        # throttle is divided by the cosine of the vehicle's lean (get_throttle_boosted)
-        w, x, y, z = q.tolist()
-        cos_lean = 1.0 - 2.0 * (x * x + y * y)  # body z against the vertical
-        throttle = float(thrust_norm)
-        if int(self.params["ATC_ANGLE_BOOST"]):
-            roll = math.atan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
-            pitch = math.asin(max(-1.0, min(1.0, 2 * (w * y - z * x))))
-            inverted = min(max(10.0 * math.cos(roll) * math.cos(pitch), 0.0), 1.0)
-            throttle *= inverted / min(max(cos_lean, 0.1), 1.0)
+        # AC_AttitudeControl_Multi::set_throttle_out(thrust, apply_angle_boost=ATC_ANGLE_BOOST)
+        throttle = att.boosted_throttle(thrust_norm, q) if int(self.params["ATC_ANGLE_BOOST"]) else float(thrust_norm)
         # update_throttle_rpy_mix: towards THR_MIX_MAX in flight, THR_MIX_MIN landed
         want = self.params["ATC_THR_MIX_MAX"] if self.airborne else self.params["ATC_THR_MIX_MIN"]
         if self.throttle_rpy_mix < want:
             self.throttle_rpy_mix = min(self.throttle_rpy_mix + 2.0 * dt_s, want)
         else:
             self.throttle_rpy_mix = max(self.throttle_rpy_mix - 0.5 * dt_s, want)
-        thr_c = min(max(throttle, 0.0), 1.0)
-        mix = self.throttle_rpy_mix
-        avg_max = max(thr_c, thr_c * max(0.0, 1.0 - mix) + self.params["MOT_THST_HOVER"] * mix)
+        avg_max = att.throttle_avg_max(throttle, self.throttle_rpy_mix, self.params["MOT_THST_HOVER"])
         self.last_thrust_norm = float(thrust_norm)
         if self.rotors is None:
             self.ac_mem = mem

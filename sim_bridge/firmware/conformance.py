@@ -56,6 +56,18 @@ class ReplayResult:
                 "lag_ms": self.lag_frames * FRAME_S * 1e3, "window_mission_s": list(self.window_s)}
 
 
+def flight_record(flight_out: Path, firmware: str) -> dict:
+    """The ``firmware_flight.json`` of a ``firmware-flight`` folder, checked to be a flight of
+    ``firmware`` ("px4" | "arducopter")."""
+    rec_path = Path(flight_out) / "firmware_flight.json"
+    if not rec_path.is_file():
+        raise ConformanceError(f"{flight_out}: no firmware_flight.json (not a firmware-flight folder)")
+    rec = json.loads(rec_path.read_text())
+    if rec["spec"]["firmware"] != firmware:
+        raise ConformanceError(f"{flight_out}: a {rec['spec']['firmware']} flight; this replay is {firmware}'s")
+    return rec
+
+
 def px4_gains(param_files: list[Path]) -> InnerGains:
     """The emulator's PX4 rate gains: its own defaults, overlaid by the flight's parameter files
     (names the emulator does not model are skipped: they are not rate-loop gains)."""
@@ -83,12 +95,7 @@ def replay_px4_rate_loop(flight_out: Path, vehicle_path: Path, window_s: tuple[f
     )
 
     flight_out = Path(flight_out)
-    rec_path = flight_out / "firmware_flight.json"
-    if not rec_path.is_file():
-        raise ConformanceError(f"{flight_out}: no firmware_flight.json (not a firmware-flight folder)")
-    rec = json.loads(rec_path.read_text())
-    if rec["spec"]["firmware"] != "px4":
-        raise ConformanceError(f"{flight_out}: a {rec['spec']['firmware']} flight; the replay is PX4's rate loop")
+    rec = flight_record(flight_out, "px4")
     gains = px4_gains([Path(p) for p in rec["spec"]["param_files"]])
     alloc = Allocator.for_firmware("px4", rotor_geometry(load_vehicle(vehicle_path).rotors))
     tr = pacsv.read_csv(flight_out / "truth.csv").to_pydict()

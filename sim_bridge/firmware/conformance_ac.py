@@ -24,7 +24,6 @@ imports nothing from the companion's control code.
 
 from __future__ import annotations
 
-import json
 import math
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -33,7 +32,7 @@ import numpy as np
 
 from sim_bridge.autopilot import arducopter_att as att
 from sim_bridge.autopilot.params import ARDUCOPTER_PARAMS, ParamStore
-from sim_bridge.firmware.conformance import AXES, ConformanceError
+from sim_bridge.firmware.conformance import AXES, ConformanceError, flight_record
 from sim_bridge.plant.rotors import rotor_geometry
 
 
@@ -136,12 +135,7 @@ def replay_arducopter(flight_out: Path, vehicle_path: Path, window_s: tuple[floa
     )
 
     flight_out = Path(flight_out)
-    rec_path = flight_out / "firmware_flight.json"
-    if not rec_path.is_file():
-        raise ConformanceError(f"{flight_out}: no firmware_flight.json (not a firmware-flight folder)")
-    rec = json.loads(rec_path.read_text())
-    if rec["spec"]["firmware"] != "arducopter":
-        raise ConformanceError(f"{flight_out}: a {rec['spec']['firmware']} flight; this replay is ArduCopter's")
+    flight_record(flight_out, "arducopter")
     bins = sorted((flight_out / "firmware_log").glob("*.BIN"))
     if not bins:
         raise ConformanceError(f"{flight_out}/firmware_log: no dataflash .BIN log")
@@ -159,7 +153,7 @@ def replay_arducopter(flight_out: Path, vehicle_path: Path, window_s: tuple[floa
     g = att.AcGains.from_params(store)
     geom = rotor_geometry(load_vehicle(vehicle_path).rotors)
     A = geom.allocation
-    factors = 0.5 * A[1:4].T / np.abs(A[1:4]).max(axis=1)
+    factors = att.motor_factors(A)
     tmax = geom.params.max_thrust_per_rotor_n
 
     tr = pacsv.read_csv(flight_out / "truth.csv").to_pydict()
@@ -214,10 +208,8 @@ def replay_arducopter(flight_out: Path, vehicle_path: Path, window_s: tuple[floa
                         n_att += 1
                 rate_tgt, _, sc, mem = att.input_rate_bf(sp[j[k]], qr[k], gyro, g, mem, loop_s)
                 rpy, mem = att.rate_pids(rate_tgt, gyro, g, mem, loop_s, sc)
-                c_lean = 1.0 - 2.0 * (qr[k, 1] ** 2 + qr[k, 2] ** 2)
-                throttle = float(thr[j[k]]) / min(max(c_lean, 0.1), 1.0)
-                t_c = min(max(throttle, 0.0), 1.0)
-                avg_max = max(t_c, t_c * (1 - mix_ratio) + store["MOT_THST_HOVER"] * mix_ratio)
+                throttle = att.boosted_throttle(float(thr[j[k]]), qr[k])
+                avg_max = att.throttle_avg_max(throttle, mix_ratio, store["MOT_THST_HOVER"])
                 frac, limit = att.mix(rpy, throttle, factors, g, avg_max)
                 mem = _with_limit(mem, limit)
                 held = A[1:4] @ (frac * tmax)
