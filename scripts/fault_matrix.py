@@ -40,6 +40,7 @@ MATRIX = [
     ("none", None, "", None),
     ("mavlink_outage", "mavlink_outage", "", "stale"),
     ("mavlink_outage, COM_OF_LOSS_T 0.3 s", "mavlink_outage", "", "stale", "--param COM_OF_LOSS_T=0.3"),
+    ("mavlink_stall (0.1 s)", "mavlink_stall", "", None),
     ("mavlink_loss", "mavlink_loss", "", None),
     ("mavlink_delay", "mavlink_delay", "", None),
     ("mavlink_dup_reorder", "mavlink_dup_reorder", "", None),

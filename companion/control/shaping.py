@@ -69,13 +69,21 @@ class CommandFilterParams:
 
 def command_filter_step(p: CommandFilterParams, x: np.ndarray, dx: np.ndarray, x_d: np.ndarray,
                         dt_s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Semi-implicit Euler step. Returns (x_c, dx_c, ddx_c) after the step; ddx_c is the
-    acceleration used over it."""
+    """Semi-implicit Euler steps of at most ``0.25 / wn`` each across ``dt_s`` (x_d held).
+    Returns (x_c, dx_c, ddx_c) after it; ddx_c is the mean acceleration over ``dt_s``.
+
+    One Euler step is stable only for ``wn dt`` below ~2: a 64 ms gap between cycles (a
+    scheduling stall, wn = 40 rad/s: ``wn dt`` 2.6) threw the filter 6.5x past its input and
+    ANNB asked for -50 N m (real PX4 SITL, a loaded machine). At the nominal period one step."""
     wn, z = p.natural_freq_rad_s, p.damping
-    ddx = wn * wn * (x_d - x) - 2.0 * z * wn * dx
-    dx_n = dx + ddx * dt_s
-    x_n = x + dx_n * dt_s
-    return x_n, dx_n, ddx
+    n = max(1, math.ceil(dt_s * wn / 0.25 - 1e-9))
+    h = dt_s / n
+    x_n, dx_n = x, dx
+    for _ in range(n):
+        ddx = wn * wn * (x_d - x_n) - 2.0 * z * wn * dx_n
+        dx_n = dx_n + ddx * h
+        x_n = x_n + dx_n * h
+    return x_n, dx_n, (dx_n - dx) / dt_s if n > 1 else ddx
 
 
 @dataclass(frozen=True, eq=False)

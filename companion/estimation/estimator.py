@@ -14,6 +14,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -60,6 +61,25 @@ def estimator_initial_memory(n_joints: int) -> EstimatorMemory:
                            np.zeros((3, n_joints)), False)
 
 
+def joint_observer_step(joint: np.ndarray, q_meas_rad: np.ndarray, bandwidth_rad_s: float,
+                        dt_s: float) -> np.ndarray:
+    """The joints' (q, dq, ddq) observer (3, n) advanced by ``dt_s`` on the measured angles
+    (n,) rad: predict, then correct with the position innovation (poles at -w, -w, -w), in
+    steps of at most ``0.2 / w`` with the measurement held. One step of the explicit form is
+    stable only for ``w dt`` well below 1: across a 64 ms gap (a scheduling stall) at w = 30
+    rad/s it multiplied the innovation by 5.8 and threw ddq, and the coupling torque, far out."""
+    w = bandwidth_rad_s
+    n = max(1, math.ceil(dt_s * w / 0.2 - 1e-9))
+    h = dt_s / n
+    q, dq, ddq = joint
+    for _ in range(n):
+        q_p = q + dq * h + 0.5 * ddq * h * h
+        dq_p = dq + ddq * h
+        e = q_meas_rad - q_p
+        q, dq, ddq = q_p + 3.0 * w * h * e, dq_p + 3.0 * w * w * h * e, ddq + w * w * w * h * e
+    return np.stack((q, dq, ddq))
+
+
 def estimate(vm: VehicleMeasurement, jm: JointMeasurement, p: EstimatorParams,
              mem: EstimatorMemory, dt_s: float) -> tuple[VehicleState, EstimatorMemory]:
     R = R_frd2ned(vm.rpy_rad)
@@ -89,14 +109,7 @@ def estimate(vm: VehicleMeasurement, jm: JointMeasurement, p: EstimatorParams,
         arm = ArmJointState(jm.q_rad, jm.dq_rad_s, jm.ddq_rad_s2)
         joint = mem.joint
     else:
-        w = p.joint_bandwidth_rad_s
-        q, dq, ddq = mem.joint
-        # predict, then correct with the position innovation (poles at -w, -w, -w)
-        q_p = q + dq * dt_s + 0.5 * ddq * dt_s * dt_s
-        dq_p = dq + ddq * dt_s
-        e = jm.q_rad - q_p
-        joint = np.stack((q_p + 3.0 * w * dt_s * e, dq_p + 3.0 * w * w * dt_s * e,
-                          ddq + w * w * w * dt_s * e))
+        joint = joint_observer_step(mem.joint, jm.q_rad, p.joint_bandwidth_rad_s, dt_s)
         arm = ArmJointState(joint[0], joint[1], joint[2])
     vs = VehicleState(vm.t_s, vm.pos_ned_m, vm.vel_ned_m_s, vm.rpy_rad, vm.rates_frd_rad_s,
                       acc_f, ang_acc, arm)

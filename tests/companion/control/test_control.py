@@ -92,3 +92,33 @@ def test_unfiltered_pid_derivative_chatters_filtered_does_not():
     chatter = lambda r: np.std(np.diff(r.log["torque_frd_nm"][100:, :2], axis=0))  # noqa: E731
     assert chatter(bad) > 100 * chatter(ok)
     assert np.std(np.diff(bad.log["thrust_n"][100:, 0])) > 10 * np.std(np.diff(ok.log["thrust_n"][100:, 0]))
+
+
+def _second_order_exact(wn: float, zeta: float, x0: float, dx0: float, x_d: float, t: float) -> tuple[float, float]:
+    """x'' = wn^2 (x_d - x) - 2 zeta wn x' from (x0, dx0) after t, by the matrix exponential."""
+    from scipy.linalg import expm
+
+    A = np.array([[0.0, 1.0], [-wn * wn, -2.0 * zeta * wn]])
+    e = expm(A * t) @ np.array([x0 - x_d, dx0])
+    return float(e[0] + x_d), float(e[1])
+
+
+@pytest.mark.parametrize("dt_s", [0.004, 0.016, 0.064, 0.1])
+def test_command_filter_stays_on_the_exact_solution_across_a_long_gap(dt_s):
+    """A cycle that comes late (a scheduling stall) integrates the filter over the whole gap:
+    the result must stay near the continuous filter's exact response. One explicit step at
+    64 ms threw x_c 6.5x past its input (wn dt = 2.6)."""
+    from companion.control.shaping import CommandFilterParams, command_filter_step
+
+    p = CommandFilterParams(40.0, 1.0)
+    x, dx, ddx = command_filter_step(p, np.array([0.0]), np.array([0.5]), np.array([0.1]), dt_s)
+    x_ex, dx_ex = _second_order_exact(40.0, 1.0, 0.0, 0.5, 0.1, dt_s)
+    scale = 0.1 + 0.5 / 40.0  # |x_d - x0| + |dx0| / wn
+    # a first-order method on steps of 0.25 / wn: within 6 % of the response's scale (the old
+    # single step: 3.4 scales off at 64 ms)
+    assert abs(x[0] - x_ex) < 0.06 * scale, (x, x_ex)
+    assert abs(dx[0] - dx_ex) < 0.06 * scale * 40.0, (dx, dx_ex)
+    assert_allclose(ddx[0], (dx[0] - 0.5) / dt_s)  # the mean acceleration over the step
+    # a critically damped filter from rest never passes its input
+    x2, _, _ = command_filter_step(p, np.array([0.0]), np.array([0.0]), np.array([1.0]), dt_s)
+    assert 0.0 < x2[0] <= 1.0

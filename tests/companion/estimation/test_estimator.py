@@ -66,3 +66,24 @@ def test_sensor_channel_delay_rate_quantum():
     assert out[55] == out[50]
     assert out[60] == 5.0
     assert all(v % 0.5 == 0 for v in out.values())
+
+
+def test_joint_observer_across_a_long_gap_follows_the_continuous_observer():
+    """The observer's continuous form (poles -w, -w, -w, the measurement held) from the same
+    state, integrated exactly by the matrix exponential: one 64 ms cycle must land near it.
+    The old single explicit step multiplied the innovation by 3 w dt = 5.8 there."""
+    from scipy.linalg import expm
+
+    from companion.estimation.estimator import joint_observer_step
+
+    w, q_meas = 30.0, 0.02
+    A = np.array([[-3 * w, 1.0, 0.0], [-3 * w * w, 0.0, 1.0], [-w ** 3, 0.0, 0.0]])
+    b = np.array([3 * w, 3 * w * w, w ** 3])
+    x0 = np.array([0.0, 0.1, 0.0])
+    for dt in (0.004, 0.064, 0.1):
+        M = expm(np.block([[A, b[:, None]], [np.zeros((1, 4))]]) * dt)
+        exact = M[:3, :3] @ x0 + M[:3, 3] * q_meas
+        got = joint_observer_step(x0[:, None].copy(), np.array([q_meas]), w, dt)[:, 0]
+        # a bounded, small error against the exact response; never the explicit step's blow-up
+        assert abs(got[0] - exact[0]) < 0.3 * abs(q_meas) + 1e-3, (dt, got, exact)
+        assert abs(got[2]) < 5.0 * max(abs(exact[2]), 1.0), (dt, got, exact)

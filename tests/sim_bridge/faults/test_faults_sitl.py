@@ -32,7 +32,7 @@ SCHED_MS = 8.0  # allowance for the OS waking the companion late on a loaded 2-c
 #: second, 2.6 m off with the arm swinging (scripts/faults shows both).
 FLIGHTS = {"outage": ("mavlink_outage", "", "--param COM_OF_LOSS_T=0.3"), "silent": ("dxl_silent", "", ""),
            "nan": (None, "--drill nn_nan:8", ""), "signed": (None, "", "--signing-key-file {key}"),
-           "silent_land": ("dxl_silent", "", "")}
+           "silent_land": ("dxl_silent", "", ""), "stall": ("mavlink_stall", "", "")}
 
 pytestmark = pytest.mark.sitl
 
@@ -94,6 +94,30 @@ def test_outage_detected_within_three_periods_failsafe_taken_control_not_retaken
     assert after.any() and set(tr["mode"][after]) <= {"POSCTL", "AUTO.LAND", "AUTO.LOITER"}, set(tr["mode"][after])
     assert (tr["t_s"] > 12.5).any() and not (tr["mode"][tr["t_s"] > 12.5] == "OFFBOARD").any()
     assert r["max_pos_err_m"] < 0.5  # position hold after the loss
+
+
+def test_a_100_ms_stall_is_ridden_through_without_a_command_spike(flights):
+    """0.1 s without MAVLink either way (what a stalled companion computer looks like to the
+    autopilot): the companion resumes on the first fresh state with one cycle spanning the gap.
+    Before its filters were stable across a long step, that cycle asked for 25 N m of roll
+    torque (1.8 N m the seconds before) on the PX4 quad."""
+    out = flights["stall"]
+    meta = _meta(out)
+    t_fault = fault_start_s("mavlink_stall")
+    assert meta["outcome"] == "landed and disarmed", meta["outcome"]
+    assert not any(e.startswith(("controller fault", "link lost")) for _, e in meta["safety_events"])
+    log, _ = read_flight_log(out / "flight/flight_log.parquet")
+    t = log["t_ap_s"]
+    gap = np.diff(t)
+    k = int(np.argmax(gap))
+    assert 0.09 <= gap[k] <= 0.12 and abs(t[k] - t_fault) < 0.01, (gap[k], t[k])  # the stall was flown
+    tau = np.abs(np.stack([log[f"tau_{a}_nm"] for a in "xyz"], axis=1))
+    before = tau[(t > t[k] - 3.0) & (t <= t[k])].max(axis=0)
+    after = tau[(t > t[k]) & (t < t[k] + 0.5)].max(axis=0)
+    assert np.all(after <= 1.5 * before + 0.05), (after, before)
+    r = analyse("mavlink_stall", out, t_fault, None)
+    assert r["max_pos_err_m"] < 0.05, r
+    assert r["records_lost"] == 0
 
 
 def test_arm_bus_failure_freezes_the_arm_drops_the_feedforward_and_holds_position(flights):
