@@ -69,8 +69,6 @@ class ArduCopterAutopilot(AutopilotBase):
             self._factors = att.motor_factors(rotors.allocation)
         self.ac_mem = att.ac_memory()
         self._ac_gains: tuple[int, att.AcGains] | None = None
-        #: set by the bridge each period: the sensor model's gyro, what the firmware's loops run on
-        self.sensor_gyro_frd_rad_s: np.ndarray | None = None
         #: the INS-filtered gyro of the last loop: ArduCopter's ATTITUDE rates (AP_AHRS::get_gyro)
         self.reported_gyro_frd_rad_s: np.ndarray | None = None
         self.throttle_rpy_mix = 0.1  # AC_AttitudeControl_Multi: slews to THR_MIX_MAX in flight
@@ -209,7 +207,7 @@ class ArduCopterAutopilot(AutopilotBase):
             self.last_thrust_norm = 0.0
             return 0.0, np.zeros(3)
         posg = _pos_gains(self.params)
-        q = st.rigid.quat_wxyz
+        q = self.attitude_wxyz(st)
         sp = self.setpoint
         fresh = sp is not None and t - sp.t_s <= self.params["GUID_TIMEOUT"]
         rate_in = ff = None

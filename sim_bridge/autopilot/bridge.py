@@ -361,6 +361,7 @@ class SimBridge:
             for mode in fi.mode_switches(self.t):
                 ap.operator_mode(mode, self.t)
         self._poll()
+        ap.estimate = self._meas  # the firmware flies on what it reports (None: the truth)
         ap.observe(self.state, on_ground(self.state, self.plant), self.t)
         # the firmware's rate loop runs on its IMU, not on the truth (the sensor model's gyro)
         ap.sensor_gyro_frd_rad_s = self._meas.rates_frd_rad_s if self._meas is not None else None

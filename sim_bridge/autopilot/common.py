@@ -14,6 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 from pymavlink.dialects.v20 import common as mavlink
 
+from companion.model.frames import quat_wxyz_from_rpy
 from sim_bridge.autopilot.inner_loop import Allocator, pos_memory, rate_memory
 from sim_bridge.autopilot.params import ParamDef, ParamError, ParamStore
 from sim_bridge.plant.plant import PlantState
@@ -100,6 +101,14 @@ class AutopilotBase:
         self._yaw = 0.0
         self._tilt_rad = 0.0
         self._on_ground = True
+        #: the state estimate the firmware flies on (the bridge's sensor-model sample, what its
+        #: telemetry reports), or None: the truth. A firmware's loops run on its EKF, so its
+        #: attitude target and the attitude it reports agree, and its position hold holds the
+        #: estimate, not the vehicle.
+        self.estimate = None
+        #: the IMU's gyro sample (rad/s, FRD) the rate loop runs on (the bridge's sensor model),
+        #: or None: the truth
+        self.sensor_gyro_frd_rad_s: np.ndarray | None = None
 
     # hooks the dialects fill in ------------------------------------------------------------
     @property
@@ -324,12 +333,23 @@ class AutopilotBase:
             return out
         return [self._param_value(name)]
 
+    def attitude_wxyz(self, st: PlantState) -> np.ndarray:
+        """The attitude the firmware's loops use: its estimate's, else the truth's."""
+        if self.estimate is not None:
+            return quat_wxyz_from_rpy(self.estimate.rpy_rad)
+        return st.rigid.quat_wxyz
+
     def observe(self, st: PlantState, on_ground: bool, t: float) -> None:
         """Latch the plant state the commands refer to, and run the land detector."""
         R = st.R_frd2ned
-        self._pos = st.rigid.pos_ned_m.copy()
-        self._vel = R @ st.rigid.vel_frd_m_s
-        self._yaw = math.atan2(R[1, 0], R[0, 0])
+        est = self.estimate
+        if est is not None:
+            self._pos, self._vel = est.pos_ned_m.copy(), est.vel_ned_m_s.copy()
+            self._yaw = float(est.rpy_rad[2])
+        else:
+            self._pos = st.rigid.pos_ned_m.copy()
+            self._vel = R @ st.rigid.vel_frd_m_s
+            self._yaw = math.atan2(R[1, 0], R[0, 0])
         self._tilt_rad = math.acos(max(-1.0, min(1.0, R[2, 2])))
         self._on_ground = on_ground
         if not on_ground:

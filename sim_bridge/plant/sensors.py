@@ -30,23 +30,41 @@ VELOCITY_QUANTUM_RAD_S = 0.229 * 2.0 * math.pi / 60.0  # 0.02398 rad/s
 @dataclass(frozen=True)
 class Channel:
     """One sensor channel. noise_std: white noise (unit of the channel); bias: constant
-    offset added to every axis; delay_s: transport delay; rate_hz: sample rate (0 = every
-    call); quantum: quantisation step (0 = none)."""
+    offset (a number for every axis, or one per axis); delay_s: transport delay; rate_hz:
+    sample rate (0 = every call); quantum: quantisation step (0 = none).
+
+    drift_std / drift_tau_s: a first-order Gauss-Markov error, independent per axis, of
+    stationary standard deviation ``drift_std`` (a number, or one per axis) and correlation time
+    ``drift_tau_s``: ``d_k+1 = a d_k + sqrt(1 - a^2) drift_std n``, ``a = exp(-dt / tau)``,
+    started from its stationary distribution. It stands for an estimator's error, which is
+    low-frequency (a filter's output), where white noise is not: what a real autopilot's EKF
+    reports wanders for seconds, and a controller cannot reject what it cannot see."""
 
     noise_std: float = 0.0
-    bias: float = 0.0
+    bias: float | tuple[float, ...] = 0.0
     delay_s: float = 0.0
     rate_hz: float = 0.0
     quantum: float = 0.0
+    drift_std: float | tuple[float, ...] = 0.0
+    drift_tau_s: float = 0.0
 
     def __post_init__(self):
-        for name in ("noise_std", "delay_s", "rate_hz", "quantum"):
+        for name in ("noise_std", "delay_s", "rate_hz", "quantum", "drift_tau_s"):
             if not getattr(self, name) >= 0.0:
                 raise ValueError(f"sensor channel: {name} must be >= 0, got {getattr(self, name)}")
+        if not np.all(np.asarray(self.drift_std, dtype=float) >= 0.0):
+            raise ValueError(f"sensor channel: drift_std must be >= 0, got {self.drift_std}")
+        if np.any(np.asarray(self.drift_std, dtype=float) > 0.0) and not self.drift_tau_s > 0.0:
+            raise ValueError("sensor channel: drift_std needs drift_tau_s > 0 (the correlation time)")
+
+    @property
+    def has_drift(self) -> bool:
+        return bool(np.any(np.asarray(self.drift_std, dtype=float) > 0.0))
 
     @property
     def ideal(self) -> bool:
-        return not (self.noise_std or self.bias or self.delay_s or self.rate_hz or self.quantum)
+        return not (self.noise_std or np.any(np.asarray(self.bias, dtype=float)) or self.delay_s
+                    or self.rate_hz or self.quantum or self.has_drift)
 
 
 CHANNELS = ("position", "velocity", "attitude", "gyro", "accel", "joint_position", "joint_velocity")
@@ -76,6 +94,7 @@ class _Line:
     history: deque = field(default_factory=deque)
     held: np.ndarray | None = None
     t_last: float = -math.inf
+    drift: np.ndarray | None = None  # the Gauss-Markov error's state, per axis
 
     def sample(self, t: float, truth: np.ndarray, rng: np.random.Generator) -> np.ndarray:
         ch = self.ch
@@ -93,7 +112,16 @@ class _Line:
                     value = v
         else:
             value = truth
-        out = value + ch.bias
+        out = value + np.asarray(ch.bias, dtype=float)
+        if ch.has_drift:
+            sd = np.broadcast_to(np.asarray(ch.drift_std, dtype=float), np.shape(value))
+            if self.drift is None:  # from the stationary distribution
+                self.drift = rng.normal(0.0, 1.0, size=np.shape(value)) * sd
+            else:
+                a = math.exp(-(t - self.t_last) / ch.drift_tau_s)
+                self.drift = a * self.drift + math.sqrt(max(0.0, 1.0 - a * a)) * sd * rng.normal(
+                    0.0, 1.0, size=np.shape(value))
+            out = out + self.drift
         if ch.noise_std:
             out = out + rng.normal(0.0, ch.noise_std, size=np.shape(value))
         if ch.quantum:

@@ -59,11 +59,13 @@ _TOP = ("name", "kind", "vehicle", "controller_vehicle", "controllers", "duratio
         "physics_rate_hz", "control_rate_hz", "actuators", "joints", "start_pos_ned_m", "takeoff",
         "arm_trajectory", "disturbances", "sensors", "estimator", "metrics_windows", "seed",
         "ft_sensor_noise", "mape_floor_fraction")
-_CHANNEL_KEYS = ("noise_std", "bias", "delay_s", "rate_hz", "quantum")
+_CHANNEL_KEYS = ("noise_std", "bias", "delay_s", "rate_hz", "quantum", "drift_std", "drift_tau_s")
+_PER_AXIS_KEYS = ("bias", "drift_std")  # a number, or a list of one per axis
 
 
 def read_sensors(r: Reader, key: tuple, seed: int) -> SensorConfig:
-    """``ideal`` or a mapping channel -> {noise_std, bias, delay_s, rate_hz, quantum}."""
+    """``ideal`` or a mapping channel -> {noise_std, bias, delay_s, rate_hz, quantum, drift_std,
+    drift_tau_s}; ``bias`` and ``drift_std`` a number or one per axis."""
     if r.get(key) == "ideal":
         return SensorConfig(seed=seed)
     r.unknown_keys(key, CHANNELS)
@@ -71,7 +73,16 @@ def read_sensors(r: Reader, key: tuple, seed: int) -> SensorConfig:
     for c in CHANNELS:
         if r.has(key + (c,)):
             r.unknown_keys(key + (c,), _CHANNEL_KEYS)
-            vals = {k: r.number(key + (c, k)) for k in _CHANNEL_KEYS if r.has(key + (c, k))}
+            vals = {}
+            for k in _CHANNEL_KEYS:
+                if not r.has(key + (c, k)):
+                    continue
+                if k in _PER_AXIS_KEYS and isinstance(r.get(key + (c, k)), list):
+                    if c.startswith("joint"):
+                        raise r.doc.error(key + (c, k), "a joint channel takes one number for every joint")
+                    vals[k] = tuple(float(v) for v in r.array(key + (c, k), (3,)))  # x, y, z (NED / FRD)
+                else:
+                    vals[k] = r.number(key + (c, k))
             try:
                 chans[c] = Channel(**vals)
             except ValueError as exc:
