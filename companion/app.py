@@ -96,7 +96,8 @@ LOG_COLUMNS = ("t_ap_s", "t_mission_s", "phase", "controller", "x_m", "y_m", "z_
                "q3_rad", "q4_rad", "q1_goal_rad", "q2_goal_rad", "q3_goal_rad", "q4_goal_rad",
                "hover_norm", "saturation", "period_ms", "compute_ms", "tq_gain_x", "tq_gain_y", "tq_gain_z",
                "tq_real_x_nm", "tq_real_y_nm", "tq_real_z_nm", "tau_ask_x_nm", "tau_ask_y_nm", "tau_ask_z_nm",
-               "ap_integ_x", "ap_integ_y", "ap_integ_z", "ap_lead_x_rad", "ap_lead_y_rad", "ap_lead_z_rad")
+               "ap_integ_x", "ap_integ_y", "ap_integ_z", "ap_lead_x_rad", "ap_lead_y_rad", "ap_lead_z_rad",
+               "tau_exc_x_nm", "tau_exc_y_nm", "tau_exc_z_nm")
 ZERO3 = (0.0, 0.0, 0.0)
 #: fault drills the companion can run on itself (``companion fly --drill KIND:T``)
 DRILLS = ("nn_nan", "arm_silent")
@@ -128,13 +129,14 @@ FORCE_DISARM_MAGIC = 21196.0
 def _log_row(meas, tm: float, phase: str, controller: str, ref: Reference, out, thrust_norm: float,
              rates_sp: np.ndarray, q_rad: np.ndarray, goal_q: np.ndarray, hover_norm: float, saturation: int,
              period_ms: float, compute_ms: float, tq_gain=(1.0, 1.0, 1.0), tq_real_nm=(0.0, 0.0, 0.0),
-             asked_nm=(0.0, 0.0, 0.0), ap_state=None) -> list:
+             asked_nm=(0.0, 0.0, 0.0), ap_state=None, excitation_nm=(0.0, 0.0, 0.0)) -> list:
     """One row of LOG_COLUMNS, in its order. ``out`` None (the autopilot baseline: no controller
     runs): its columns are zero. tq_gain (3,): the torque-path gain applied
     (:mod:`companion.control.torque_id`); tq_real_nm (3,): the torque the motion implied;
     asked_nm (3,): the torque asked of the firmware's rate loop (N m, after torque_scale and the
     identified gain); ap_state: the companion's model of that loop (:class:`RateLoopState`: its
-    integrator, normalised, and ArduCopter's attitude-target lead, rad)."""
+    integrator, normalised, and ArduCopter's attitude-target lead, rad); excitation_nm (3,): the
+    mission's torque excitation, part of asked_nm."""
     z3 = (0.0, 0.0, 0.0)
     if out is None:
         ctrl = [*z3, 0.0, *z3]
@@ -147,7 +149,7 @@ def _log_row(meas, tm: float, phase: str, controller: str, ref: Reference, out, 
             *meas.rates_frd_rad_s, *ref.pos_ned_m, *ctrl, thrust_norm, *rates_sp, *dis, *nn, wn, *q_rad,
             *goal_q, hover_norm, saturation, period_ms, compute_ms, *tq_gain, *tq_real_nm, *asked_nm,
             *(ap_state.integ if ap_state is not None else ZERO3),
-            *(ap_state.angle_err_rad if ap_state is not None else ZERO3)]
+            *(ap_state.angle_err_rad if ap_state is not None else ZERO3), *excitation_nm]
 
 
 class FlightAborted(RuntimeError):
@@ -859,6 +861,11 @@ class OffboardApp:
             # the nominal path gives gain x the torque asked (+ offset): ask for what realises it,
             # the share of its torque the active controller asks of the firmware (torque_scale)
             asked_nm = tid.torque_to_ask_nm(out.torque_frd_nm) * cfg.torque_scale_for(smem.active)
+            # the mission's excitation (system identification): asked of the firmware as it is,
+            # a disturbance to the controller, which sees and rejects its effect
+            excitation = plan_s.torque_excitation_frd_nm
+            if excitation.any():
+                asked_nm = asked_nm + excitation
             y_nm = ZERO3
             if airborne and tid_p.enabled:
                 # what the last commands realised, against what they asked (the network's and the
@@ -907,7 +914,7 @@ class OffboardApp:
                 self.summary.nn_weight_bound_ratio_max = max(self.summary.nn_weight_bound_ratio_max, ratio)
             self.log.write(_log_row(meas, tm, phase, smem.active, ref, out, thrust_norm, rates_sp, jm.q_rad,
                                     goal_q, hover.hover_norm, int(sat), p_ms, compute_ms, tid.gain, y_nm,
-                                    asked_nm, ap_state))
+                                    asked_nm, ap_state, excitation))
         self.summary.torque_id = torque_id_report(tid_p, tid, period)
         self._tracemalloc_report()
         if land_now:

@@ -15,12 +15,25 @@ A mission (``configs/missions/*.yaml``)::
       - {step: arm_joints, waypoints: [{t_s: 2.0, q_rad: [0, 0, -1.57, 0]}]}
       - {step: release}
       - {step: wait_for, condition: {pos_err_below_m: 0.05}, timeout_s: 10.0}
+      - step: hover                               # system identification: torque excitation
+        duration_s: 12.0
+        excite:
+          - {axis: roll, kind: chirp, amplitude_nm: 0.2, start_s: 1.0, duration_s: 8.0, f0_hz: 0.5, f1_hz: 8.0}
+          - {axis: pitch, kind: doublet, amplitude_nm: 0.2, start_s: 1.0, duration_s: 4.0, period_s: 1.0}
       - {step: land}
 
 Every step may carry ``timeout_s`` (default: its nominal length x 2 + 5 s) and ``abort``
 (``{pos_err_above_m: X, tilt_above_rad: Y}``); a timeout or an abort condition ends the mission
 with a landing. Positions are NED relative to the vehicle's position at the mission start.
 While an arm step runs the vehicle holds its reference; while the vehicle moves the arm holds.
+
+``excite`` (on ``hover`` and ``arm_joints`` steps) adds a body torque to what the controller asks
+of the autopilot: per signal an axis (``roll`` / ``pitch`` / ``yaw``, FRD), an amplitude (N m),
+a start within the step and a duration (s); ``chirp`` sweeps exponentially from ``f0_hz`` to
+``f1_hz`` (the form of ArduPilot's ``AP_Math/chirp.cpp``, faded in and out over ``fade_s``,
+default 0.5 s), ``doublet`` repeats +A then -A over ``period_s``. The controller sees it as a
+disturbance and rejects it; the setpoints it leaves in the log excite the autopilot's inner loop
+over the band (``sim-bridge conformance --closed-loop`` replays them).
 
 Errors name the file, the line and the key (:class:`~companion.config.yamlio.ConfigError`).
 :func:`plan_reference` is pure: the nominal timeline (``companion mission check`` and
@@ -50,6 +63,9 @@ STEPS = {
     "land": (set(), set()),
 }
 COMMON = {"step", "timeout_s", "abort"}
+EXCITE_STEPS = ("hover", "arm_joints")
+EXCITE_AXES = ("roll", "pitch", "yaw")
+EXCITE_KINDS = {"chirp": ({"f0_hz", "f1_hz"}, {"fade_s"}), "doublet": ({"period_s"}, set())}
 CONDITIONS = ("pos_err_below_m", "speed_below_m_s")
 ABORTS = ("pos_err_above_m", "tilt_above_rad")
 GRIP_S = 1.0  # s a grasp / release takes by default (the gripper closing)
@@ -77,6 +93,7 @@ class Segment:
     payload_kg: float = 0.0  # declared payload after this step
     condition: dict = field(default_factory=dict)
     step_reference: bool = False  # takeoff without climb rate: a step, as the paper
+    excite: tuple[dict, ...] = ()  # torque excitation signals (see the module docstring)
 
     @property
     def duration_s(self) -> float:
@@ -110,6 +127,34 @@ class PlanSample:
     dq_rad_s: np.ndarray
     payload_kg: float
     segment: int
+    torque_excitation_frd_nm: np.ndarray = field(default_factory=lambda: np.zeros(3))
+
+
+def excitation_nm(signals: tuple[dict, ...], tau: float) -> np.ndarray:
+    """The excitation torque (3,) N m FRD at ``tau`` s into its step. Chirp: ``A w(t) sin(2 pi
+    f0 T / B (exp(B t / T) - 1))``, ``B = ln(f1 / f0)``, T the duration, w a raised-cosine fade
+    in and out; doublet: +A for the first half of each period, -A for the second."""
+    out = np.zeros(3)
+    for sg in signals:
+        t = tau - sg["start_s"]
+        d = sg["duration_s"]
+        if not 0.0 <= t < d:
+            continue
+        a = sg["amplitude_nm"]
+        if sg["kind"] == "chirp":
+            f0, f1 = sg["f0_hz"], sg["f1_hz"]
+            b = math.log(f1 / f0)
+            phase = 2.0 * math.pi * f0 * t if abs(b) < 1e-9 else 2.0 * math.pi * f0 * d / b * (math.exp(b * t / d) - 1.0)
+            fade = sg.get("fade_s", 0.5)
+            w = 1.0
+            if fade > 0.0:
+                edge = min(t, d - t) / fade
+                w = 0.5 - 0.5 * math.cos(math.pi * min(1.0, edge))
+            v = a * w * math.sin(phase)
+        else:
+            v = a if (t % sg["period_s"]) < 0.5 * sg["period_s"] else -a
+        out[EXCITE_AXES.index(sg["axis"])] += v
+    return out
 
 
 def _smooth(s: float) -> tuple[float, float]:
@@ -154,7 +199,8 @@ def segment_sample(seg: Segment, tau: float) -> PlanSample:
     else:
         pos, vel, yaw = seg.p1.copy(), np.zeros(3), seg.yaw1
     q, dq = _arm_at(seg, tau)
-    return PlanSample(pos, vel, yaw, q, dq, seg.payload_kg, seg.index)
+    exc = excitation_nm(seg.excite, tau) if seg.excite else np.zeros(3)
+    return PlanSample(pos, vel, yaw, q, dq, seg.payload_kg, seg.index, exc)
 
 
 def plan_reference(plan: MissionPlan, t_s: float) -> PlanSample:
@@ -164,6 +210,34 @@ def plan_reference(plan: MissionPlan, t_s: float) -> PlanSample:
             return segment_sample(seg, max(0.0, t_s - seg.t0_s))
     last = plan.segments[-1]
     return segment_sample(last, last.duration_s)
+
+
+def _read_excite(r: Reader, key: tuple, step_s: float) -> tuple[dict, ...]:
+    out = []
+    for j, _ in enumerate(r.sequence(key + ("excite",))):
+        ek = key + ("excite", j)
+        kind = r.string(ek + ("kind",), choices=tuple(EXCITE_KINDS))
+        req, opt = EXCITE_KINDS[kind]
+        r.unknown_keys(ek, ("axis", "kind", "amplitude_nm", "start_s", "duration_s") + tuple(req | opt))
+        sg = {"axis": r.string(ek + ("axis",), choices=EXCITE_AXES), "kind": kind,
+              "amplitude_nm": r.number(ek + ("amplitude_nm",), positive=True, maximum=2.0),
+              "start_s": r.number(ek + ("start_s",), nonnegative=True) if r.has(ek + ("start_s",)) else 0.0,
+              "duration_s": r.number(ek + ("duration_s",), positive=True)}
+        if sg["start_s"] + sg["duration_s"] > step_s + 1e-9:
+            raise r.doc.error(ek + ("duration_s",), f"the signal ends at {sg['start_s'] + sg['duration_s']:.2f} s, "
+                                                    f"after its step's {step_s:.2f} s")
+        for k in sorted(req | opt):
+            if r.has(ek + (k,)):
+                sg[k] = r.number(ek + (k,), nonnegative=(k == "fade_s"), positive=(k != "fade_s"))
+        if kind == "chirp":
+            for k in ("f0_hz", "f1_hz"):
+                r.get(ek + (k,))
+            if 2.0 * sg.get("fade_s", 0.5) > sg["duration_s"]:
+                raise r.doc.error(ek + ("fade_s",), "the fades in and out are longer than the signal")
+        else:
+            r.get(ek + ("period_s",))
+        out.append(sg)
+    return tuple(out)
 
 
 def load_plan(path: str | Path, model=None) -> MissionPlan:
@@ -205,7 +279,7 @@ def load_plan(path: str | Path, model=None) -> MissionPlan:
         key = ("steps", i)
         kind = r.string(key + ("step",), choices=tuple(STEPS))
         req, opt = STEPS[kind]
-        r.unknown_keys(key, tuple(COMMON | req | opt))
+        r.unknown_keys(key, tuple(COMMON | req | opt | ({"excite"} if kind in EXCITE_STEPS else set())))
         for k in req:
             r.get(key + (k,))
         if land:
@@ -299,12 +373,13 @@ def load_plan(path: str | Path, model=None) -> MissionPlan:
             dur = r.number(key + ("timeout_s",), positive=True)
         elif kind == "land":
             land = True
+        excite = _read_excite(r, key, dur) if r.has(key + ("excite",)) else ()
         nominal = dur
         timeout = r.number(key + ("timeout_s",), positive=True) if r.has(key + ("timeout_s",)) else 2 * nominal + 5.0
         if kind != "wait_for" and r.has(key + ("timeout_s",)) and timeout < nominal:
             raise doc.error(key + ("timeout_s",), f"shorter than the step's own {nominal:.2f} s")
         segs.append(Segment(i, kind, line, t, t + dur, timeout, abort, p0, pos.copy(), y0, yaw, q0, q.copy(),
-                            arm, payload, cond, step_ref))
+                            arm, payload, cond, step_ref, excite))
         t += dur
     if segs[0].kind != "takeoff":
         raise ConfigError(doc.path, "steps[0].step", "a mission starts with takeoff", segs[0].line)
@@ -330,6 +405,10 @@ def timeline_text(plan: MissionPlan) -> str:
             det = f"payload {s.payload_kg:.3f} kg"
         elif s.kind == "wait_for":
             det = f"until {s.condition}"
+        for sg in s.excite:
+            band = (f" {sg['f0_hz']:g}-{sg['f1_hz']:g} Hz" if sg["kind"] == "chirp" else f" every {sg['period_s']:g} s")
+            det += (f"; {sg['axis']} {sg['kind']} {sg['amplitude_nm']:g} N m{band} at "
+                    f"{s.t0_s + sg['start_s']:.1f}-{s.t0_s + sg['start_s'] + sg['duration_s']:.1f} s")
         if s.abort:
             det += f"; abort if {s.abort}"
         lines.append(f"{s.index + 1:>2} {s.line or '-':>4} {s.kind:<10} {s.t0_s:8.2f} {s.t1_s:8.2f} {s.timeout_s:9.2f}  {det}")

@@ -32,13 +32,20 @@ def add_firmware_parser(sub) -> None:
                         "firmware's parameters and the companion's model stay VEHICLE's")
     p.set_defaults(func=_run)
     c = sub.add_parser("conformance", help="replay a real PX4 flight through the emulator's rate loop",
-                       description="Open-loop replay of a firmware-flight folder's rate setpoints and truth rates "
-                                   "through the emulator's PX4 rate loop and mixer; prints the torque error "
-                                   "against the real firmware's per axis as JSON (sim_bridge/firmware/conformance.py).")
+                       description="Open-loop replay of a firmware-flight folder's rate setpoints and the gyro real "
+                                   "PX4 had through the emulator's PX4 rate loop and mixer; prints the torque error "
+                                   "against the real firmware's per axis as JSON (sim_bridge/firmware/conformance.py); "
+                                   "--closed-loop adds the closed-loop replay.")
     c.add_argument("out", help="a sim-bridge firmware-flight output folder of a PX4 flight")
     c.add_argument("vehicle", help="the vehicle file the flight used (configs/vehicles/*.yaml)")
     c.add_argument("--window", type=float, nargs=2, default=(10.0, 40.0), metavar=("T0", "T1"),
                    help="mission time compared, s (default 10 40: the paper mission's arm motion)")
+    c.add_argument("--closed-loop", action="store_true",
+                   help="also fly the setpoints again through the emulator's rate loop and the truth plant, in "
+                        "segments started from the real truth state, and compare the body rates and torque "
+                        "(sim_bridge/firmware/conformance_closed.py; a flight of configs/missions/conformance_excite.yaml "
+                        "excites every axis)")
+    c.add_argument("--segment", type=float, default=2.0, help="closed-loop segment length, s (default 2)")
     c.set_defaults(func=_conformance)
 
 
@@ -49,10 +56,17 @@ def _conformance(args: argparse.Namespace) -> int:
 
     try:
         r = replay_px4_rate_loop(Path(args.out), Path(args.vehicle), tuple(args.window))
+        out = {"open_loop": r.as_dict()}
+        if args.closed_loop:
+            from sim_bridge.firmware.conformance_closed import replay_px4_closed_loop
+
+            c = replay_px4_closed_loop(Path(args.out), Path(args.vehicle), tuple(args.window), args.segment,
+                                       lag_frames=r.lag_frames)
+            out["closed_loop"] = c.as_dict()
     except (ConformanceError, OSError, KeyError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
-    print(json.dumps(r.as_dict(), indent=2))
+    print(json.dumps(out, indent=2))
     return 0
 
 

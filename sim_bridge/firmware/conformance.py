@@ -12,7 +12,11 @@ This isolates the rate loop and the mixer: the plant trajectory is the real one,
 else (estimator, position loop, companion) can make the two agree or disagree. The emulator's
 integrator starts at the mission start, as PX4's did (its land detector released 12 ms after
 it in the flights measured). Setpoints reach the rate controller ``lag`` frames after the
-companion stamped them; the best of 0-4 frames is reported.
+companion stamped them; the best of 0-4 frames is reported (PX4's own log says 1: its
+``vehicle_rates_setpoint`` carried the companion's setpoint at the companion's own stamp in 98 %
+of the samples, and the rate loop runs at the next gyro sample). The loop runs on the gyro
+real PX4 had (the ULog's ``sensor_combined``, less its mean error: the bias the estimator
+removes), so the gyro noise that drove the real loop drives the replayed one.
 
 Reads files only; imports nothing from the companion's control code.
 """
@@ -83,6 +87,30 @@ def px4_gains(param_files: list[Path]) -> InnerGains:
     return InnerGains.from_params(store)
 
 
+def px4_gyro_noise(flight_out: Path, T: np.ndarray, w_true: np.ndarray) -> np.ndarray | None:
+    """What real PX4's rate loop saw beyond the truth: its gyro (the ULog's ``sensor_combined``,
+    stamped on the lockstep clock, which is the physics' clock) minus the truth rates at the
+    truth log's times (N,), less its mean over them (the bias PX4's estimator removes before
+    the rate loop). (N, 3) rad/s, or None when the flight folder has no ULog."""
+    logs = sorted((Path(flight_out) / "firmware_log").glob("*.ulg"))
+    if not logs:
+        return None
+    from pyulog import ULog
+
+    d = ULog(str(logs[-1]), ["sensor_combined"]).get_dataset("sensor_combined").data
+    ts = np.asarray(d["timestamp"], dtype=float) * 1e-6
+    gyro = np.stack([np.asarray(d[f"gyro_rad[{i}]"], dtype=float) for i in range(3)], axis=1)
+    # PX4 stamps a HIL_SENSOR sample one frame after the physics state it carries (the gyro of
+    # state T is stamped T + 4 ms: its residual over the truth is 3.1 mrad/s std so aligned,
+    # 4.5-6.0 at the same stamp, a flight measured)
+    k = np.clip(np.searchsorted(ts, T + FRAME_S - 1e-4), 0, len(ts) - 1)
+    found = np.abs(ts[k] - (T + FRAME_S)) < 1e-3
+    if found.sum() < 0.9 * len(T):
+        raise ConformanceError(f"{flight_out}: the ULog's gyro covers {found.sum()} of {len(T)} truth frames")
+    noise = np.where(found[:, None], gyro[k] - w_true, 0.0)
+    return noise - noise[found].mean(axis=0)
+
+
 def replay_px4_rate_loop(flight_out: Path, vehicle_path: Path, window_s: tuple[float, float] = (10.0, 40.0),
                          max_lag_frames: int = 4) -> ReplayResult:
     """Replay one PX4 firmware flight's folder (``firmware-flight`` OUT) through the emulator's
@@ -109,8 +137,14 @@ def replay_px4_rate_loop(flight_out: Path, vehicle_path: Path, window_s: tuple[f
     w_true = np.stack([np.asarray(tr[c]) for c in ("p_frd_rad_s", "q_frd_rad_s", "r_frd_rad_s")], axis=1)
     tq_real = np.stack([np.asarray(tr[f"torque_cmd_{a}_nm"]) for a in "xyz"], axis=1)
     t_start = t_ap[0] - tm[0]  # mission start, autopilot (= physics, lockstep) time
-    run = (T >= t_start) & (T <= t_start + window_s[1])
-    Tr, wr, qr = T[run], w_true[run], tq_real[run]
+    run = np.where((T >= t_start) & (T <= t_start + window_s[1]))[0]
+    run = run[run + 1 < len(T)]
+    # the loop runs on the gyro PX4 had (the truth where the folder has no ULog); truth row
+    # k + 1 holds the throttles PX4 answered row k's sensors with (the physics logs after it
+    # steps on them)
+    noise = px4_gyro_noise(flight_out, T, w_true)
+    gyro = w_true if noise is None else w_true + noise
+    Tr, wr, qr = T[run], gyro[run], tq_real[run + 1]
     cmp_ = Tr >= t_start + window_s[0]
     if cmp_.sum() < 100:
         raise ConformanceError(f"{flight_out}: fewer than 100 truth frames in the window {window_s}")

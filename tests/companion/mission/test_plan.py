@@ -158,3 +158,61 @@ def test_payload_model_adds_the_mass_at_the_tool(model):
     w = 0.2 / (v.arm.mass_kg + 0.2)
     assert_allclose(c2, c1 + w * (tool - c1), atol=1e-9)
     assert math.isclose(with_payload(v, 0.0).total_mass_kg, v.total_mass_kg)
+
+
+def _excite_mission(tmp_path, excite: str) -> Path:
+    f = tmp_path / "m.yaml"
+    f.write_text(textwrap.dedent("""\
+        name: ex
+        arm_start_q_rad: [0.0, 0.0, -1.5708, 0.0]
+        steps:
+          - {step: takeoff, alt_m: 1.0}
+          - step: hover
+            duration_s: 10.0
+            excite:
+        """) + textwrap.indent(textwrap.dedent(excite), "      ") + "  - {step: land}\n")
+    return f
+
+
+def test_chirp_sweeps_its_band_with_its_amplitude_and_fades(tmp_path):
+    from companion.mission.plan import load_plan, plan_reference
+
+    f = _excite_mission(tmp_path, "- {axis: pitch, kind: chirp, amplitude_nm: 0.2, start_s: 1.0, duration_s: 8.0, "
+                                  "f0_hz: 0.5, f1_hz: 8.0, fade_s: 0.5}\n")
+    plan = load_plan(f)
+    t0 = plan.segments[1].t0_s
+    ts = np.arange(0.0, 10.0, 0.0005)
+    x = np.array([plan_reference(plan, t0 + t).torque_excitation_frd_nm for t in ts])
+    assert np.all(x[:, [0, 2]] == 0.0)  # pitch only
+    p = x[:, 1]
+    assert np.all(p[(ts < 1.0) | (ts >= 9.0)] == 0.0)
+    assert abs(p).max() <= 0.2 + 1e-12 and abs(p[(ts > 2.0) & (ts < 8.0)]).max() > 0.199
+    # instantaneous frequency of an exponential chirp: f0 exp(t ln(f1/f0) / T), from the zero
+    # crossings (independent of the phase formula): half a period between two of them
+    zc = ts[1:][np.diff(np.sign(p)) != 0]
+    zc = zc[(zc > 1.6) & (zc < 8.4)]  # inside the fades the sign still changes at the zeros
+    f_meas = 0.5 / np.diff(zc)
+    t_mid = 0.5 * (zc[1:] + zc[:-1]) - 1.0
+    assert_allclose(f_meas, 0.5 * np.exp(t_mid * math.log(16.0) / 8.0), rtol=0.03)
+
+
+def test_doublet_and_a_signal_past_its_step_is_refused(tmp_path):
+    from companion.mission.plan import load_plan, plan_reference
+
+    plan = load_plan(_excite_mission(tmp_path, "- {axis: yaw, kind: doublet, amplitude_nm: 0.05, start_s: 2.0, "
+                                               "duration_s: 2.0, period_s: 1.0}\n"))
+    t0 = plan.segments[1].t0_s
+    v = [plan_reference(plan, t0 + t).torque_excitation_frd_nm[2] for t in (1.9, 2.1, 2.6, 3.1, 3.6, 4.1)]
+    assert v == [0.0, 0.05, -0.05, 0.05, -0.05, 0.0]
+    with pytest.raises(ConfigError, match=r"excite\[0\]\.duration_s.*after its step"):
+        load_plan(_excite_mission(tmp_path, "- {axis: roll, kind: doublet, amplitude_nm: 0.1, start_s: 5.0, "
+                                            "duration_s: 6.0, period_s: 1.0}\n"))
+    with pytest.raises(ConfigError, match="axis"):
+        load_plan(_excite_mission(tmp_path, "- {axis: heave, kind: doublet, amplitude_nm: 0.1, duration_s: 1.0, "
+                                            "period_s: 1.0}\n"))
+    with pytest.raises(ConfigError, match="f1_hz"):
+        load_plan(_excite_mission(tmp_path, "- {axis: roll, kind: chirp, amplitude_nm: 0.1, duration_s: 4.0, "
+                                            "f0_hz: 1.0}\n"))
+    with pytest.raises(ConfigError, match="period_s"):  # a chirp's key on a doublet
+        load_plan(_excite_mission(tmp_path, "- {axis: roll, kind: doublet, amplitude_nm: 0.1, duration_s: 4.0, "
+                                            "f0_hz: 1.0}\n"))

@@ -43,3 +43,13 @@ def test_a_folder_that_is_not_a_px4_firmware_flight_is_refused_by_name(tmp_path)
     r = subprocess.run([str(Path(sys.executable).parent / "sim-bridge"), "conformance", str(tmp_path),
                         str(ROOT / "configs/vehicles/paper_quad.yaml")], capture_output=True, text=True, timeout=120)
     assert r.returncode == 2 and "arducopter flight" in r.stderr
+
+
+def test_the_closed_loop_replay_refuses_what_it_cannot_use_by_name(tmp_path):
+    from sim_bridge.firmware.conformance_closed import replay_px4_closed_loop
+
+    with pytest.raises(ConformanceError, match="no firmware_flight.json"):
+        replay_px4_closed_loop(tmp_path, ROOT / "configs/vehicles/paper_quad.yaml")
+    (tmp_path / "firmware_flight.json").write_text(json.dumps({"spec": {"firmware": "px4", "param_files": []}}))
+    with pytest.raises(ConformanceError, match="segment_s"):
+        replay_px4_closed_loop(tmp_path, ROOT / "configs/vehicles/paper_quad.yaml", segment_s=0.01)
