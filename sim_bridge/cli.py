@@ -24,6 +24,9 @@ def build_parser() -> argparse.ArgumentParser:
     from sim_bridge.firmware.cli import add_firmware_parser
 
     add_firmware_parser(sub)
+    from sim_bridge.serial_pair import add_serial_pair_parser
+
+    add_serial_pair_parser(sub)
     return parser
 
 

@@ -186,9 +186,15 @@ class SimBridge:
                 port = rest.rpartition(":")[2]
                 if not port.isdigit() or not 0 < int(port) < 65536:
                     raise BridgeError(f"MAVLink endpoint {url!r}: port must be 1-65535")
+            kw = {}
+            if kind == "serial":  # serial:DEVICE:BAUD, as a flight controller's TELEM port
+                dev, _, baud = rest.rpartition(":")
+                if not baud.isdigit() or not dev:
+                    raise BridgeError(f"serial endpoint {url!r}: expected serial:DEVICE:BAUD")
+                url, kw = dev, {"baud": int(baud)}
             try:
                 conn = mavutil.mavlink_connection(url, source_system=self.cfg.sysid, source_component=1,
-                                                  autoreconnect=True)
+                                                  autoreconnect=True, **kw)
                 if self.cfg.signing_key is not None:
                     enable_signing(conn.mav, self.cfg.signing_key, link_id=len(self._conns))
                 self._conns.append(conn)

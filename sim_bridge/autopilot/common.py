@@ -58,10 +58,28 @@ class AttitudeSetpoint:
     thrust_norm: float | None  # None when ignored (bit 64)
 
 
+@dataclass(frozen=True, eq=False)
+class PositionSetpoint:
+    """A decoded SET_POSITION_TARGET_LOCAL_NED (MAV_FRAME_LOCAL_NED): NaN where ignored."""
+
+    t_s: float
+    pos_ned_m: np.ndarray  # (3,)
+    vel_ned_m_s: np.ndarray  # (3,)
+    yaw_rad: float
+
+
+# SET_POSITION_TARGET_LOCAL_NED type_mask bits (POSITION_TARGET_TYPEMASK_*)
+_POS_IGNORE = (1, 2, 4)
+_VEL_IGNORE = (8, 16, 32)
+_YAW_IGNORE = 1024
+
+
 class AutopilotBase:
     #: mavlink.MAV_AUTOPILOT_* of the dialect
     AUTOPILOT = mavlink.MAV_AUTOPILOT_GENERIC
     HOVER_PARAM = ""
+    #: whether offboard position / velocity targets are flown (PX4 OFFBOARD)
+    POSITION_TARGETS = False
 
     def __init__(self, param_defs: tuple[ParamDef, ...], default_rates_hz: dict[str, float],
                  allocator: Allocator, gravity_m_s2: float, sysid: int, compid: int, mav_type: int):
@@ -73,7 +91,7 @@ class AutopilotBase:
         self.armed = False
         self.airborne = False
         self.landed_since: float | None = 0.0
-        self.setpoint: AttitudeSetpoint | None = None
+        self.setpoint: AttitudeSetpoint | PositionSetpoint | None = None
         self.sp_times: deque[float] = deque(maxlen=64)
         self.failsafe: str | None = None
         self.failsafe_t: float | None = None
@@ -172,6 +190,8 @@ class AutopilotBase:
         kind = msg.get_type()
         if kind == "SET_ATTITUDE_TARGET":
             return self._on_attitude_target(msg, t)
+        if kind == "SET_POSITION_TARGET_LOCAL_NED":
+            return self._on_position_target(msg, t)
         if kind in ("COMMAND_LONG", "COMMAND_INT"):
             return self._on_command(msg, t)
         if kind == "PARAM_REQUEST_LIST":
@@ -193,15 +213,20 @@ class AutopilotBase:
         tc = getattr(msg, "target_component", 0)
         return ts in (0, self.sysid) and tc in (0, self.compid)
 
+    def _foreign(self, src: tuple[int, int], t: float) -> bool:
+        """Another component streams while the owner's setpoints are fresh: not obeyed."""
+        if (self.setpoint_owner not in (None, src) and self.setpoint is not None
+                and t - self.setpoint.t_s < 0.5):
+            self.counters["setpoints_foreign"] += 1
+            return True
+        return False
+
     def _on_attitude_target(self, msg, t: float) -> list:
         if not self._for_me(msg):
             self.counters["setpoints_wrong_target"] += 1
             return []
         src = (msg.get_srcSystem(), msg.get_srcComponent())
-        if (self.setpoint_owner not in (None, src) and self.setpoint is not None
-                and t - self.setpoint.t_s < 0.5):
-            # another component streams while the owner's setpoints are fresh: not obeyed
-            self.counters["setpoints_foreign"] += 1
+        if self._foreign(src, t):
             return []
         m = msg.type_mask
         q = None
@@ -223,6 +248,45 @@ class AutopilotBase:
             return [self._text(mavlink.MAV_SEVERITY_WARNING, "SET_ATTITUDE_TARGET: thrust not finite, dropped")]
         thrust = None if m & mavlink.ATTITUDE_TARGET_TYPEMASK_THROTTLE_IGNORE else float(np.clip(msg.thrust, 0.0, 1.0))
         self.setpoint = AttitudeSetpoint(t, q, rates, thrust)
+        self.setpoint_owner = src
+        self.sp_times.append(t)
+        self.counters["setpoints"] += 1
+        if not self._setpoint_in_use():
+            self.counters["setpoints_ignored_mode"] += 1
+        return []
+
+    def _on_position_target(self, msg, t: float) -> list:
+        """PX4's offboard position / velocity target (``mavlink_receiver.cpp``
+        ``handle_message_set_position_target_local_ned``: each field used unless its type_mask
+        bit is set; MAV_FRAME_LOCAL_NED only here). Acceleration and yaw-rate fields are not
+        flown by this emulator (counted as unsupported when asked for)."""
+        if not self.POSITION_TARGETS:
+            self.counters["commands_unsupported"] += 1
+            return []
+        if not self._for_me(msg):
+            self.counters["setpoints_wrong_target"] += 1
+            return []
+        src = (msg.get_srcSystem(), msg.get_srcComponent())
+        if self._foreign(src, t):
+            return []
+        if msg.coordinate_frame != mavlink.MAV_FRAME_LOCAL_NED:
+            self.counters["setpoints_invalid"] += 1
+            # STATUSTEXT carries 50 characters
+            return [self._text(mavlink.MAV_SEVERITY_WARNING, f"position target: frame {msg.coordinate_frame} not supported")]
+        m = msg.type_mask
+        pos = np.array([msg.x, msg.y, msg.z], dtype=float)
+        vel = np.array([msg.vx, msg.vy, msg.vz], dtype=float)
+        for i in range(3):
+            if m & _POS_IGNORE[i]:
+                pos[i] = math.nan
+            if m & _VEL_IGNORE[i]:
+                vel[i] = math.nan
+        yaw = math.nan if m & _YAW_IGNORE else float(msg.yaw)
+        used = np.concatenate((pos, vel, [yaw]))
+        if np.isinf(used).any() or (np.isnan(pos).all() and np.isnan(vel).all()):
+            self.counters["setpoints_invalid"] += 1
+            return [self._text(mavlink.MAV_SEVERITY_WARNING, "position target: no finite position or velocity")]
+        self.setpoint = PositionSetpoint(t, pos, vel, yaw)
         self.setpoint_owner = src
         self.sp_times.append(t)
         self.counters["setpoints"] += 1

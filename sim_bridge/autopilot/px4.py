@@ -32,6 +32,7 @@ from sim_bridge.autopilot.common import (
     FORCE_MAGIC,
     TEMP_REJECTED,
     AutopilotBase,
+    PositionSetpoint,
     _as_int,
 )
 from sim_bridge.autopilot.inner_loop import (
@@ -66,6 +67,7 @@ class Px4Autopilot(AutopilotBase):
     AUTOPILOT = mavlink.MAV_AUTOPILOT_PX4
     PARAM_BYTEWISE = True
     HOVER_PARAM = "MPC_THR_HOVER"
+    POSITION_TARGETS = True
 
     def __init__(self, allocator: Allocator, gravity_m_s2: float, sysid: int = 1, compid: int = 1,
                  mav_type: int = mavlink.MAV_TYPE_HEXAROTOR):
@@ -226,7 +228,19 @@ class Px4Autopilot(AutopilotBase):
         rates = st.rigid.rates_frd_rad_s if imu is None else imu
         q = self.attitude_wxyz(st)
         gains = InnerGains.from_params(self.params)
-        if self.mode == (OFFBOARD, 0):
+        if self.mode == (OFFBOARD, 0) and isinstance(self.setpoint, PositionSetpoint):
+            # offboard position / velocity: PX4's position controller flies the target
+            sp = self.setpoint
+            have_pos = np.isfinite(sp.pos_ned_m)
+            yaw = sp.yaw_rad if math.isfinite(sp.yaw_rad) else self.hold_yaw
+            q_sp, thrust, self.pos_mem = position_control(
+                sp.pos_ned_m if have_pos.any() else None, np.nan_to_num(sp.vel_ned_m_s), self._pos, self._vel,
+                yaw, PosGains.from_params(self.params), self.pos_mem, dt_s, self.g)
+            if not self.airborne and thrust < 0.5 * self.params["MPC_THR_HOVER"]:
+                thrust = 0.0  # on the ground and not asked up
+            rate_sp = attitude_to_rates(q_sp, q, gains)
+            self.last_q_sp = q_sp
+        elif self.mode == (OFFBOARD, 0):
             sp = self.setpoint
             thrust = sp.thrust_norm if sp.thrust_norm is not None else self.last_thrust_norm
             if sp.q_wxyz is not None:

@@ -131,6 +131,102 @@ async def test_mavsdk_flies_the_emulated_px4():
         await br.__aexit__(None, None, None)
 
 
+async def _sim_wait(br, seconds: float, cond=None) -> None:
+    """Wait ``seconds`` of simulated time (robust to a loaded machine), or until ``cond()``."""
+    t0 = br.t
+    while br.t - t0 < seconds and not (cond is not None and cond()):
+        await asyncio.sleep(0.05)
+
+
+async def test_mavsdk_offboard_position_velocity_takeoff_and_telemetry():
+    """The other MAVSDK flows a user tries on PX4 (issue 17): ``action.takeoff`` to
+    MIS_TAKEOFF_ALT, offboard ``set_position_ned`` and ``set_velocity_ned`` (PX4's
+    SET_POSITION_TARGET_LOCAL_NED), ``action.land``; telemetry subscriptions (flight mode,
+    landed state, position, battery) give what the plant does."""
+    from mavsdk.asyncio import ComponentType, Configuration, Mavsdk
+    from mavsdk.asyncio.plugins.action import ActionAsync
+    from mavsdk.asyncio.plugins.offboard import OffboardAsync
+    from mavsdk.asyncio.plugins.telemetry import TelemetryAsync
+    from mavsdk.plugins.offboard import PositionNedYaw, VelocityNedYaw
+    from mavsdk.plugins.telemetry import FlightMode, LandedState
+
+    port = _port()
+    cfg = BridgeConfig(load_vehicle(HEXA), mavlink_urls=(f"udpout:127.0.0.1:{port}",), speed=4.0)
+    br, stop, task = await _running(cfg)
+    try:
+        async with Mavsdk(Configuration.create_with_component_type(ComponentType.GROUND_STATION)) as m:
+            await m.add_any_connection(f"udpin://0.0.0.0:{port}")
+            system = await m.first_autopilot(timeout_s=10.0)
+            tel, act, off = TelemetryAsync(system), ActionAsync(system), OffboardAsync(system)
+            await asyncio.sleep(0.5)
+            assert await tel.landed_state() == LandedState.ON_GROUND
+            batt = await tel.battery()
+            assert 0.0 < batt.remaining_percent <= 100.0
+            await act.arm()
+            await act.takeoff()
+            alt = br.autopilot.params["MIS_TAKEOFF_ALT"]
+            # PX4 holds (AUTO.LOITER) once the take-off altitude is reached
+            await _sim_wait(br, 20.0, lambda: br.autopilot.mode_name == "AUTO.LOITER")
+            assert abs(br.state.rigid.pos_ned_m[2] + alt) < 0.3, br.state.rigid.pos_ned_m
+            await _sim_wait(br, 1.0)
+            assert await tel.flight_mode() == FlightMode.HOLD
+            assert await tel.landed_state() == LandedState.IN_AIR
+            # offboard position, then velocity: the standard set-then-start
+            await off.set_position_ned(PositionNedYaw(1.0, 0.0, -2.0, 0.0))
+            await off.start()
+            await _sim_wait(br, 8.0)
+            assert await tel.flight_mode() == FlightMode.OFFBOARD
+            pos = br.state.rigid.pos_ned_m
+            assert np.linalg.norm(pos - np.array([1.0, 0.0, -2.0])) < 0.15, pos
+            pv = await tel.position_velocity_ned()
+            assert abs(pv.position.north_m - pos[0]) < 0.05 and abs(pv.position.down_m - pos[2]) < 0.05
+            n0 = br.state.rigid.pos_ned_m[0]
+            await off.set_velocity_ned(VelocityNedYaw(0.0, 0.5, 0.0, 0.0))  # east at 0.5 m/s
+            await _sim_wait(br, 4.0)
+            v = br.state.vel_ned_m_s
+            assert abs(v[1] - 0.5) < 0.1 and abs(v[0]) < 0.1 and abs(v[2]) < 0.1, v
+            assert abs(br.state.rigid.pos_ned_m[0] - n0) < 0.2
+            await act.land()
+            await _sim_wait(br, 40.0, lambda: not br.autopilot.armed)
+            assert not br.autopilot.armed and br.state.rigid.pos_ned_m[2] > -0.01
+            assert br.autopilot.counters["handler_errors"] == 0 and br.autopilot.counters["setpoints_invalid"] == 0
+    finally:
+        stop.set()
+        await task
+        await br.__aexit__(None, None, None)
+
+
+async def test_position_targets_are_checked_and_ardupilot_leaves_them_alone():
+    """A target in a frame the emulator does not fly, or with nothing finite in it, is dropped
+    with a STATUSTEXT saying why; the emulated ArduCopter (GUIDED_NOGPS here) counts it as
+    unsupported."""
+    from sim_bridge.autopilot.ardupilot import ArduCopterAutopilot
+    from sim_bridge.autopilot.inner_loop import Allocator
+    from sim_bridge.autopilot.px4 import Px4Autopilot
+    from sim_bridge.plant.rotors import rotor_geometry
+
+    geom = rotor_geometry(load_vehicle(HEXA).rotors)
+    px4 = Px4Autopilot(Allocator.for_firmware("px4", geom), 9.81)
+    enc = mavutil.mavlink.MAVLink(None, 255, 190)
+
+    def target(frame, mask, x=0.0, vx=0.0):
+        msg = enc.set_position_target_local_ned_encode(0, 1, 1, frame, mask, x, 0.0, -1.0, vx, 0.0, 0.0,
+                                                       0.0, 0.0, 0.0, 0.0, 0.0)
+        return mavutil.mavlink.MAVLink(None, 1, 1).decode(bytearray(msg.pack(enc)))
+
+    out = px4.on_message(target(mavutil.mavlink.MAV_FRAME_BODY_NED, 0b0000_1111_1111_1000), 1.0)
+    assert px4.counters["setpoints_invalid"] == 1 and "frame 8 not supported" in out[0].text
+    out = px4.on_message(target(mavutil.mavlink.MAV_FRAME_LOCAL_NED, 0b0000_1111_1111_1111), 1.0)
+    assert px4.counters["setpoints_invalid"] == 2 and "no finite position or velocity" in out[0].text
+    px4.on_message(target(mavutil.mavlink.MAV_FRAME_LOCAL_NED, 0b0000_1111_1111_1000, x=2.0), 1.0)
+    sp = px4.setpoint
+    assert sp.pos_ned_m.tolist() == [2.0, 0.0, -1.0] and np.isnan(sp.vel_ned_m_s).all() and math.isnan(sp.yaw_rad)
+    assert px4.streaming(1.1)  # a position target makes offboard available, as PX4's check does
+    ac = ArduCopterAutopilot(Allocator.for_firmware("ardupilot", geom), 9.81)
+    ac.on_message(target(mavutil.mavlink.MAV_FRAME_LOCAL_NED, 0b0000_1111_1111_1000, x=2.0), 1.0)
+    assert ac.counters["commands_unsupported"] == 1 and ac.setpoint is None
+
+
 async def test_offboard_semantics_commands_and_params():
     port = _port()
     cfg = BridgeConfig(load_vehicle(HEXA), mavlink_urls=(f"udpout:127.0.0.1:{port}",), speed=10.0)

@@ -32,7 +32,8 @@ SCHED_MS = 8.0  # allowance for the OS waking the companion late on a loaded 2-c
 #: second, 2.6 m off with the arm swinging (scripts/faults shows both).
 FLIGHTS = {"outage": ("mavlink_outage", "", "--param COM_OF_LOSS_T=0.3"), "silent": ("dxl_silent", "", ""),
            "nan": (None, "--drill nn_nan:8", ""), "signed": (None, "", "--signing-key-file {key}"),
-           "silent_land": ("dxl_silent", "", ""), "stall": ("mavlink_stall", "", "")}
+           "silent_land": ("dxl_silent", "", ""), "stall": ("mavlink_stall", "", ""),
+           "serial_signed": (None, "", "--signing-key-file {key}")}
 
 pytestmark = pytest.mark.sitl
 
@@ -50,12 +51,14 @@ def flights(tmp_path_factory):
     # and one with on_arm_fault: land (the onboard configs' choice)
     land_cfg = base / "sitl_px4_land.yaml"
     land_cfg.write_text(text.replace("on_arm_fault: continue", "on_arm_fault: land"))
-    configs = {"signed": signed_cfg, "silent_land": land_cfg}
+    configs = {"signed": signed_cfg, "silent_land": land_cfg, "serial_signed": signed_cfg}
 
     def one(item):
         name, (fault, args, bridge_args) = item
         out = base / name
         env = {"COMPANION_CONFIG": str(configs[name])} if name in configs else None
+        if name.startswith("serial"):  # MAVLink over a pty null-modem pair at 921600 baud
+            env = dict(env or {}, LINK="serial", BAUD="921600")
         fly(name, fault, args, out, 22000 + random.randrange(15000), bridge_args=bridge_args.format(key=key),
             env_extra=env)
         return name, out
@@ -116,6 +119,27 @@ def test_a_100_ms_stall_is_ridden_through_without_a_command_spike(flights):
     after = tau[(t > t[k]) & (t < t[k] + 0.5)].max(axis=0)
     assert np.all(after <= 1.5 * before + 0.05), (after, before)
     r = analyse("mavlink_stall", out, t_fault, None)
+    assert r["max_pos_err_m"] < 0.05, r
+    assert r["records_lost"] == 0
+
+
+def test_a_whole_flight_over_a_signed_serial_link(flights):
+    """Issue 17: the onboard link end to end. MAVLink 2, signed both ways, over a serial device
+    pair at 921600 baud (two ptys joined like a UART null-modem, with its wire time), as a
+    flight controller's TELEM port: the short mission flown, nothing rejected, the loop at its
+    rate. The round trip is reported beside the UDP flight's (README)."""
+    out = flights["serial_signed"]
+    meta = _meta(out)
+    assert meta["outcome"] == "landed and disarmed", meta["events"][-5:]
+    link = meta["counters"]["mavlink"]
+    assert link["signing_rejects"] == 0 and link["bad_data"] == 0 and link["received"] > 10_000, link
+    assert meta["loop_rate_hz_mean"] > 245.0, meta["loop_rate_hz_mean"]
+    assert meta["timesync"]["samples"] > 5
+    pair = (out / "serial_pair.txt").read_text()
+    assert "at 921600 baud" in pair, pair
+    stats = json.loads(pair.splitlines()[-1].partition("serial pair: ")[2])
+    assert stats["dropped_bytes"] == 0 and stats["bytes_a_to_b"] > 100_000 and stats["bytes_b_to_a"] > 100_000, stats
+    r = analyse("serial", out, None, None)
     assert r["max_pos_err_m"] < 0.05, r
     assert r["records_lost"] == 0
 
