@@ -247,7 +247,11 @@ class AutopilotBase:
             self.counters["setpoints_invalid"] += 1
             return [self._text(mavlink.MAV_SEVERITY_WARNING, "SET_ATTITUDE_TARGET: thrust not finite, dropped")]
         thrust = None if m & mavlink.ATTITUDE_TARGET_TYPEMASK_THROTTLE_IGNORE else float(np.clip(msg.thrust, 0.0, 1.0))
-        self.setpoint = AttitudeSetpoint(t, q, rates, thrust)
+        return self._accept(AttitudeSetpoint(t, q, rates, thrust), src, t)
+
+    def _accept(self, sp: AttitudeSetpoint | PositionSetpoint, src: tuple[int, int], t: float) -> list:
+        """A valid setpoint from ``src``: it is the one flown while fresh, and counts."""
+        self.setpoint = sp
         self.setpoint_owner = src
         self.sp_times.append(t)
         self.counters["setpoints"] += 1
@@ -286,13 +290,7 @@ class AutopilotBase:
         if np.isinf(used).any() or (np.isnan(pos).all() and np.isnan(vel).all()):
             self.counters["setpoints_invalid"] += 1
             return [self._text(mavlink.MAV_SEVERITY_WARNING, "position target: no finite position or velocity")]
-        self.setpoint = PositionSetpoint(t, pos, vel, yaw)
-        self.setpoint_owner = src
-        self.sp_times.append(t)
-        self.counters["setpoints"] += 1
-        if not self._setpoint_in_use():
-            self.counters["setpoints_ignored_mode"] += 1
-        return []
+        return self._accept(PositionSetpoint(t, pos, vel, yaw), src, t)
 
     def _ack(self, cmd: int, result: int, reason: str | None = None) -> list:
         out = [self.mav.command_ack_encode(cmd, result)]

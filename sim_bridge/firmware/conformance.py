@@ -72,6 +72,21 @@ def flight_record(flight_out: Path, firmware: str) -> dict:
     return rec
 
 
+def setpoint_log(flight_out: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The companion's setpoints of a flight folder: autopilot time (N,) s, mission time (N,) s,
+    body-rate setpoints (N, 3) rad/s FRD, normalised thrust (N,)."""
+    import pyarrow.parquet as pq
+
+    log = pq.read_table(Path(flight_out) / "flight" / "flight_log.parquet",
+                        columns=["t_ap_s", "t_mission_s", "p_sp_rad_s", "q_sp_rad_s", "r_sp_rad_s",
+                                 "thrust_norm"]).to_pydict()
+    t_ap, tm = np.asarray(log["t_ap_s"], dtype=float), np.asarray(log["t_mission_s"], dtype=float)
+    if len(t_ap) < 100:
+        raise ConformanceError(f"{flight_out}: the flight log has {len(t_ap)} cycles")
+    sp = np.stack([np.asarray(log[c], dtype=float) for c in ("p_sp_rad_s", "q_sp_rad_s", "r_sp_rad_s")], axis=1)
+    return t_ap, tm, sp, np.asarray(log["thrust_norm"], dtype=float)
+
+
 def px4_gains(param_files: list[Path]) -> InnerGains:
     """The emulator's PX4 rate gains: its own defaults, overlaid by the flight's parameter files
     (names the emulator does not model are skipped: they are not rate-loop gains)."""
@@ -116,7 +131,6 @@ def replay_px4_rate_loop(flight_out: Path, vehicle_path: Path, window_s: tuple[f
     """Replay one PX4 firmware flight's folder (``firmware-flight`` OUT) through the emulator's
     rate loop; compare over ``window_s`` of mission time."""
     import pyarrow.csv as pacsv
-    import pyarrow.parquet as pq
 
     from companion.config.vehicle import (
         load_vehicle,  # the vehicle file's reader (shared value types)
@@ -127,12 +141,7 @@ def replay_px4_rate_loop(flight_out: Path, vehicle_path: Path, window_s: tuple[f
     gains = px4_gains([Path(p) for p in rec["spec"]["param_files"]])
     alloc = Allocator.for_firmware("px4", rotor_geometry(load_vehicle(vehicle_path).rotors))
     tr = pacsv.read_csv(flight_out / "truth.csv").to_pydict()
-    log = pq.read_table(flight_out / "flight" / "flight_log.parquet",
-                        columns=["t_ap_s", "t_mission_s", "p_sp_rad_s", "q_sp_rad_s", "r_sp_rad_s"]).to_pydict()
-    t_ap, tm = np.asarray(log["t_ap_s"]), np.asarray(log["t_mission_s"])
-    if len(t_ap) < 100:
-        raise ConformanceError(f"{flight_out}: the flight log has {len(t_ap)} cycles")
-    sp = np.stack([np.asarray(log[c]) for c in ("p_sp_rad_s", "q_sp_rad_s", "r_sp_rad_s")], axis=1)
+    t_ap, tm, sp, _ = setpoint_log(flight_out)
     T = np.asarray(tr["t_s"])
     w_true = np.stack([np.asarray(tr[c]) for c in ("p_frd_rad_s", "q_frd_rad_s", "r_frd_rad_s")], axis=1)
     tq_real = np.stack([np.asarray(tr[f"torque_cmd_{a}_nm"]) for a in "xyz"], axis=1)

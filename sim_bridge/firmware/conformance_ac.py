@@ -32,7 +32,7 @@ import numpy as np
 
 from sim_bridge.autopilot import arducopter_att as att
 from sim_bridge.autopilot.params import ARDUCOPTER_PARAMS, ParamStore
-from sim_bridge.firmware.conformance import AXES, ConformanceError, flight_record
+from sim_bridge.firmware.conformance import AXES, ConformanceError, flight_record, setpoint_log
 from sim_bridge.plant.rotors import rotor_geometry
 
 
@@ -128,7 +128,6 @@ def replay_arducopter(flight_out: Path, vehicle_path: Path, window_s: tuple[floa
     compare over ``window_s`` of mission time. ``density_ratio``: the air density ratio the
     mixer compensates (default: ISA at the log's barometer altitude, SITL's home 584 m: 0.945)."""
     import pyarrow.csv as pacsv
-    import pyarrow.parquet as pq
 
     from companion.config.vehicle import (
         load_vehicle,  # the vehicle file's reader (shared value types)
@@ -157,14 +156,7 @@ def replay_arducopter(flight_out: Path, vehicle_path: Path, window_s: tuple[floa
     tmax = geom.params.max_thrust_per_rotor_n
 
     tr = pacsv.read_csv(flight_out / "truth.csv").to_pydict()
-    log = pq.read_table(flight_out / "flight" / "flight_log.parquet",
-                        columns=["t_ap_s", "t_mission_s", "p_sp_rad_s", "q_sp_rad_s", "r_sp_rad_s",
-                                 "thrust_norm"]).to_pydict()
-    t_ap, tm = np.asarray(log["t_ap_s"]), np.asarray(log["t_mission_s"])
-    if len(t_ap) < 100:
-        raise ConformanceError(f"{flight_out}: the flight log has {len(t_ap)} cycles")
-    sp = np.stack([np.asarray(log[c]) for c in ("p_sp_rad_s", "q_sp_rad_s", "r_sp_rad_s")], axis=1)
-    thr = np.asarray(log["thrust_norm"])
+    t_ap, tm, sp, thr = setpoint_log(flight_out)
     T = np.asarray(tr["t_s"])
     w = np.stack([np.asarray(tr[c]) for c in ("p_frd_rad_s", "q_frd_rad_s", "r_frd_rad_s")], axis=1)
     # the attitude the firmware flew by: the truth plus the estimate's error (ATT - truth at the

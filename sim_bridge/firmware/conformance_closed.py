@@ -39,6 +39,7 @@ from sim_bridge.firmware.conformance import (
     px4_gains,
     px4_gyro_noise,
     replay_px4_rate_loop,
+    setpoint_log,
 )
 from sim_bridge.plant.multibody import RigidState
 from sim_bridge.plant.plant import PlantInputs, PlantParams, PlantState, RotorCommand, plant_step
@@ -85,7 +86,6 @@ def replay_px4_closed_loop(flight_out: Path, vehicle_path: Path, window_s: tuple
                            segment_s: float = 2.0, lag_frames: int | None = None) -> ClosedLoopResult:
     """Replay one PX4 ``firmware-flight`` folder closed loop through the emulator's rate loop
     and the truth plant, in segments of ``segment_s`` over ``window_s`` of mission time."""
-    import pyarrow.parquet as pq
 
     from companion.config.vehicle import (
         load_vehicle,  # the vehicle file's reader (shared value types)
@@ -101,14 +101,7 @@ def replay_px4_closed_loop(flight_out: Path, vehicle_path: Path, window_s: tuple
     alloc = Allocator.for_firmware("px4", plant.rotors)
     if lag_frames is None:
         lag_frames = replay_px4_rate_loop(flight_out, vehicle_path, window_s).lag_frames
-    log = pq.read_table(flight_out / "flight" / "flight_log.parquet",
-                        columns=["t_ap_s", "t_mission_s", "p_sp_rad_s", "q_sp_rad_s", "r_sp_rad_s",
-                                 "thrust_norm"]).to_pydict()
-    t_ap, tm = np.asarray(log["t_ap_s"]), np.asarray(log["t_mission_s"])
-    if len(t_ap) < 100:
-        raise ConformanceError(f"{flight_out}: the flight log has {len(t_ap)} cycles")
-    sp = np.stack([np.asarray(log[c]) for c in ("p_sp_rad_s", "q_sp_rad_s", "r_sp_rad_s")], axis=1)
-    thr = np.asarray(log["thrust_norm"], dtype=float)
+    t_ap, tm, sp, thr = setpoint_log(flight_out)
     tr = _truth(flight_out)
     T = tr["t_s"]
     w_true = np.stack([tr[c] for c in ("p_frd_rad_s", "q_frd_rad_s", "r_frd_rad_s")], axis=1)

@@ -260,13 +260,17 @@ def test_official_sdk_after_an_idle_bus_gets_its_reply_in_time(tmp_path):
         for i in (11, 12, 13, 14):
             assert gsr.addParam(i)
         results = []
-        for idle_s in (0.1, 0.3, 0.6, 1.5, 3.0):
+        for idle_s in (0.1, 0.3, 0.6, 1.0, 1.5, 3.0):
             time.sleep(idle_s)
             _, res, err = ph.read4ByteTxRx(port, 11, 132)
             time.sleep(idle_s)
-            results.append((idle_s, res, err, gsr.txRxPacket()))
+            sync = gsr.txRxPacket()
+            time.sleep(idle_s)
+            fast = gsr.fastSyncRead()  # the SDK's Fast Sync Read (0x8A), what our driver streams
+            got = all(gsr.isAvailable(i, 132, 4) for i in (11, 12, 13, 14))
+            results.append((idle_s, res, err, sync, fast, got))
         port.closePort()
     finally:
         srv.terminate()
         srv.communicate(timeout=10)
-    assert all(r[1:] == (dxl.COMM_SUCCESS, 0, dxl.COMM_SUCCESS) for r in results), results
+    assert all(r[1:] == (dxl.COMM_SUCCESS, 0, dxl.COMM_SUCCESS, dxl.COMM_SUCCESS, True) for r in results), results
