@@ -229,7 +229,7 @@ class ArduCopterAutopilot(AutopilotBase):
         else:
             q_sp, thrust = self._position_modes(posg, dt_s)
         self.last_q_sp = q_sp
-        return self._attitude_and_motors(q, st.rigid.rates_frd_rad_s, rate_in, q_sp, ff, thrust, dt_s)
+        return self._attitude_and_motors(q, self.gyro_frd_rad_s(st), rate_in, q_sp, ff, thrust, dt_s)
 
     def _attitude_and_motors(self, q: np.ndarray, gyro_raw: np.ndarray, rate_in: np.ndarray | None,
                              q_sp: np.ndarray, ff: np.ndarray | None, thrust_norm: float, dt_s: float
@@ -237,8 +237,7 @@ class ArduCopterAutopilot(AutopilotBase):
         """One main loop of AC_AttitudeControl_Multi and AP_MotorsMatrix
         (:mod:`sim_bridge.autopilot.arducopter_att`): thrust (N), torque (N m)."""
         g = self._att_gains()
-        imu = self.sensor_gyro_frd_rad_s
-        gyro, mem = att.gyro_filter(gyro_raw if imu is None else imu, g, self.ac_mem, 1.0 / dt_s)
+        gyro, mem = att.gyro_filter(gyro_raw, g, self.ac_mem, 1.0 / dt_s)
         self.reported_gyro_frd_rad_s = gyro
         if not self.airborne:  # landed: relax_attitude_controllers, I terms reset
             mem = att.relax(mem, q)

@@ -367,10 +367,10 @@ class SimBridge:
             for mode in fi.mode_switches(self.t):
                 ap.operator_mode(mode, self.t)
         self._poll()
-        ap.estimate = self._meas  # the firmware flies on what it reports (None: the truth)
+        # the firmware flies on what it reports: its loops on the sensor model's attitude and
+        # gyro, its position hold on its position (None: the truth)
+        ap.estimate = self._meas
         ap.observe(self.state, on_ground(self.state, self.plant), self.t)
-        # the firmware's rate loop runs on its IMU, not on the truth (the sensor model's gyro)
-        ap.sensor_gyro_frd_rad_s = self._meas.rates_frd_rad_s if self._meas is not None else None
         loop_s = ap.loop_period_s() if hasattr(ap, "loop_period_s") else None
         if loop_s is None:  # the autopilot's loops run once per control period
             thrust, torque = ap.control(self.t, self.state, dt_c)

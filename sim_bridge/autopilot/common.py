@@ -124,9 +124,6 @@ class AutopilotBase:
         #: attitude target and the attitude it reports agree, and its position hold holds the
         #: estimate, not the vehicle.
         self.estimate = None
-        #: the IMU's gyro sample (rad/s, FRD) the rate loop runs on (the bridge's sensor model),
-        #: or None: the truth
-        self.sensor_gyro_frd_rad_s: np.ndarray | None = None
 
     # hooks the dialects fill in ------------------------------------------------------------
     @property
@@ -221,12 +218,18 @@ class AutopilotBase:
             return True
         return False
 
-    def _on_attitude_target(self, msg, t: float) -> list:
+    def _setpoint_source(self, msg, t: float) -> tuple[int, int] | None:
+        """The sender of a setpoint meant for this vehicle and not from a foreign stream, or
+        None (counted: wrong target, foreign)."""
         if not self._for_me(msg):
             self.counters["setpoints_wrong_target"] += 1
-            return []
+            return None
         src = (msg.get_srcSystem(), msg.get_srcComponent())
-        if self._foreign(src, t):
+        return None if self._foreign(src, t) else src
+
+    def _on_attitude_target(self, msg, t: float) -> list:
+        src = self._setpoint_source(msg, t)
+        if src is None:
             return []
         m = msg.type_mask
         q = None
@@ -263,15 +266,12 @@ class AutopilotBase:
         """PX4's offboard position / velocity target (``mavlink_receiver.cpp``
         ``handle_message_set_position_target_local_ned``: each field used unless its type_mask
         bit is set; MAV_FRAME_LOCAL_NED only here). Acceleration and yaw-rate fields are not
-        flown by this emulator (counted as unsupported when asked for)."""
+        flown by this emulator: their fields are ignored."""
         if not self.POSITION_TARGETS:
             self.counters["commands_unsupported"] += 1
             return []
-        if not self._for_me(msg):
-            self.counters["setpoints_wrong_target"] += 1
-            return []
-        src = (msg.get_srcSystem(), msg.get_srcComponent())
-        if self._foreign(src, t):
+        src = self._setpoint_source(msg, t)
+        if src is None:
             return []
         if msg.coordinate_frame != mavlink.MAV_FRAME_LOCAL_NED:
             self.counters["setpoints_invalid"] += 1
@@ -394,6 +394,11 @@ class AutopilotBase:
                 out.append(self._param_value(name))  # the unchanged value, as PX4 replies
             return out
         return [self._param_value(name)]
+
+    def gyro_frd_rad_s(self, st: PlantState) -> np.ndarray:
+        """The gyro the firmware's rate loop runs on: its IMU's sample (the estimate's rates),
+        else the truth's."""
+        return self.estimate.rates_frd_rad_s if self.estimate is not None else st.rigid.rates_frd_rad_s
 
     def attitude_wxyz(self, st: PlantState) -> np.ndarray:
         """The attitude the firmware's loops use: its estimate's, else the truth's."""

@@ -223,9 +223,7 @@ class Px4Autopilot(AutopilotBase):
             sp = self.setpoint
             if sp is None or t - sp.t_s > self.params["COM_OF_LOSS_T"]:
                 self._offboard_lost(t)
-        # PX4's rate loop runs on the IMU (VehicleAngularVelocity), not on the truth
-        imu = self.sensor_gyro_frd_rad_s
-        rates = st.rigid.rates_frd_rad_s if imu is None else imu
+        rates = self.gyro_frd_rad_s(st)  # PX4's rate loop runs on the IMU (VehicleAngularVelocity)
         q = self.attitude_wxyz(st)
         gains = InnerGains.from_params(self.params)
         if self.mode == (OFFBOARD, 0) and isinstance(self.setpoint, PositionSetpoint):
