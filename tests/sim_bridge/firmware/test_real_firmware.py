@@ -107,8 +107,9 @@ def test_px4_quad_real_firmware_short_flight(tmp_path, controller):
     assert any("waiting 1.5 s for the motors" in e for e in flight["events"])
     if controller == "annb":
         # the emulator's PX4 rate loop and mixer, replayed open loop on this flight's setpoints and
-        # truth rates, give the torque real PX4 gave: within 10 % RMS on roll and pitch (measured
-        # 4-5 % on the paper mission); yaw's 0.01 N m is not held to it (measured 27 %)
+        # the gyro real PX4 had, give the torque real PX4 gave: within 10 % RMS on roll and pitch
+        # (measured 5.9 / 4.1 % on the paper mission, ANNB); yaw's 0.01 N m is not held to it
+        # (measured 28 %)
         from sim_bridge.firmware.conformance import replay_px4_rate_loop
 
         r = replay_px4_rate_loop(out, ROOT / "configs/vehicles/paper_quad.yaml", window_s=(6.0, 14.0))
