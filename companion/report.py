@@ -4,7 +4,9 @@ log, ``results.json`` (the error table against the truth).
 
 Sections: flight summary and metadata; the paper-style figures (position and attitude against
 their references, the coupling torque the model fed forward, the NN outputs); the error table;
-loop timing histograms; link statistics; NN weight norms; safety events and the event log.
+loop timing histograms; link statistics; NN weight norms; when the firmware's own log is given
+or found beside the flight (:func:`companion.fwlog.find_firmware_log`), its signals aligned with
+the companion's (:mod:`companion.report_firmware`); safety events and the event log.
 """
 
 from __future__ import annotations
@@ -35,13 +37,21 @@ def _table(head: list[str], rows: list[list]) -> str:
     return f"<table><tr>{h}</tr>{b}</table>"
 
 
-def write_report(log_path: Path, out: Path) -> None:
+def write_report(log_path: Path, out: Path, firmware_log: Path | None = None) -> dict:
+    """Write the HTML; returns what it measured: ``{"firmware": firmware_summary or None}``.
+    ``firmware_log``: a .ulg / .BIN to read (None: none). A firmware log that cannot be read
+    raises :class:`companion.fwlog.FirmwareLogError` before anything is written."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     cols, meta = read_flight_log(log_path)
+    fwlog = None
+    if firmware_log is not None:
+        from companion.fwlog import read_firmware_log
+
+        fwlog = read_firmware_log(firmware_log)
     d = log_path.parent
     flight = json.loads((d / "flight.json").read_text()) if (d / "flight.json").exists() else {}
     results = json.loads((d / "results.json").read_text()) if (d / "results.json").exists() else None
@@ -124,6 +134,13 @@ def write_report(log_path: Path, out: Path) -> None:
         parts.append("<h2>NN weight norms</h2>" + _png(fig)
                      + (f"<p>largest |W_c| / bound_c over the flight: {ratio:.3f}</p>" if ratio is not None else ""))
 
+    fw_summary = None
+    if fwlog is not None and len(t):
+        from companion.report_firmware import firmware_section
+
+        section, fw_summary = firmware_section(cols, flight, fwlog, _png)
+        parts.append(section)
+
     c = flight.get("counters", {})
     link = [[k, v] for k, v in c.get("mavlink", {}).items()] + [[f"state rejected: {k}", v]
                                                               for k, v in c.get("state_rejected", {}).items()]
@@ -137,3 +154,4 @@ def write_report(log_path: Path, out: Path) -> None:
              "td,th{border:1px solid #ccc;padding:2px 8px;font-size:13px}img{max-width:100%}</style>")
     out.write_text(f"<!doctype html><html><head><meta charset='utf-8'><title>flight report</title>{style}"
                    f"</head><body>{''.join(parts)}</body></html>\n")
+    return {"firmware": fw_summary}

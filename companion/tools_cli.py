@@ -34,6 +34,10 @@ def add_tools_parsers(sub) -> None:
     r = sub.add_parser("report", help="a self-contained HTML report of a flight (companion fly --out DIR)")
     r.add_argument("log", help="flight_log.parquet, or the flight directory")
     r.add_argument("--out", default=None, help="HTML path (default: report.html beside the log)")
+    r.add_argument("--firmware-log", default=None,
+                   help="the firmware's own log (.ulg PX4, .BIN ArduPilot) to align and plot beside the "
+                        "companion's (default: firmware_log/ in or beside the flight directory, if there)")
+    r.add_argument("--no-firmware-log", action="store_true", help="do not look for the firmware's log")
     r.set_defaults(func=_report)
 
     s = sub.add_parser("sweep", help="many in-process simulations in parallel: one table, one plot")
@@ -97,7 +101,21 @@ def _report(args) -> int:
         print(f"error: no flight log at {log}", file=sys.stderr)
         return 2
     out = Path(args.out) if args.out else log.with_name("report.html")
-    write_report(log, out)
+    from companion.fwlog import FirmwareLogError, find_firmware_log
+
+    fw = None if args.no_firmware_log else (Path(args.firmware_log) if args.firmware_log
+                                            else find_firmware_log(log.parent))
+    if fw is not None:
+        print(f"reading the firmware's log {fw}")
+    try:
+        got = write_report(log, out, firmware_log=fw)
+    except FirmwareLogError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    if got["firmware"] is not None:
+        ck = got["firmware"]["clock"]
+        print(f"firmware clock + {ck['offset_ms']} ms = companion clock"
+              + ("" if ck["determined"] else f" (not determined: {ck['reason']})"))
     print(f"wrote {out}")
     return 0
 

@@ -8,6 +8,7 @@ import contextlib
 import signal
 import sys
 import time
+from dataclasses import replace
 
 BACKENDS = ("ardupilot-json", "px4-hil")
 DEFAULT_PORTS = {"ardupilot-json": 9002, "px4-hil": 4560}
@@ -31,6 +32,10 @@ def add_physics_parser(sub) -> None:
                         "sim_bridge.physics.core.FIRMWARE_SENSORS), 'ideal' (the plant's truth, exactly "
                         "constant at rest: real PX4 refuses to arm on it), or a file such as "
                         "configs/sensors/realistic.yaml")
+    p.add_argument("--sensor-seed", type=int, default=None,
+                   help="seed of the sensor noise (default: the sensor set's own). The firmware "
+                        "steps in lockstep, so one seed is one realisation of the noise, the same "
+                        "every flight: fly several to see the spread")
     p.add_argument("--rate", type=float, default=250.0,
                    help="px4-hil: HIL_SENSOR rate = physics frame rate, Hz (ArduPilot sets its own)")
     p.add_argument("--speed", type=float, default=1.0,
@@ -62,6 +67,12 @@ def _run(args: argparse.Namespace) -> int:
     try:
         sensors = {"firmware": FIRMWARE_SENSORS, "ideal": None}.get(args.sensors) \
             if args.sensors in ("firmware", "ideal") else load_sensors(args.sensors)
+        if args.sensor_seed is not None:
+            if args.sensor_seed < 0:
+                raise ValueError(f"--sensor-seed must be >= 0, got {args.sensor_seed}")
+            if sensors is None:
+                raise ValueError("--sensor-seed: the 'ideal' sensors have no noise to seed")
+            sensors = replace(sensors, seed=args.sensor_seed)
         faults = load_faults(args.faults) if args.faults else None
         firmware = "ardupilot" if args.backend == "ardupilot-json" else "px4"
         core = PhysicsCore(PhysicsConfig(load_vehicle(args.vehicle), firmware, sensors=sensors, faults=faults))

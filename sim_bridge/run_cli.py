@@ -7,6 +7,7 @@ import asyncio
 import signal
 import sys
 import time
+from dataclasses import replace
 
 
 def add_run_parser(sub) -> None:
@@ -27,6 +28,8 @@ def add_run_parser(sub) -> None:
     p.add_argument("--control-rate", type=float, default=250.0, help="inner-loop rate, Hz")
     p.add_argument("--sensors", default=None,
                    help="sensor models for the telemetry, e.g. configs/sensors/realistic.yaml (default: truth)")
+    p.add_argument("--sensor-seed", type=int, default=None,
+                   help="seed of the sensor noise and drift (default: the --sensors file's)")
     p.add_argument("--faults", default=None, help="faults to inject, configs/faults/*.yaml")
     p.add_argument("--object-kg", type=float, default=0.0,
                    help="an object of this mass within reach: carried while the gripper (ID 15) is closed")
@@ -53,6 +56,10 @@ def _run(args: argparse.Namespace) -> int:
 
     try:
         sensors = load_sensors(args.sensors) if args.sensors else None
+        if args.sensor_seed is not None:
+            if sensors is None or args.sensor_seed < 0:
+                raise ValueError(f"--sensor-seed {args.sensor_seed}: needs --sensors and a seed >= 0")
+            sensors = replace(sensors, seed=args.sensor_seed)
         faults = load_faults(args.faults) if args.faults else None
         key = load_signing_key(args.signing_key_file) if args.signing_key_file else None
         params, not_modelled = [], []

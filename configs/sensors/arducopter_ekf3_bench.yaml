@@ -18,10 +18,12 @@ sensors:
     drift_tau_s: 0.8                    # s: x 0.80-0.85, y 0.69-0.90, z 1.2-1.4 s
     delay_s: 0.005                      # s: chosen
   attitude:                             # rad: roll, pitch, yaw
-    noise_std: 0.0006                   # rad: roll / pitch error std 0.53 / 0.73 mrad, correlation 0.05 s
+    noise_std: 0.0004                   # rad: roll / pitch error above 1 Hz (ANNB 0.28-0.52, PID 0.17-0.27 mrad)
     bias: [-0.0007, 0.0029, 0.0]        # rad: mean error (pitch +2.9 mrad); yaw's +31 mrad left out: the
                                         #   mission's heading is taken from the estimate at its start
-    drift_std: [0.0, 0.0, 0.0022]       # rad: yaw std 2.2 mrad
-    drift_tau_s: 7.8                    # s: yaw's correlation time
+    drift_std: [0.00028, 0.00038, 0.0022] # rad: below 1 Hz (roll 0.22 / 0.22 / 0.35, pitch 0.36 / 0.37 /
+                                        #   0.42 mrad, ANNB / ANNB / PID); yaw std 2.2 mrad
+    drift_tau_s: [2.5, 2.5, 7.8]        # s: roll 3.3 / 3.5 / 1.0, pitch 2.7 / 2.7 / 1.2 s; yaw 7.8 s.
+                                        #   Uncorrelated with the vehicle's acceleration (R2 <= 0.04)
   gyro: {noise_std: 0.005, bias: 0.002}   # rad/s: the realistic set's
   accel: {noise_std: 0.05, bias: 0.02}    # m/s^2: the realistic set's

@@ -23,6 +23,8 @@ def add_firmware_parser(sub) -> None:
                    help="firmware instance: shifts its ports (PX4 +N, ArduCopter +10N) so flights can run side by side")
     p.add_argument("--speed", type=float, default=1.0, help="simulated s per wall s (default 1: real time)")
     p.add_argument("--sensors", default="firmware", help="sim-bridge physics --sensors (default firmware)")
+    p.add_argument("--sensor-seed", type=int, default=None,
+                   help="sim-bridge physics --sensor-seed: another realisation of the sensor noise")
     p.add_argument("--config", default=None, help="companion config (default configs/companion/sitl_<dialect>.yaml)")
     p.add_argument("--params", action="append", default=[],
                    help="firmware parameter file(s) (default configs/firmware/<firmware>_<frame>.*)")
@@ -85,7 +87,8 @@ def _run(args: argparse.Namespace) -> int:
         spec = FlightSpec(args.firmware, Path(args.vehicle), args.controller, Path(args.mission), Path(args.out),
                           find_firmware_dir(args.firmware_dir), args.instance, args.speed, args.sensors,
                           Path(args.config) if args.config else None, tuple(Path(p) for p in args.params),
-                          args.timeout, plant_vehicle=Path(args.plant_vehicle) if args.plant_vehicle else None)
+                          args.timeout, plant_vehicle=Path(args.plant_vehicle) if args.plant_vehicle else None,
+                          physics_args=() if args.sensor_seed is None else ("--sensor-seed", str(args.sensor_seed)))
         return asyncio.run(fly(spec))
     except FirmwareError as exc:
         print(f"error: {exc}", file=sys.stderr)

@@ -34,8 +34,8 @@ class Channel:
     sample rate (0 = every call); quantum: quantisation step (0 = none).
 
     drift_std / drift_tau_s: a first-order Gauss-Markov error, independent per axis, of
-    stationary standard deviation ``drift_std`` (a number, or one per axis) and correlation time
-    ``drift_tau_s``: ``d_k+1 = a d_k + sqrt(1 - a^2) drift_std n``, ``a = exp(-dt / tau)``,
+    stationary standard deviation ``drift_std`` and correlation time ``drift_tau_s`` (each a
+    number, or one per axis): ``d_k+1 = a d_k + sqrt(1 - a^2) drift_std n``, ``a = exp(-dt / tau)``,
     started from its stationary distribution. It stands for an estimator's error, which is
     low-frequency (a filter's output), where white noise is not: what a real autopilot's EKF
     reports wanders for seconds, and a controller cannot reject what it cannot see."""
@@ -46,16 +46,21 @@ class Channel:
     rate_hz: float = 0.0
     quantum: float = 0.0
     drift_std: float | tuple[float, ...] = 0.0
-    drift_tau_s: float = 0.0
+    drift_tau_s: float | tuple[float, ...] = 0.0
 
     def __post_init__(self):
-        for name in ("noise_std", "delay_s", "rate_hz", "quantum", "drift_tau_s"):
+        for name in ("noise_std", "delay_s", "rate_hz", "quantum"):
             if not getattr(self, name) >= 0.0:
                 raise ValueError(f"sensor channel: {name} must be >= 0, got {getattr(self, name)}")
-        if not np.all(np.asarray(self.drift_std, dtype=float) >= 0.0):
-            raise ValueError(f"sensor channel: drift_std must be >= 0, got {self.drift_std}")
-        if np.any(np.asarray(self.drift_std, dtype=float) > 0.0) and not self.drift_tau_s > 0.0:
-            raise ValueError("sensor channel: drift_std needs drift_tau_s > 0 (the correlation time)")
+        for name in ("drift_std", "drift_tau_s"):
+            if not np.all(np.asarray(getattr(self, name), dtype=float) >= 0.0):
+                raise ValueError(f"sensor channel: {name} must be >= 0, got {getattr(self, name)}")
+        sd, tau = np.broadcast_arrays(np.asarray(self.drift_std, dtype=float),
+                                      np.asarray(self.drift_tau_s, dtype=float))
+        if np.any((sd > 0.0) & ~(tau > 0.0)):
+            raise ValueError("sensor channel: drift_std needs drift_tau_s > 0 (the correlation time) "
+                             f"on every axis that drifts, got drift_std {self.drift_std}, "
+                             f"drift_tau_s {self.drift_tau_s}")
 
     @property
     def has_drift(self) -> bool:
@@ -118,8 +123,11 @@ class _Line:
             if self.drift is None:  # from the stationary distribution
                 self.drift = rng.normal(0.0, 1.0, size=np.shape(value)) * sd
             else:
-                a = math.exp(-(t - self.t_last) / ch.drift_tau_s)
-                self.drift = a * self.drift + math.sqrt(max(0.0, 1.0 - a * a)) * sd * rng.normal(
+                # an axis that does not drift has tau 0: a = 0 there, and sd 0 keeps it at zero
+                tau = np.broadcast_to(np.asarray(ch.drift_tau_s, dtype=float), np.shape(value))
+                with np.errstate(divide="ignore"):
+                    a = np.exp(-(t - self.t_last) / tau)
+                self.drift = a * self.drift + np.sqrt(np.maximum(0.0, 1.0 - a * a)) * sd * rng.normal(
                     0.0, 1.0, size=np.shape(value))
             out = out + self.drift
         if ch.noise_std:

@@ -60,12 +60,12 @@ _TOP = ("name", "kind", "vehicle", "controller_vehicle", "controllers", "duratio
         "arm_trajectory", "disturbances", "sensors", "estimator", "metrics_windows", "seed",
         "ft_sensor_noise", "mape_floor_fraction")
 _CHANNEL_KEYS = ("noise_std", "bias", "delay_s", "rate_hz", "quantum", "drift_std", "drift_tau_s")
-_PER_AXIS_KEYS = ("bias", "drift_std")  # a number, or a list of one per axis
+_PER_AXIS_KEYS = ("bias", "drift_std", "drift_tau_s")  # a number, or a list of one per axis
 
 
 def read_sensors(r: Reader, key: tuple, seed: int) -> SensorConfig:
     """``ideal`` or a mapping channel -> {noise_std, bias, delay_s, rate_hz, quantum, drift_std,
-    drift_tau_s}; ``bias`` and ``drift_std`` a number or one per axis."""
+    drift_tau_s}; ``bias``, ``drift_std`` and ``drift_tau_s`` a number or one per axis."""
     if r.get(key) == "ideal":
         return SensorConfig(seed=seed)
     r.unknown_keys(key, CHANNELS)

@@ -33,6 +33,20 @@ def test_drift_has_its_stationary_std_and_correlation_time_per_axis():
     assert abs(np.corrcoef(x[:, 0], x[:, 1])[0, 1]) < 0.05
 
 
+def test_drift_correlation_time_per_axis():
+    """One correlation time per axis (an EKF's attitude error wanders for seconds in roll and
+    pitch and for longer in yaw); an axis with no drift stays at zero whatever its tau."""
+    tau, fs = (0.2, 1.0, 0.0), 100.0
+    e = _series(Channel(drift_std=(0.002, 0.002, 0.0), drift_tau_s=tau), fs, 1500.0)
+    assert np.all(e[:, 2] == 0.0)
+    x = e[:, :2] - e[:, :2].mean(axis=0)
+    for ax in range(2):
+        k = int(round(tau[ax] * fs))
+        r = (x[k:, ax] * x[:-k, ax]).mean() / x[:, ax].var()
+        assert_allclose(r, math.exp(-1.0), atol=0.06)
+    assert_allclose(x.std(axis=0), (0.002, 0.002), rtol=0.1)
+
+
 def test_drift_follows_the_held_sample_rate():
     """At rate_hz the line holds its value between samples; the drift steps by the time
     between samples, so its statistics do not depend on how often it is asked."""
@@ -53,6 +67,8 @@ def test_bad_drift_settings_are_refused_with_their_name(tmp_path):
         Channel(drift_std=0.01)
     with pytest.raises(ValueError, match="drift_std"):
         Channel(drift_std=(0.01, -0.01, 0.0), drift_tau_s=1.0)
+    with pytest.raises(ValueError, match="every axis that drifts"):  # the drifting axis has tau 0
+        Channel(drift_std=(0.0, 0.01, 0.0), drift_tau_s=(1.0, 0.0, 1.0))
     f = tmp_path / "s.yaml"
     f.write_text("seed: 1\nsensors:\n  position: {drift_std: [0.001, 0.002], drift_tau_s: 1.0}\n")
     with pytest.raises(ConfigError, match=r"drift_std.*shape \(3,\)"):
@@ -63,3 +79,5 @@ def test_bad_drift_settings_are_refused_with_their_name(tmp_path):
     f.write_text("seed: 1\nsensors:\n  velocity: {drift_std: 0.002, drift_tau_s: 0.8, bias: [-0.003, 0.003, 0.0]}\n")
     s = load_sensors(f)
     assert s.velocity.bias == (-0.003, 0.003, 0.0) and s.velocity.drift_tau_s == 0.8
+    f.write_text("seed: 1\nsensors:\n  attitude: {drift_std: 0.001, drift_tau_s: [2.5, 2.5, 7.8]}\n")
+    assert load_sensors(f).attitude.drift_tau_s == (2.5, 2.5, 7.8)
