@@ -71,8 +71,8 @@ def firmware_summary(cols: dict, flight: dict, log: FirmwareLog, align: ClockAli
 
     if log.has("rate_sp_frd_rad_s") and "p_sp_rad_s" in cols:
         tc, v = inside(log.get("rate_sp_frd_rad_s"))
-        if tc.size:
-            sent = np.stack([cols[f"{a}_sp_rad_s"] for a in "pqr"], axis=1)
+        sent = np.stack([cols[f"{a}_sp_rad_s"] for a in "pqr"], axis=1)
+        if tc.size and np.any(sent[fly] != 0.0):  # the firmware's own hold: the companion sent no rates
             last = np.clip(np.searchsorted(t_ap, tc, side="right") - 1, 0, t_ap.size - 1)
             held = sent[last]  # what the companion had sent last by the firmware's stamp
             out["rate_sp_rms_diff_rad_s"] = np.sqrt(np.mean((v - held) ** 2, axis=0)).round(5).tolist()
@@ -90,7 +90,8 @@ def firmware_summary(cols: dict, flight: dict, log: FirmwareLog, align: ClockAli
     per_unit = (flight.get("firmware") or {}).get("torque_per_unit_nm")
     if log.has("torque_sp_norm") and per_unit and "tau_ask_x_nm" in cols:
         tc, v = inside(log.get("torque_sp_norm"))
-        if tc.size > 10:
+        asked = np.stack([cols[f"tau_ask_{a}_nm"] for a in "xyz"], axis=1)
+        if tc.size > 10 and np.any(asked[fly] != 0.0):  # nothing asked: the firmware's own hold
             model = np.stack([np.interp(tc, t_ap, cols[f"tau_ask_{a}_nm"]) / per_unit[i]
                               for i, a in enumerate("xyz")], axis=1)
             gains, r2 = [], []

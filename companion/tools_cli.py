@@ -1,5 +1,5 @@
 """``companion mission check|plot``, ``companion preflight``, ``companion report``,
-``companion sweep``: the bench-day tools around ``companion fly``."""
+``companion mcap``, ``companion sweep``: the bench-day tools around ``companion fly``."""
 
 from __future__ import annotations
 
@@ -39,6 +39,15 @@ def add_tools_parsers(sub) -> None:
                         "companion's (default: firmware_log/ in or beside the flight directory, if there)")
     r.add_argument("--no-firmware-log", action="store_true", help="do not look for the firmware's log")
     r.set_defaults(func=_report)
+
+    m = sub.add_parser("mcap", help="the flight log (and the firmware's, aligned) as MCAP for Foxglove / PlotJuggler")
+    m.add_argument("log", help="flight_log.parquet, or the flight directory")
+    m.add_argument("--out", default=None, help="MCAP path (default: flight.mcap beside the log)")
+    m.add_argument("--firmware-log", default=None,
+                   help="the firmware's own log (.ulg / .BIN) to add (default: firmware_log/ in or beside the "
+                        "flight directory, if there)")
+    m.add_argument("--no-firmware-log", action="store_true", help="do not look for the firmware's log")
+    m.set_defaults(func=_mcap)
 
     s = sub.add_parser("sweep", help="many in-process simulations in parallel: one table, one plot")
     s.add_argument("--scenario", required=True, help="configs/scenarios/*.yaml")
@@ -91,32 +100,65 @@ def _preflight(args) -> int:
     return 0 if all(c.ok for c in checks) else 1
 
 
-def _report(args) -> int:
-    from companion.report import write_report
+def _flight_inputs(args) -> tuple[Path, Path | None] | None:
+    """(flight log, firmware log or None) of ``report`` / ``mcap``; None after printing why not."""
+    from companion.fwlog import find_firmware_log
 
     log = Path(args.log)
     if log.is_dir():
         log = log / "flight_log.parquet"
     if not log.exists():
         print(f"error: no flight log at {log}", file=sys.stderr)
-        return 2
-    out = Path(args.out) if args.out else log.with_name("report.html")
-    from companion.fwlog import FirmwareLogError, find_firmware_log
-
+        return None
     fw = None if args.no_firmware_log else (Path(args.firmware_log) if args.firmware_log
                                             else find_firmware_log(log.parent))
     if fw is not None:
         print(f"reading the firmware's log {fw}")
+    return log, fw
+
+
+def _print_clock(clock: dict | None) -> None:
+    if clock is not None:
+        print(f"firmware clock + {clock['offset_ms']} ms = companion clock"
+              + ("" if clock["determined"] else f" (not determined: {clock['reason']})"))
+
+
+def _report(args) -> int:
+    from companion.fwlog import FirmwareLogError
+    from companion.report import write_report
+
+    got = _flight_inputs(args)
+    if got is None:
+        return 2
+    log, fw = got
+    out = Path(args.out) if args.out else log.with_name("report.html")
     try:
-        got = write_report(log, out, firmware_log=fw)
+        res = write_report(log, out, firmware_log=fw)
     except FirmwareLogError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
-    if got["firmware"] is not None:
-        ck = got["firmware"]["clock"]
-        print(f"firmware clock + {ck['offset_ms']} ms = companion clock"
-              + ("" if ck["determined"] else f" (not determined: {ck['reason']})"))
+    _print_clock(res["firmware"]["clock"] if res["firmware"] is not None else None)
     print(f"wrote {out}")
+    return 0
+
+
+def _mcap(args) -> int:
+    from companion.export_mcap import write_mcap
+    from companion.fwlog import FirmwareLogError
+
+    got = _flight_inputs(args)
+    if got is None:
+        return 2
+    log, fw = got
+    out = Path(args.out) if args.out else log.with_name("flight.mcap")
+    try:
+        res = write_mcap(log, out, firmware_log=fw)
+    except FirmwareLogError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    _print_clock(res["clock"])
+    n = sum(res["messages"].values())
+    print(f"wrote {out}: {n} messages on {len(res['messages'])} topics (open it in Foxglove or PlotJuggler)")
     return 0
 
 

@@ -62,6 +62,9 @@ def align_clocks(t_ap_s: np.ndarray, roll_rad: np.ndarray, pitch_rad: np.ndarray
     offs = np.arange(-search_s, search_s + step_s / 2, step_s)
     r = np.array([rms(o) for o in offs])
     k = int(np.argmin(r))
+    if float(r.max() - r.min()) < 0.01 * float(r.min()):
+        return ClockAlignment(0.0, float(r[k]), rms(0.0), int(tf.size), False,
+                              "the difference does not depend on the offset (the companion's attitude is flat)")
     at_edge = k in (0, offs.size - 1)
     return ClockAlignment(float(offs[k]), float(r[k]), rms(0.0), int(tf.size), not at_edge,
                           f"the best offset is at the edge of +-{search_s} s" if at_edge else "")

@@ -24,6 +24,13 @@ MESSAGES = ("ATT", "RATE", "CTUN", "RCOU", "XKF3", "PARM", "VER")
 _RPY = ("roll", "pitch", "yaw")
 _UNIT_SCALE = {"deg": math.pi / 180.0, "degheading": math.pi / 180.0, "deg/s": math.pi / 180.0,
                "m": 1.0, "m/s": 1.0, "us": 1.0, "": 1.0}
+#: the units ArduPilot logs these fields in (its LogStructure.h / AC_AttitudeControl_Logging.cpp):
+#: used where a log carries no FMTU records (older firmware), checked against them where it does
+KNOWN_UNITS = {**{("ATT", f): "deg" for f in ("Roll", "Pitch")}, ("ATT", "Yaw"): "degheading",
+               **{("RATE", f): "deg/s" for f in ("RDes", "R", "PDes", "P", "YDes", "Y")},
+               **{("RATE", f): "" for f in ("ROut", "POut", "YOut")}, ("CTUN", "ThO"): "",
+               **{("XKF3", f): "m/s" for f in ("IVN", "IVE", "IVD")},
+               **{("XKF3", f): "m" for f in ("IPN", "IPE", "IPD")}}
 #: ArduPilot's SERVOn_FUNCTION of motor 1..8 (SRV_Channel::k_motor1 .. k_motor8)
 MOTOR_FUNCTIONS = range(33, 41)
 
@@ -70,7 +77,11 @@ def read_dataflash(path: str | Path) -> FirmwareLog:
         for f in fields:
             if recs and f not in recs[0]:
                 raise FirmwareLogError(f"{path}: {msg} has no field {f} (fields: {', '.join(recs[0])})")
-            unit = un.get(f, "")
+            known = KNOWN_UNITS.get((msg, f), "us" if msg == "RCOU" else None)
+            unit = un.get(f, known if known is not None else "")
+            if known is not None and f in un and _UNIT_SCALE.get(un[f]) != _UNIT_SCALE[known]:
+                raise FirmwareLogError(f"{path}: {msg}.{f} is logged in {un[f]!r}; ArduPilot logs it in "
+                                       f"{known!r}, so this is not the message this reader knows")
             if unit not in _UNIT_SCALE:
                 raise FirmwareLogError(f"{path}: {msg}.{f} is in {unit!r}, which this reader does not convert")
             cols.append(np.array([d[f] for d in recs], dtype=float) * _UNIT_SCALE[unit])
