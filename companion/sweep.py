@@ -153,17 +153,25 @@ def run_runs(spec: SweepSpec, scenario: str, workers: int, ray_address: str | No
             import ray
         except ImportError:
             raise SystemExit("error: --ray needs Ray installed (pip install 'ray[default]')") from None
-        ray.init(address=ray_address)
-        remote = ray.remote(run_one)
-        futures = [remote.remote(*a) for a in args]
-        rows = [None] * len(futures)
-        pending = {f: i for i, f in enumerate(futures)}
-        while pending:
-            ready, _ = ray.wait(list(pending), num_returns=1)
-            for f in ready:
-                rows[pending.pop(f)] = ray.get(f)
-                done += 1
-                tick()
+        # "local": a cluster of this machine's cores (or --workers), started here and shut down
+        # after; any other address: an existing cluster, left running
+        local = ray_address == "local"
+        ray.init(address=ray_address, include_dashboard=False, log_to_driver=False,
+                 **({"num_cpus": max(1, workers)} if local else {}))
+        try:
+            remote = ray.remote(run_one)
+            futures = [remote.remote(*a) for a in args]
+            rows = [None] * len(futures)
+            pending = {f: i for i, f in enumerate(futures)}
+            while pending:
+                ready, _ = ray.wait(list(pending), num_returns=1)
+                for f in ready:
+                    rows[pending.pop(f)] = ray.get(f)
+                    done += 1
+                    tick()
+        finally:
+            if local:
+                ray.shutdown()
     elif workers <= 1:
         rows = []
         for a in args:

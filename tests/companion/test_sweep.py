@@ -48,3 +48,29 @@ def test_random_spec_draws_reproducibly_and_bad_specs_are_refused(tmp_path):
     with pytest.raises(ConfigError, match="scales > 0"):
         load_spec(bad, "grid")
     assert len(load_spec(ROOT / "configs/sweeps/payload_and_model.yaml", "grid").runs) == 36
+
+
+def test_a_sweep_on_a_local_ray_cluster_gives_the_process_pools_rows(tmp_path):
+    """``companion sweep --ray local`` as a user runs it: Ray starts a cluster of this machine,
+    runs the same pure function, and the table equals the process pool's, run for run."""
+    pytest.importorskip("ray", reason="Ray is in the dev extra; install it with pip install -e '.[dev]'")
+    import subprocess
+    import sys
+
+    spec = tmp_path / "s.yaml"
+    spec.write_text("controller: annb\nduration_s: 2.0\nparameters:\n  payload_kg: [0.0, 0.3]\n")
+    tables, said = {}, {}
+    for name, extra in (("ray", ["--ray", "local"]), ("pool", [])):
+        out = tmp_path / name
+        r = subprocess.run([sys.executable, "-m", "companion.cli", "sweep", "--scenario", SCENARIO, "--grid",
+                            str(spec), "--workers", "2", "--out", str(out), *extra],
+                           capture_output=True, text=True, timeout=600, cwd=ROOT)
+        assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-4000:]
+        # every column but the run's wall time, which is the machine's
+        tables[name] = [{k: v for k, v in row.items() if k != "wall_s"}
+                        for row in pq.read_table(out / "sweep.parquet").to_pylist()]
+        said[name] = r.stdout + r.stderr
+    assert len(tables["ray"]) == 2 and len(tables["ray"][0]) > 10
+    assert tables["ray"] == tables["pool"]  # bit for bit: the runs are pure
+    assert tables["ray"][0]["payload_kg"] != tables["ray"][1]["payload_kg"]
+    assert "Started a local Ray instance" in said["ray"] and "Ray" not in said["pool"]
