@@ -73,7 +73,7 @@ def test_the_flight_and_the_firmware_log_read_back_from_mcap(tmp_path):
         summary = reader.get_summary()
         encodings = {ch.topic: (ch.message_encoding, summary.schemas[ch.schema_id].encoding)
                      for ch in summary.channels.values()}
-        for schema, channel, message in reader.iter_messages():
+        for _schema, channel, message in reader.iter_messages():
             got.setdefault(channel.topic, []).append((message.log_time, json.loads(message.data)))
         meta = {m.name: m.metadata for m in reader.iter_metadata()}
     assert set(TOPICS) | {"/firmware/rpy_rad", "/firmware/rate_sp_frd_rad_s"} == set(got)
