@@ -103,6 +103,9 @@ ZERO3 = (0.0, 0.0, 0.0)
 DRILLS = ("nn_nan", "arm_silent")
 #: (bit, name) of each limit, for the per-limit counts (an enum walk per cycle costs more)
 SATURATION_NAMES = tuple((b, b.name.lower()) for b in Saturation if b)
+#: a wait before the flight (the autopilot's estimator, the arm's start pose) longer than this says
+#: what it waits for, and again as often (s)
+WAIT_PROGRESS_S = 5.0
 #: asyncio's epoll wait takes whole milliseconds, rounded up (selectors.EpollSelector), so a wake-up
 #: comes up to 1 ms after its deadline, plus the scheduler's delay: the stale deadline is set 1 ms
 #: + 0.5 ms early, so that stale state is declared within ``link_stale_periods`` periods
@@ -670,6 +673,8 @@ class OffboardApp:
         tid = TorqueIdMemory.initial(tid_p)  # the torque path's gain and lag, identified in flight
         arm_ready = arm is None
         t_stream0 = None
+        t_wait0, t_wait_said = None, -math.inf  # the wait for a complete state, and its last word
+        t_pose_said = None
         while True:
             # ---- wait for fresh state
             if await self._wait_state(link, assembler, n_seen, phase) == "lost":
@@ -685,6 +690,11 @@ class OffboardApp:
                 if phase == "stream":  # idle setpoints carry nothing computed from the state;
                     # a firmware whose estimator has no position yet (ArduCopter before GPS) lands here
                     self.summary.stale_before_flight += 1
+                    t_w = self.clock()
+                    t_wait0 = t_w if t_wait0 is None else t_wait0
+                    if t_w - t_wait_said >= WAIT_PROGRESS_S:  # a long wait says what it waits for
+                        t_wait_said = t_w
+                        self._event(f"waiting for the autopilot's estimate ({t_w - t_wait0:.0f} s): {exc}")
                     _send_idle(link, 0.0)
                     continue
                 self.summary.stale_cycles += 1
@@ -709,6 +719,10 @@ class OffboardApp:
                         self._event(f"arm at start pose {np.round(r.q_rad, 3).tolist()}")
                     elif meas.t_s - t_stream0 > 15.0:
                         raise FlightAborted(f"arm did not reach the start pose: at {np.round(r.q_rad, 3).tolist()}")
+                    elif t_pose_said is None or meas.t_s - t_pose_said >= WAIT_PROGRESS_S:
+                        t_pose_said = meas.t_s
+                        self._event(f"arm going to the start pose {np.round(q0, 3).tolist()}: at "
+                                    f"{np.round(r.q_rad, 3).tolist()}")
                 if arm_ready and n_stream >= int(1.2 * cfg.control_rate_hz) and meas.t_s >= t_next_try:
                     # > 1 s of setpoints. A firmware still settling (EKF, sensors) refuses the
                     # mode or the arming with its reason: keep streaming and try again each second

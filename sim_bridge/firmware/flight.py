@@ -75,14 +75,22 @@ def _say(text: str) -> None:
     print(f"[firmware-flight] {text}", flush=True)
 
 
+#: a wait longer than this says what it waits for, and again as often
+WAIT_PROGRESS_S = 5.0
+
+
 async def _wait_for(pred, timeout_s: float, what: str, procs: dict) -> None:
-    t0 = time.monotonic()
+    t0 = t_said = time.monotonic()
     while not pred():
         for name, p in procs.items():
             if p is not None and p.returncode is not None:
                 raise FirmwareError(f"{name} exited with {p.returncode} while waiting for {what}")
-        if time.monotonic() - t0 > timeout_s:
+        now = time.monotonic()
+        if now - t0 > timeout_s:
             raise FirmwareError(f"no {what} within {timeout_s:.0f} s")
+        if now - t_said >= WAIT_PROGRESS_S:
+            t_said = now
+            _say(f"waiting for {what}: {now - t0:.0f} s of {timeout_s:.0f}")
         await asyncio.sleep(0.05)
 
 
