@@ -33,12 +33,14 @@ def add_firmware_parser(sub) -> None:
                    help="the vehicle the plant flies if not VEHICLE (e.g. weaker motors than the file says); the "
                         "firmware's parameters and the companion's model stay VEHICLE's")
     p.set_defaults(func=_run)
-    c = sub.add_parser("conformance", help="replay a real PX4 flight through the emulator's rate loop",
-                       description="Open-loop replay of a firmware-flight folder's rate setpoints and the gyro real "
-                                   "PX4 had through the emulator's PX4 rate loop and mixer; prints the torque error "
-                                   "against the real firmware's per axis as JSON (sim_bridge/firmware/conformance.py); "
-                                   "--closed-loop adds the closed-loop replay.")
-    c.add_argument("out", help="a sim-bridge firmware-flight output folder of a PX4 flight")
+    c = sub.add_parser("conformance", help="replay a real PX4 or ArduCopter flight through the emulator's loops",
+                       description="Open-loop replay of a firmware-flight folder's setpoints through the emulator's "
+                                   "loops of the firmware that flew it (PX4: rate loop and mixer, on the gyro real PX4 "
+                                   "had; ArduCopter: AC_AttitudeControl, AC_PID, AP_MotorsMatrix with the firmware's "
+                                   "own parameters from its dataflash log); prints the torque error against the real "
+                                   "firmware's per axis as JSON (sim_bridge/firmware/conformance*.py); --closed-loop "
+                                   "adds the closed-loop replay through the truth plant.")
+    c.add_argument("out", help="a sim-bridge firmware-flight output folder of a PX4 or ArduCopter flight")
     c.add_argument("vehicle", help="the vehicle file the flight used (configs/vehicles/*.yaml)")
     c.add_argument("--window", type=float, nargs=2, default=(10.0, 40.0), metavar=("T0", "T1"),
                    help="mission time compared, s (default 10 40: the paper mission's arm motion)")
@@ -57,15 +59,28 @@ def _conformance(args: argparse.Namespace) -> int:
     from sim_bridge.firmware.conformance import ConformanceError, replay_px4_rate_loop
 
     try:
-        r = replay_px4_rate_loop(Path(args.out), Path(args.vehicle), tuple(args.window))
-        out = {"open_loop": r.as_dict()}
-        if args.closed_loop:
-            from sim_bridge.firmware.conformance_closed import replay_px4_closed_loop
+        rec = json.loads((Path(args.out) / "firmware_flight.json").read_text())
+        firmware = rec["spec"]["firmware"]
+        if firmware == "arducopter":
+            from sim_bridge.firmware.conformance_ac import replay_arducopter
 
-            c = replay_px4_closed_loop(Path(args.out), Path(args.vehicle), tuple(args.window), args.segment,
-                                       lag_frames=r.lag_frames)
+            r = replay_arducopter(Path(args.out), Path(args.vehicle), tuple(args.window))
+        else:
+            r = replay_px4_rate_loop(Path(args.out), Path(args.vehicle), tuple(args.window))
+        out = {"firmware": firmware, "open_loop": r.as_dict()}
+        if args.closed_loop:
+            if firmware == "arducopter":
+                from sim_bridge.firmware.conformance_ac_closed import replay_arducopter_closed_loop
+
+                c = replay_arducopter_closed_loop(Path(args.out), Path(args.vehicle), tuple(args.window),
+                                                  args.segment, open_loop=r)
+            else:
+                from sim_bridge.firmware.conformance_closed import replay_px4_closed_loop
+
+                c = replay_px4_closed_loop(Path(args.out), Path(args.vehicle), tuple(args.window), args.segment,
+                                           lag_frames=r.lag_frames)
             out["closed_loop"] = c.as_dict()
-    except (ConformanceError, OSError, KeyError) as exc:
+    except (ConformanceError, OSError, KeyError, json.JSONDecodeError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     print(json.dumps(out, indent=2))

@@ -121,12 +121,32 @@ def _quat_from_euler(roll: np.ndarray, pitch: np.ndarray, yaw: np.ndarray) -> np
                      cr * sp * cy + sr * cp * sy, cr * cp * sy - sr * sp * cy), axis=1)
 
 
-def replay_arducopter(flight_out: Path, vehicle_path: Path, window_s: tuple[float, float] = (10.0, 40.0),
-                      lags: tuple[int, ...] = (4, 5, 6), max_out_delay_frames: int = 60,
-                      density_ratio: float | None = None) -> AcReplayResult:
-    """Replay one ArduCopter firmware flight's folder through the emulator's ArduCopter loops;
-    compare over ``window_s`` of mission time. ``density_ratio``: the air density ratio the
-    mixer compensates (default: ISA at the log's barometer altitude, SITL's home 584 m: 0.945)."""
+@dataclass(frozen=True, eq=False)
+class AcInputs:
+    """What a replay of one ArduCopter flight needs, read once: the parameter store with the
+    firmware's own values (``params_from_log`` of them), its gains, the frame's geometry, motor
+    factors and per-rotor thrust, the dataflash facts, the truth log's time (n,), body rates
+    (n, 3), the attitude the firmware flew by (truth + its estimate's error, (n, 4) w x y z) and
+    the estimate's error as Euler offsets (n, 3), the real torque (n, 3) and the companion's
+    setpoint log."""
+
+    store: ParamStore
+    params_from_log: int
+    gains: att.AcGains
+    allocation: np.ndarray
+    factors: np.ndarray
+    tmax_n: float
+    facts: dict
+    truth: dict
+    T: np.ndarray
+    w: np.ndarray
+    quat: np.ndarray
+    est_offset_rpy: np.ndarray
+    tq_real: np.ndarray
+    setpoints: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]  # t_ap, tm, rates, thrust
+
+
+def ac_inputs(flight_out: Path, vehicle_path: Path, density_ratio: float | None = None) -> AcInputs:
     import pyarrow.csv as pacsv
 
     from companion.config.vehicle import (
@@ -152,11 +172,8 @@ def replay_arducopter(flight_out: Path, vehicle_path: Path, window_s: tuple[floa
     g = att.AcGains.from_params(store)
     geom = rotor_geometry(load_vehicle(vehicle_path).rotors)
     A = geom.allocation
-    factors = att.motor_factors(A)
-    tmax = geom.params.max_thrust_per_rotor_n
 
     tr = pacsv.read_csv(flight_out / "truth.csv").to_pydict()
-    t_ap, tm, sp, thr = setpoint_log(flight_out)
     T = np.asarray(tr["t_s"])
     w = np.stack([np.asarray(tr[c]) for c in ("p_frd_rad_s", "q_frd_rad_s", "r_frd_rad_s")], axis=1)
     # the attitude the firmware flew by: the truth plus the estimate's error (ATT - truth at the
@@ -164,18 +181,42 @@ def replay_arducopter(flight_out: Path, vehicle_path: Path, window_s: tuple[floa
     # vehicle turns with it
     eul = [np.asarray(tr[c]) for c in ("roll_rad", "pitch_rad", "yaw_rad")]
     est = facts["att"]
+    offs = np.zeros((len(T), 3))
     if len(est) > 10:
         k = np.clip(np.searchsorted(T, est[:, 0]), 0, len(T) - 1)
         for a in range(3):
             off = np.angle(np.exp(1j * (est[:, 1 + a] - eul[a][k])))
-            eul[a] = eul[a] + np.interp(T, est[:, 0], off)
-    quat = _quat_from_euler(*eul)
+            offs[:, a] = np.interp(T, est[:, 0], off)
+    quat = _quat_from_euler(*(eul[a] + offs[:, a] for a in range(3)))
+    tq_real = np.stack([np.asarray(tr[f"torque_cmd_{a}_nm"]) for a in "xyz"], axis=1)
+    return AcInputs(store, used, g, A, att.motor_factors(A), geom.params.max_thrust_per_rotor_n, facts,
+                    {k: np.asarray(v) for k, v in tr.items() if k != "mode"}, T, w, quat, offs, tq_real,
+                    setpoint_log(flight_out))
+
+
+def attitude_targets_relative(facts: dict) -> list[np.ndarray]:
+    """The firmware's attitude target relative to its estimate at each ATT record (w x y z)."""
+    est = facts["att"]
+    q_est, q_des = (_quat_from_euler(*(est[:, c] for c in cols)) for cols in ((1, 2, 3), (4, 5, 6)))
+    return [att.q_mul(att.q_inv(a), b) for a, b in zip(q_est, q_des)]
+
+
+def replay_arducopter(flight_out: Path, vehicle_path: Path, window_s: tuple[float, float] = (10.0, 40.0),
+                      lags: tuple[int, ...] = (4, 5, 6), max_out_delay_frames: int = 60,
+                      density_ratio: float | None = None) -> AcReplayResult:
+    """Replay one ArduCopter firmware flight's folder through the emulator's ArduCopter loops;
+    compare over ``window_s`` of mission time. ``density_ratio``: the air density ratio the
+    mixer compensates (default: ISA at the log's barometer altitude, SITL's home 584 m: 0.945)."""
+    inp = ac_inputs(flight_out, vehicle_path, density_ratio)
+    store, used, g, A, factors, tmax, facts = (inp.store, inp.params_from_log, inp.gains, inp.allocation,
+                                               inp.factors, inp.tmax_n, inp.facts)
+    t_ap, tm, sp, thr = inp.setpoints
+    T, w, quat, tq_real = inp.T, inp.w, inp.quat, inp.tq_real
+    est = facts["att"]
     # the firmware's attitude target relative to its estimate, at each ATT record: the replay's
     # target is put back there every record (an open-loop replay of an integrating attitude
     # target drifts away from the real one; between records it integrates on its own)
-    q_est, q_des = (_quat_from_euler(*(est[:, c] for c in cols)) for cols in ((1, 2, 3), (4, 5, 6)))
-    target_rel = [att.q_mul(att.q_inv(a), b) for a, b in zip(q_est, q_des)]
-    tq_real = np.stack([np.asarray(tr[f"torque_cmd_{a}_nm"]) for a in "xyz"], axis=1)
+    target_rel = attitude_targets_relative(facts)
     t_start = t_ap[0] - tm[0]
     run = (T >= t_ap[0]) & (T <= t_start + window_s[1])
     Tr, wr, qr, real = T[run], w[run], quat[run], tq_real[run]

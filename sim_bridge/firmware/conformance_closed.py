@@ -63,6 +63,15 @@ class ClosedLoopResult:
     segment_s: float
     lag_frames: int
     window_s: tuple[float, float]
+    frame_s: float = FRAME_S  # the physics frame: PX4's HIL 4 ms, ArduCopter's JSON frame
+    out_delay_frames: int = 0  # frames from the loop's output to the plant (ArduCopter's bench)
+    gyro_noise: str = "from the firmware's log"  # what the replayed loop's gyro carried beside the rates
+    #: relative RMS errors of both signals low-passed at 5 Hz (relative to the full real RMS)
+    rate_rel_rms_error_below_5hz: np.ndarray | None = None
+    torque_rel_rms_error_below_5hz: np.ndarray | None = None
+    #: (n_seg, 3) |emulated - real| roll / pitch / yaw at each segment's end, rad: how far the
+    #: emulated vehicle's attitude has walked from the real one
+    segment_end_attitude_error_rad: np.ndarray | None = None
 
     def as_dict(self) -> dict:
         r = lambda a: dict(zip(AXES, np.round(a, 4).tolist()))  # noqa: E731
@@ -72,7 +81,14 @@ class ClosedLoopResult:
                 "real_torque_rms_nm": r(self.real_torque_rms_nm),
                 "segments": int(len(self.segment_rate_error)), "segment_s": self.segment_s,
                 "worst_segment_rate_error": r(self.segment_rate_error.max(axis=0)),
-                "lag_ms": self.lag_frames * FRAME_S * 1e3, "window_mission_s": list(self.window_s)}
+                "lag_ms": round(self.lag_frames * self.frame_s * 1e3, 2),
+                "out_delay_ms": round(self.out_delay_frames * self.frame_s * 1e3, 2),
+                "gyro_noise": self.gyro_noise, "window_mission_s": list(self.window_s),
+                **({"rate_rel_rms_error_below_5hz": r(self.rate_rel_rms_error_below_5hz),
+                    "torque_rel_rms_error_below_5hz": r(self.torque_rel_rms_error_below_5hz)}
+                   if self.rate_rel_rms_error_below_5hz is not None else {}),
+                **({"segment_end_attitude_error_mrad_median": r(1e3 * np.median(self.segment_end_attitude_error_rad, axis=0))}
+                   if self.segment_end_attitude_error_rad is not None else {})}
 
 
 def _truth(flight_out: Path) -> dict[str, np.ndarray]:
@@ -114,6 +130,7 @@ def replay_px4_closed_loop(flight_out: Path, vehicle_path: Path, window_s: tuple
     j = np.clip(np.searchsorted(t_ap, T - lag_frames * FRAME_S, side="right") - 1, 0, len(t_ap) - 1)
     # the real gyro's error over the truth: the replayed loop gets the same noise on its own rates
     noise = px4_gyro_noise(flight_out, T, w_true)
+    noise_said = "from the firmware's log (ULog sensor_combined)" if noise is not None else "none"
     if noise is None:
         noise = np.zeros_like(w_true)
     # the arm's motion, prescribed: velocities and accelerations of the logged angles
@@ -168,4 +185,4 @@ def replay_px4_closed_loop(flight_out: Path, vehicle_path: Path, window_s: tuple
     rms = lambda x: np.sqrt(np.mean(np.concatenate(x) ** 2, axis=0))  # noqa: E731
     return ClosedLoopResult(rms(e_rate) / np.maximum(rms(r_rate), 1e-9), rms(e_tq) / np.maximum(rms(r_tq), 1e-9),
                             rms(r_rate), rms(r_tq), np.array(seg_rate), np.array(seg_tq), segment_s, lag_frames,
-                            window_s)
+                            window_s, gyro_noise=noise_said)

@@ -186,6 +186,20 @@ def test_arducopter_hexa_real_firmware_short_flight(tmp_path, controller):
     assert (r.rel_rms_error_below_5hz[:2] < 0.15).all(), d
     assert (np.abs(r.gain_below_5hz[:2] - 1.0) < 0.1).all(), d
     assert r.real_rms_nm[:2].min() > 0.1, d  # the arm moved: there was torque to compare
+    # closed loop through the truth plant (sim_bridge/firmware/conformance_ac_closed.py): the
+    # emulator's loops fly the companion's setpoints again from the real state of each 2 s
+    # segment. Roll / pitch torque below 5 Hz, paper mission: 0.9 / 1.1 % (PID), 2.3 / 3.6 %
+    # (ANNB); full band 4.6 / 5.1 % and 10.8 / 11.4 %. The body rates miss: 28-56 % below 5 Hz,
+    # of real rates of 0.015-0.024 rad/s RMS; the emulated attitude walks 0.2-1.2 mrad (median)
+    # from the real one over a segment
+    from sim_bridge.firmware.conformance_ac_closed import replay_arducopter_closed_loop
+
+    c = replay_arducopter_closed_loop(out, ROOT / "configs/vehicles/paper_hexa.yaml", window_s=(6.0, 14.0),
+                                      open_loop=r)
+    dc = c.as_dict()
+    assert len(c.segment_rate_error) >= 3, dc
+    assert (c.torque_rel_rms_error_below_5hz[:2] < 0.10).all(), dc
+    assert (np.median(c.segment_end_attitude_error_rad[:, :2], axis=0) < 0.005).all(), dc
 
 
 def _truth_path_gain(out: Path) -> np.ndarray:
