@@ -58,9 +58,13 @@ def _conformance(args: argparse.Namespace) -> int:
 
     from sim_bridge.firmware.conformance import ConformanceError, replay_px4_rate_loop
 
+    def say(i: int, n: int) -> None:  # a replay takes 20-60 s: say where it is
+        print(f"\rclosed loop: segment {i + 1} of {n}", end="" if i + 1 < n else "\n", file=sys.stderr, flush=True)
+
     try:
         rec = json.loads((Path(args.out) / "firmware_flight.json").read_text())
         firmware = rec["spec"]["firmware"]
+        print(f"open loop: replaying the {firmware} flight {args.out}", file=sys.stderr, flush=True)
         if firmware == "arducopter":
             from sim_bridge.firmware.conformance_ac import replay_arducopter
 
@@ -73,12 +77,12 @@ def _conformance(args: argparse.Namespace) -> int:
                 from sim_bridge.firmware.conformance_ac_closed import replay_arducopter_closed_loop
 
                 c = replay_arducopter_closed_loop(Path(args.out), Path(args.vehicle), tuple(args.window),
-                                                  args.segment, open_loop=r)
+                                                  args.segment, open_loop=r, progress=say)
             else:
                 from sim_bridge.firmware.conformance_closed import replay_px4_closed_loop
 
                 c = replay_px4_closed_loop(Path(args.out), Path(args.vehicle), tuple(args.window), args.segment,
-                                           lag_frames=r.lag_frames)
+                                           lag_frames=r.lag_frames, progress=say)
             out["closed_loop"] = c.as_dict()
     except (ConformanceError, OSError, KeyError, json.JSONDecodeError) as exc:
         print(f"error: {exc}", file=sys.stderr)

@@ -28,6 +28,7 @@ only; imports nothing from the companion's control code.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import replace
 from pathlib import Path
 
@@ -56,10 +57,12 @@ LOWPASS_HZ = 5.0
 
 def replay_arducopter_closed_loop(flight_out: Path, vehicle_path: Path,
                                   window_s: tuple[float, float] = (10.0, 40.0), segment_s: float = 2.0,
-                                  open_loop: AcReplayResult | None = None) -> ClosedLoopResult:
+                                  open_loop: AcReplayResult | None = None,
+                                  progress: Callable[[int, int], None] | None = None) -> ClosedLoopResult:
     """Replay one ArduCopter ``firmware-flight`` folder closed loop through the emulator's
     ArduCopter loops and the truth plant, in segments of ``segment_s`` over ``window_s``.
-    ``open_loop``: this flight's open-loop replay, if already run (its lag and output delay)."""
+    ``open_loop``: this flight's open-loop replay, if already run (its lag and output delay);
+    ``progress(i, n)``: called before segment i of n."""
     from companion.config.vehicle import (
         load_vehicle,  # the vehicle file's reader (shared value types)
     )
@@ -124,7 +127,9 @@ def replay_arducopter_closed_loop(flight_out: Path, vehicle_path: Path,
     e_rate, e_tq, r_rate, r_tq, seg_rate, seg_tq, e_rate_lo, e_tq_lo, seg_att = [], [], [], [], [], [], [], [], []
     b_lo, a_lo = butter(2, LOWPASS_HZ / (0.5 / frame_s))
     rms = lambda x: np.sqrt(np.mean(x ** 2, axis=0))  # noqa: E731
-    for k0 in starts:
+    for i_seg, k0 in enumerate(starts):
+        if progress is not None:
+            progress(i_seg, len(starts))
         quat0 = quat_wxyz_from_rpy(np.array([tr["roll_rad"][k0], tr["pitch_rad"][k0], tr["yaw_rad"][k0]]))
         vel_ned = np.array([tr["vx_ned_m_s"][k0], tr["vy_ned_m_s"][k0], tr["vz_ned_m_s"][k0]])
         rigid = RigidState.make([tr["x_ned_m"][k0], tr["y_ned_m"][k0], tr["z_ned_m"][k0]], quat0,

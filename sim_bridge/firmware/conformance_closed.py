@@ -23,6 +23,7 @@ Reads files only; imports nothing from the companion's control code.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -99,7 +100,8 @@ def _truth(flight_out: Path) -> dict[str, np.ndarray]:
 
 
 def replay_px4_closed_loop(flight_out: Path, vehicle_path: Path, window_s: tuple[float, float] = (10.0, 40.0),
-                           segment_s: float = 2.0, lag_frames: int | None = None) -> ClosedLoopResult:
+                           segment_s: float = 2.0, lag_frames: int | None = None,
+                           progress: Callable[[int, int], None] | None = None) -> ClosedLoopResult:
     """Replay one PX4 ``firmware-flight`` folder closed loop through the emulator's rate loop
     and the truth plant, in segments of ``segment_s`` over ``window_s`` of mission time."""
 
@@ -148,7 +150,9 @@ def replay_px4_closed_loop(flight_out: Path, vehicle_path: Path, window_s: tuple
             mems[k] = mem
         _, mem = rate_control(sp[j[k]], w_true[k] + noise[k], gains, mem, FRAME_S)
     e_rate, e_tq, r_rate, r_tq, seg_rate, seg_tq = [], [], [], [], [], []
-    for k0 in starts:
+    for i_seg, k0 in enumerate(starts):
+        if progress is not None:
+            progress(i_seg, len(starts))
         quat = quat_wxyz_from_rpy(np.array([tr["roll_rad"][k0], tr["pitch_rad"][k0], tr["yaw_rad"][k0]]))
         vel_ned = np.array([tr["vx_ned_m_s"][k0], tr["vy_ned_m_s"][k0], tr["vz_ned_m_s"][k0]])
         rigid = RigidState.make([tr["x_ned_m"][k0], tr["y_ned_m"][k0], tr["z_ned_m"][k0]], quat,
