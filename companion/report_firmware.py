@@ -34,15 +34,30 @@ RATE_MATCH_ROWS = 6
 
 
 def _flying(cols: dict, flight: dict) -> np.ndarray:
+    """Rows of the flight proper: from 1 s after lift-off (flight.json ``airborne_mission_s``) to
+    the start of the landing step (its event), or the mission's span where those are not known.
+    Take-off and landing run the firmware in other states (spool-up, landed relax) and would
+    blur what the comparison is for."""
+    import re
+
     t = cols["t_ap_s"]
     t0, t1 = flight.get("mission_start_autopilot_s"), flight.get("mission_end_autopilot_s")
     if t0 is None:
         return np.ones(t.size, dtype=bool)
-    return (t >= t0) & (t <= (t1 if t1 is not None else t[-1]))
+    lo, hi = t0, (t1 if t1 is not None else t[-1])
+    if flight.get("airborne_mission_s") is not None:
+        lo = t0 + float(flight["airborne_mission_s"]) + 1.0
+    for e in flight.get("events", []):
+        m = re.match(r"step \d+: land at mission t = ([0-9.]+) s", e)
+        if m:
+            hi = min(hi, t0 + float(m.group(1)))
+    m = (t >= lo) & (t <= hi)
+    return m if m.sum() > 10 else (t >= t0) & (t <= (t1 if t1 is not None else t[-1]))
 
 
 def firmware_summary(cols: dict, flight: dict, log: FirmwareLog, align: ClockAlignment | None = None) -> dict:
-    """Numbers of the firmware section over the mission (flight.json's mission start to end):
+    """Numbers of the firmware section over the flight proper (:func:`_flying`: lift-off + 1 s
+    to the landing step):
 
     ``clock``: the alignment; ``rate_sp_rms_diff_rad_s`` (3,): RMS of the firmware's rate
     setpoint minus the one the companion had sent last; ``rate_sp_sent_fraction``: the share of
