@@ -1,6 +1,6 @@
 """Vehicle description: UAV body, rotors and the OpenMANIPULATOR-X arm, loaded from YAML.
 
-Frames and units follow ``shared/design.md``: the body frame is FRD with origin at the UAV
+Frames and units follow docs/model.md ("Conventions"): the body frame is FRD with origin at the UAV
 centroid o; arm frame 0 *is* the body frame; link frames follow Craig's modified DH
 convention ``T(i-1 -> i) = Rot_x(alpha_{i-1}) Trans_x(a_{i-1}) Rot_z(theta_i + offset_i) Trans_z(d_i)``
 where ``theta_i`` is the joint angle q_i and ``offset_i`` the constant of the DH table.

@@ -10,19 +10,19 @@ Position loop (equation position_controller), per axis i = x, y, z with gains (k
 
 Thrust and desired roll/pitch: equation desired_thrust_pitch_roll (:func:`thrust_and_tilt`).
 
-Attitude loop (equation attitude_controller, gyroscopic terms corrected, design note 2), per
+Attitude loop (equation attitude_controller, gyroscopic terms corrected, paper error 2 of docs/model.md), per
 axis with (k_{2i-1}, k_{2i}), i = phi, theta, psi, under the paper's Assumption 1 (body rates
 ~ Euler rates): ``z7 = phi - phi_c``, ``alpha = -k7 z7 + dphi_c``, ``z8 = p - alpha``,
 ``dw_des = -k8 z8 + dalpha - W^T S - z7``,
 ``tau = J_b dw_des + w x (J_b w) - tau_dis_hat(dw_des)``.
-``phi_c, dphi_c, ddphi_c`` come from the command filter on phi_d (design note 6); the paper
+``phi_c, dphi_c, ddphi_c`` come from the command filter on phi_d (paper error 6 of docs/model.md); the paper
 drops ``dalpha`` and lets the NN absorb it, we supply it and the NN only learns f_add.
 
-NN updates (design note 3, 5): ``E_i = dz_{2i} + z_{2i-1} + k_{2i} z_{2i}`` with
+NN updates (paper error 3 of docs/model.md, 5): ``E_i = dz_{2i} + z_{2i-1} + k_{2i} z_{2i}`` with
 ``dz_2 = a_measured - dalpha`` (IMU acceleration, not a differentiated velocity) and
 ``dz_8 = dw_measured - dalpha_att``. Under the control law E_i = f_add,i - W_i^T S_i.
 
-Coupling feed-forward (design note 8): F_dis_hat and tau_dis_hat are evaluated at the
+Coupling feed-forward (paper error 8 of docs/model.md): F_dis_hat and tau_dis_hat are evaluated at the
 accelerations this step commands - the translational acceleration the commanded thrust gives
 along the current body axis (:func:`realised_acc_ned`) and ``dw_des`` - never at measured ones. ``tau_dis_hat`` is affine in dw, so ``tau = (J_b + I_man^o) dw_des -
 tau_dis_hat(0) + ...``: the arm's inertia sits on the inertia side. F_dis_hat needs dw before

@@ -7,7 +7,7 @@ m/s per m, the velocity PID gives m/s^2 per m/s (then force = m_s (a - g e3)), t
 gives rad/s per rad, the rate PID gives N m per rad/s. These readings of the paper's table are
 ours (it gives no units); they give a stable, well-shaped cascade with the paper's numbers.
 
-D terms (design note 9): on the measurement, not the error (no set-point kick), through a
+D terms (paper error 9 of docs/model.md): on the measurement, not the error (no set-point kick), through a
 first-order low-pass. Unfiltered at 1 kHz the velocity D term differentiates the velocity that
 the previous command just changed: an algebraic loop of gain kd = 1.0 on the commanded
 acceleration, marginal rather than divergent in this formulation - the command alternates at
@@ -18,7 +18,7 @@ are clamped (anti-windup) to ``i_limit``.
 
 PID_ff: ``u = m_s (a - g e3) - F_dis_hat``, ``tau = tau_pid - tau_dis_hat(a, dw)`` where dw is
 the acceleration the PID asks for, ``J_b^-1 tau_pid``, and a the one the thrust gives along the
-current body axis (design note 8: never measured ones).
+current body axis (paper error 8 of docs/model.md: never measured ones).
 """
 
 from __future__ import annotations

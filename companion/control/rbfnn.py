@@ -1,10 +1,10 @@
 """Radial-basis-function networks with online gradient descent, pure functions.
 
 Paper section III: ``s_j(X) = exp(-|X - C_j|^2 / b_j^2)``, output ``W^T S(X)``, update
-``dW/dt = eta E S(X)`` (the attitude-loop law is printed without the derivative; design note 3).
+``dW/dt = eta E S(X)`` (the attitude-loop law is printed without the derivative; paper error 3 of docs/model.md).
 Gradient descent on ``E^2 / 2`` with ``E = f - W^T S`` gives exactly that sign.
 
-The paper gives no size, centres or widths (design note 6). Ours, all configuration:
+The paper gives no size, centres or widths (paper error 6 of docs/model.md). Ours, all configuration:
 
 * the input of channel i is its two backstepping errors ``(z_{2i-1}, z_{2i})``, each divided by
   a scale so that the expected range maps to [-1, 1];

@@ -1,6 +1,6 @@
 """From the controller's thrust (N) and body torque (N m) to what an autopilot accepts:
-SET_ATTITUDE_TARGET with body rates + normalised thrust (design notes, "From controller torque
-to what an autopilot accepts").
+SET_ATTITUDE_TARGET with body rates + normalised thrust (the torque path: docs/real_firmware.md
+and docs/companion_app.md).
 
 Rates + thrust: the autopilot's rate loop turns a rate error into a normalised torque,
 ``u = K (P (w_sp - w) + I + ...)``, and its mixer turns that into ``u x G`` N m. So the wanted
@@ -15,7 +15,7 @@ damping term, not a torque offset. ArduCopter adds its angle loop behind the rat
 (:class:`RateLoopState`).
 
 Thrust: normalised = thrust_n / (hover thrust in N) x hover_norm, with hover_norm from the
-autopilot's parameter and refined online by :class:`HoverThrustEstimate` (design notes).
+autopilot's parameter and refined online by :class:`HoverThrustEstimate`.
 """
 
 from __future__ import annotations

@@ -55,7 +55,7 @@ def lpf_gain(cutoff_hz: float, dt_s: float) -> float:
 class CommandFilterParams:
     """Second-order command filter (Farrell et al., command-filtered backstepping):
     ``x_c'' = wn^2 (x_d - x_c) - 2 zeta wn x_c'``. It supplies the derivatives of the virtual
-    controls phi_d, theta_d that the paper leaves out (design note 6). wn must sit well above
+    controls phi_d, theta_d that the paper leaves out (paper error 6 of docs/model.md). wn must sit well above
     the attitude loop's bandwidth (the paper's k7, k8 give ~3.3 rad/s) and well below the
     control rate."""
 
@@ -112,7 +112,7 @@ def coupling_feedforward(model: VehicleModel, mode: str, state: VehicleState,
                          acc0_ned_m_s2: np.ndarray, R: np.ndarray | None = None) -> FeedForward | None:
     """The feed-forward of ``mode`` ('paper', 'exact', 'static'; None for 'none') for the current
     measured attitude, rates and joints. Which accelerations it is then evaluated at is the
-    controller's choice (design note 8): never measured ones, see :meth:`FeedForward.at`."""
+    controller's choice (paper error 8 of docs/model.md): never measured ones, see :meth:`FeedForward.at`."""
     if mode == "none":
         return None
     if R is None:

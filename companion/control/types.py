@@ -15,7 +15,7 @@ class VehicleState:
 
     pos_ned_m, vel_ned_m_s (3,): o in NED; rpy_rad (3,): Z-Y-X Euler body FRD -> NED;
     rates_frd_rad_s (3,): body rates; acc_ned_m_s2 (3,): inertial acceleration of o (from the
-    IMU, design note 5); ang_acc_frd_rad_s2 (3,): body angular acceleration (filtered
+    IMU, paper error 5 of docs/model.md); ang_acc_frd_rad_s2 (3,): body angular acceleration (filtered
     derivative of the gyro); arm: measured joints with filtered dq, ddq.
     """
 

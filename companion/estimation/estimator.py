@@ -2,7 +2,7 @@
 
 ``estimate(vm, jm, params, memory, dt) -> (VehicleState, memory)``, pure.
 
-* Inertial acceleration from the accelerometer: ``a_ned = R f + g e3`` (design note 5: the
+* Inertial acceleration from the accelerometer: ``a_ned = R f + g e3`` (paper error 5 of docs/model.md: the
   NN error needs dz2/dt, which the IMU gives directly), then a first-order low-pass.
 * Angular acceleration: no sensor measures it. Ideal sensors pass the truth (the paper's
   simulation); otherwise the gyro is low-passed and differentiated.

@@ -1,6 +1,6 @@
 """Arm-to-UAV coupling wrench: the paper's closed form and the exact multibody form.
 
-Definition (shared/design.md), for a UAV of mass m_b and inertia J_b carrying the arm,
+Definition (docs/model.md), for a UAV of mass m_b and inertia J_b carrying the arm,
 total mass m_s, a_o the inertial acceleration of o and (F_prop, tau_prop) the propellers'
 wrench::
 
@@ -9,15 +9,15 @@ wrench::
 
 ``coupling_wrench_paper`` is equation ``coupling_disturbance_model`` with these corrections:
 
-* the rotation matrix entry (1, 2) (design note 1), see :mod:`companion.model.frames`;
+* the rotation matrix entry (1, 2) (paper error 1 of docs/model.md), see :mod:`companion.model.frames`;
 * the paper's velocity terms ``-m_s dr_oc x dr_o - m_man (dr_o x dr_omc + dr_o x (w x r_omc))``
   come from differentiating r_oc in the body frame where the inertial derivative
   ``dr_oc + w x r_oc`` belongs; done right, the three terms cancel exactly. That is Galilean
   invariance: the torque cannot depend on the UAV's velocity. They are therefore absent here;
   ``tests/companion/model/test_coupling.py`` checks that neither form depends on v_b
-  (found in this work, not in the design notes' list);
+  (found in this work, beyond the paper errors listed in docs/model.md);
 * the links' own angular momentum is lumped at the arm's centroid, as the paper does
-  (design note 4): the form is exact for a still arm and approximate for a moving one.
+  (paper error 4 of docs/model.md): the form is exact for a still arm and approximate for a moving one.
 
 ``coupling_wrench_exact`` runs Pinocchio's RNEA on the free-flyer model of UAV + arm: the
 free-flyer joint's generalised force is the propellers' wrench in body axes; the definition
@@ -25,7 +25,7 @@ above then gives F_dis and tau_dis with nothing lumped.
 
 Feeding forward the terms proportional to the UAV's own accelerations (``-I_man^o dw``,
 ``-m_s r_oc x a_o``, ``-m_man dw x r_omc``) from *measured* accelerations is an algebraic
-loop (design note 8). These functions evaluate them at whatever accelerations they are
+loop (paper error 8 of docs/model.md). These functions evaluate them at whatever accelerations they are
 given; the controller decides which accelerations those are.
 """
 

@@ -5,7 +5,7 @@ angles (roll phi, pitch theta, yaw psi) or a scalar-first unit quaternion (w, x,
 body vectors into NED, as MAVLink's ATTITUDE_QUATERNION / SET_ATTITUDE_TARGET use it.
 
 ``R_frd2ned(rpy)`` is the paper's ``^I R_B``; the paper prints entry (1, 2) as
-``-s(psi)c(phi) + c(psi)s(theta)s(psi)``: the last factor must be ``s(phi)`` (design note 1).
+``-s(psi)c(phi) + c(psi)s(theta)s(psi)``: the last factor must be ``s(phi)`` (paper error 1 of docs/model.md).
 """
 
 from __future__ import annotations

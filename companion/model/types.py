@@ -73,7 +73,7 @@ class ArmJointState:
 
 @dataclass(frozen=True, eq=False)
 class CouplingWrench:
-    """Arm-to-UAV coupling wrench, as defined in shared/design.md:
+    """Arm-to-UAV coupling wrench, as defined in docs/model.md ("The coupling model"):
     ``m_s a_o = F_prop + m_s g e3 + F_dis`` (NED) and
     ``J_b dw + w x (J_b w) = tau_prop + tau_dis`` (body)."""
 
@@ -120,5 +120,5 @@ class VariableInertiaParameters:
     inertia_man_o_dot_frd_kgm2_s: np.ndarray
     #: Relative angular momentum of the links about their common centroid, body axes (3,):
     #: sum I_ci w_i + m_i (p_ci - r_omc) x (v_ci - v_omc). The paper's closed form drops it
-    #: (design note 4); the exact form contains it.
+    #: (paper error 4 of docs/model.md); the exact form contains it.
     spread_momentum_frd_nms: np.ndarray

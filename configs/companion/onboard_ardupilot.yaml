@@ -1,5 +1,5 @@
 # Companion on the onboard computer of a real ArduCopter vehicle: MAVLink on the flight controller's TELEM2
-# UART, the arm on a U2D2 (udev: deploy/99-companion.rules -> /dev/u2d2, /dev/flight_controller). See README "Real flight".
+# UART, the arm on a U2D2 (udev: deploy/99-companion.rules -> /dev/u2d2, /dev/flight_controller). See docs/companion_app.md, "Real flight".
 dialect: ardupilot
 mavlink: serial:/dev/flight_controller:921600   # SERIAL2 (SERIAL2_PROTOCOL = 2, SERIAL2_BAUD = 921)
 arm_port: /dev/u2d2                   # U2D2 (latency timer 1 ms: scripts/set_latency_timer.sh)

@@ -1,5 +1,5 @@
 # Companion on the onboard computer of a real PX4 vehicle: MAVLink on the flight controller's TELEM2
-# UART, the arm on a U2D2 (udev: deploy/99-companion.rules -> /dev/u2d2, /dev/flight_controller). See README "Real flight".
+# UART, the arm on a U2D2 (udev: deploy/99-companion.rules -> /dev/u2d2, /dev/flight_controller). See docs/companion_app.md, "Real flight".
 dialect: px4
 mavlink: serial:/dev/flight_controller:921600   # TELEM2 (MAV_1_CONFIG = TELEM 2, MAV_1_MODE = Onboard, SER_TEL2_BAUD = 921600)
 arm_port: /dev/u2d2                   # U2D2 (latency timer 1 ms: scripts/set_latency_timer.sh)

@@ -1,5 +1,5 @@
 # The paper's simulation (Sec. IV-B), ideal: perfect states, ideal actuators (commanded thrust
-# and torque applied directly), joints follow the trajectory exactly. shared/design.md
+# and torque applied directly), joints follow the trajectory exactly. docs/model.md
 # "The scenarios that anchor the numbers".
 name: paper_sim
 kind: closed_loop

@@ -1,9 +1,9 @@
 # Hexarotor (X) carrying a ROBOTIS OpenMANIPULATOR-X: the paper's experimental platform.
-# Paper = shared/paper/annb-aerial-manipulator.tex (Li, Li, Zheng, Liu, "ANNB ... variable
-# inertia parameter modeling"). Frames: body FRD, origin at UAV centroid o; arm frame 0 = body.
+# Paper = Li, Li, Zheng, Liu, "Adaptive Neural Network Backstepping ... Variable
+# Inertia Parameter Modeling", IEEE; docs/model.md). Frames: body FRD, origin at UAV centroid o; arm frame 0 = body.
 # Every value: unit in the key name, source in the comment.
 name: paper_hexa
-gravity_m_s2: 9.81                 # m/s^2; shared/design.md conventions (g = 9.81)
+gravity_m_s2: 9.81                 # m/s^2; docs/model.md conventions (g = 9.81)
 
 uav:
   mass_kg: 2.65                    # kg; paper Sec. IV-A "m_b = 2.65" (UAV without the arm)

@@ -62,7 +62,7 @@ FIRMWARE_FRAMES: dict[tuple[str, str], tuple[MotorDef, ...]] = {
                         MotorDef(150, "ccw"), MotorDef(30, "ccw"), MotorDef(-150, "cw")),
 }
 
-#: firmware parameters that select each frame (documented in the README)
+#: firmware parameters that select each frame (documented in docs/firmware_sitl.md)
 FRAME_PARAMS = {
     ("ardupilot", "quad_x"): {"FRAME_CLASS": 1, "FRAME_TYPE": 1},
     ("ardupilot", "hexa_x"): {"FRAME_CLASS": 2, "FRAME_TYPE": 1},

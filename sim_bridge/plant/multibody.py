@@ -177,7 +177,7 @@ class Accelerations:
     gravity sees); ang_acc_frd_rad_s2 [3]; ddq_rad_s2 [n];
     mount_force_frd_n, mount_torque_frd_nm [3]: the wrench the arm exerts on the UAV body at
     the mount, reduced to o, body axes (the paper's force/torque sensor; equal to tau_dis of
-    shared/design.md for the torque).
+    the coupling wrench of docs/model.md for the torque).
     """
 
     acc_frd_m_s2: np.ndarray

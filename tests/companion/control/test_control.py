@@ -73,7 +73,7 @@ def test_bad_controller_file_names_key_and_line():
 def test_unfiltered_pid_derivative_chatters_filtered_does_not():
     """Design note 9: the paper's D gains unfiltered at 1 kHz form an algebraic loop. With
     the velocity-loop output an acceleration its gain is kd = 1.0: marginal, a sustained
-    alternation of the command at half the loop rate (the design note says diverges; with a
+    alternation of the command at half the loop rate (paper error 9 of docs/model.md says it diverges; with a
     gain of exactly 1 here it neither grows nor decays)."""
     import dataclasses as dc
 

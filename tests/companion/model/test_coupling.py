@@ -162,6 +162,6 @@ def test_motion_induced_torque_gap_matches_design_note(hexa_model):
         p = coupling_wrench_paper(hexa_model, hover, moving).torque_frd_nm - base
         miss.append(np.linalg.norm(e - p) / np.linalg.norm(e))
         gap.append(np.linalg.norm(e - p))
-    # design note: "roughly 40 %, median 0.03 N m"; measured 0.397 and 0.032 N m (2000 samples)
+    # paper error 4 of docs/model.md: "roughly 40 %, median 0.03 N m"; measured 0.397 and 0.032 N m (2000 samples)
     assert 0.3 < float(np.median(miss)) < 0.5
     assert 0.02 < float(np.median(gap)) < 0.045

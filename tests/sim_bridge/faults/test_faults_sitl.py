@@ -28,7 +28,7 @@ ROOT = Path(__file__).resolve().parents[3]
 PERIOD_MS = 4.0
 SCHED_MS = 8.0  # allowance for the OS waking the companion late on a loaded 2-core machine
 #: name -> (fault file, companion options, bridge options). The outage flies with COM_OF_LOSS_T
-#: at 0.3 s (the README's advice): PX4's default 1 s flies the last rate setpoint open loop for a
+#: at 0.3 s (docs/faults.md's advice): PX4's default 1 s flies the last rate setpoint open loop for a
 #: second, 2.6 m off with the arm swinging (scripts/faults shows both).
 FLIGHTS = {"outage": ("mavlink_outage", "", "--param COM_OF_LOSS_T=0.3"), "silent": ("dxl_silent", "", ""),
            "nan": (None, "--drill nn_nan:8", ""), "signed": (None, "", "--signing-key-file {key}"),
@@ -127,7 +127,7 @@ def test_a_whole_flight_over_a_signed_serial_link(flights):
     """Issue 17: the onboard link end to end. MAVLink 2, signed both ways, over a serial device
     pair at 921600 baud (two ptys joined like a UART null-modem, with its wire time), as a
     flight controller's TELEM port: the short mission flown, nothing rejected, the loop at its
-    rate. The round trip is reported beside the UDP flight's (README)."""
+    rate. The round trip is reported beside the UDP flight's (docs/sitl_bridge.md)."""
     out = flights["serial_signed"]
     meta = _meta(out)
     assert meta["outcome"] == "landed and disarmed", meta["events"][-5:]

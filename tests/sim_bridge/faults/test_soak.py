@@ -1,6 +1,6 @@
 """Shortened soak (CI): one minute of simulated flight, lockstep, with recoverable faults at
 random times (the 30-minute version is ``scripts/faults --soak 30``; its figures are in the
-README). No unhandled exception, no lost record, the flight recovers and lands."""
+docs/faults.md). No unhandled exception, no lost record, the flight recovers and lands."""
 
 import pytest
 

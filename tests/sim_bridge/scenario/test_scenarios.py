@@ -1,5 +1,5 @@
 """Shortened scenario runs (lockstep, in-process) that check the acceptance properties the
-full runs report. The full figures come from ``./scripts/demo`` and are in the README."""
+full runs report. The full figures come from ``./scripts/demo`` and are in docs/simulation.md."""
 
 import dataclasses as dc
 import json
