@@ -120,7 +120,7 @@ def write_results(out_dir: Path, name: str, summary: dict, window: str) -> str:
 
 
 def table_md(name: str, controllers: dict[str, dict], window: str) -> str:
-    from sim_bridge.scenario.report import PAPER_SIM_TABLE
+    from companion.paper_tables import PAPER_SIM_TABLE
 
     paper = PAPER_SIM_TABLE if name.startswith("paper_sim") else {}  # the paper's numbers are for its mission
     lines = [f"## {name}: |error| per axis, window '{window}' (SITL, truth log)", ""]
