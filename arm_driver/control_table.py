@@ -128,10 +128,6 @@ def vel_units_to_rad_s(units: int | float) -> float:
     return units * RAD_S_PER_VEL_UNIT
 
 
-def rad_s_to_vel_units(rad_s: float) -> int:
-    return int(round(rad_s / RAD_S_PER_VEL_UNIT))
-
-
 def current_units_to_a(units: int | float) -> float:
     return units * AMP_PER_CURRENT_UNIT
 

@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import enum
 from collections import Counter
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 
 HEADER = b"\xff\xff\xfd\x00"
@@ -155,20 +155,8 @@ def write(dxl_id: int, address: int, data: bytes) -> bytes:
     return encode_instruction(dxl_id, Instruction.WRITE, le(address, 2) + bytes(data))
 
 
-def reg_write(dxl_id: int, address: int, data: bytes) -> bytes:
-    return encode_instruction(dxl_id, Instruction.REG_WRITE, le(address, 2) + bytes(data))
-
-
-def action(dxl_id: int = BROADCAST_ID) -> bytes:
-    return encode_instruction(dxl_id, Instruction.ACTION)
-
-
 def reboot(dxl_id: int) -> bytes:
     return encode_instruction(dxl_id, Instruction.REBOOT)
-
-
-def clear_multi_turn(dxl_id: int) -> bytes:
-    return encode_instruction(dxl_id, Instruction.CLEAR, b"\x01\x44\x58\x4c\x22")
 
 
 def sync_read(address: int, length: int, ids: Sequence[int], *, fast: bool = False) -> bytes:
@@ -183,23 +171,6 @@ def sync_write(address: int, length: int, data_by_id: Mapping[int, bytes]) -> by
             raise ValueError(f"sync_write: ID {dxl_id} data is {len(data)} bytes, expected {length}")
         params += bytes((dxl_id,)) + bytes(data)
     return encode_instruction(BROADCAST_ID, Instruction.SYNC_WRITE, bytes(params))
-
-
-def bulk_read(items: Iterable[tuple[int, int, int]], *, fast: bool = False) -> bytes:
-    """items: (id, address, length)."""
-    params = bytearray()
-    for dxl_id, address, length in items:
-        params += bytes((dxl_id,)) + le(address, 2) + le(length, 2)
-    instr = Instruction.FAST_BULK_READ if fast else Instruction.BULK_READ
-    return encode_instruction(BROADCAST_ID, instr, bytes(params))
-
-
-def bulk_write(items: Iterable[tuple[int, int, bytes]]) -> bytes:
-    """items: (id, address, data)."""
-    params = bytearray()
-    for dxl_id, address, data in items:
-        params += bytes((dxl_id,)) + le(address, 2) + le(len(data), 2) + bytes(data)
-    return encode_instruction(BROADCAST_ID, Instruction.BULK_WRITE, bytes(params))
 
 
 def encode_fast_sync_status(entries: Sequence[tuple[int, int, bytes]]) -> bytes:

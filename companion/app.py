@@ -761,7 +761,6 @@ class OffboardApp:
                     import tracemalloc
 
                     tracemalloc.start(4)
-                    self._tm_snap = None
                 start = meas.pos_ned_m.copy()
                 self._start_pos_ned_m = start
                 yaw_start = float(meas.rpy_rad[2])  # the mission's yaw is relative to the heading it starts at

@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from companion.config.yamlio import ConfigError, Reader, SourceDoc, load_yaml, parse_yaml
+from companion.config.yamlio import ConfigError, Reader, SourceDoc, load_yaml
 
 FRAME_ROTOR_COUNT = {"quad_x": 4, "hexa_x": 6}
 
@@ -194,7 +194,3 @@ def _read_vehicle(doc: SourceDoc) -> VehicleConfig:
 def load_vehicle(path: str | Path) -> VehicleConfig:
     """Load and validate a vehicle file. Raises :class:`ConfigError`."""
     return _read_vehicle(load_yaml(path))
-
-
-def parse_vehicle(text: str, path: str = "<string>") -> VehicleConfig:
-    return _read_vehicle(parse_yaml(text, path))

@@ -96,10 +96,3 @@ class FirmwareLog:
             where = self.looked_for.get(name, "no reader fills it")
             raise FirmwareLogError(f"{self.path}: no {name} in this {self.firmware} log (looked for {where})")
         return self.signals[name]
-
-    def span_s(self) -> tuple[float, float]:
-        """First and last stamp over every signal (boot clock, s)."""
-        ts = [s.t_boot_s for s in self.signals.values() if s.t_boot_s.size]
-        if not ts:
-            raise FirmwareLogError(f"{self.path}: the log holds none of the signals read")
-        return min(float(t[0]) for t in ts), max(float(t[-1]) for t in ts)

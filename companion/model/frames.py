@@ -86,11 +86,6 @@ def tilt_rad(rpy_rad: np.ndarray) -> float:
     return math.acos(max(-1.0, min(1.0, math.cos(rpy_rad[0]) * math.cos(rpy_rad[1]))))
 
 
-def quat_xyzw_from_wxyz(q_wxyz: np.ndarray) -> np.ndarray:
-    """MAVLink order (w, x, y, z) -> Eigen / Pinocchio order (x, y, z, w)."""
-    return np.array([q_wxyz[1], q_wxyz[2], q_wxyz[3], q_wxyz[0]])
-
-
 #: WGS-84 equatorial radius (m); the flat-earth conversions below are accurate to < 1 mm
 #: within a few hundred metres of the origin, the scale of a bench or SITL flight.
 EARTH_RADIUS_M = 6_378_137.0

@@ -14,13 +14,6 @@ def cross3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.array((a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0))
 
 
-def cross_rows(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Row-wise cross product of (n, 3) arrays (b may be (3,), broadcast)."""
-    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
-    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
-    return np.stack((a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0), axis=-1)
-
-
 def solve3(A: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Solve a non-singular 3x3 system by the adjugate (``numpy.linalg.solve`` costs ~20 us
     on a 3x3 here, argument handling again)."""

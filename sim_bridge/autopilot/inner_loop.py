@@ -184,11 +184,6 @@ class Allocator:
             raise ValueError(f"firmware must be px4 or ardupilot, got {firmware!r}")
         return Allocator(tmax * geom.count, per_rotor @ factors)
 
-    @property
-    def max_torque_frd_nm(self) -> np.ndarray:
-        """N m per unit normalised torque on each axis alone."""
-        return np.diag(self.torque_map_nm).copy()
-
     def physical(self, thrust_norm: float, torque_norm: np.ndarray) -> tuple[float, np.ndarray]:
         return float(np.clip(thrust_norm, 0.0, 1.0)) * self.max_thrust_n, self.torque_map_nm @ torque_norm
 
