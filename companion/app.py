@@ -58,6 +58,14 @@ from companion.estimation.estimator import estimate, estimator_initial_memory
 from companion.estimation.types import JointMeasurement
 from companion.flight_log import Histogram, LogWriterError, ParquetFlightLog
 from companion.link.mav import CommandRefused, LinkError, MavLink, mavlink
+from companion.link.modes import (
+    CopterMode,
+    Px4Auto,
+    Px4Main,
+    copter_mode_name,
+    px4_mode_name,
+    px4_mode_of,
+)
 from companion.link.signing import SigningKeyError, fingerprint, load_signing_key
 from companion.link.state import StaleState, StateAssembler
 from companion.mission.payload import with_payload
@@ -81,11 +89,6 @@ from companion.supervisor import (
 log = logging.getLogger(__name__)
 
 AUTOPILOT_BASELINE = "autopilot"
-PX4_OFFBOARD = 6
-PX4_AUTO, PX4_AUTO_LAND = 4, 6
-PX4_MAIN_MODES = {1: "MANUAL", 2: "ALTCTL", 3: "POSCTL", 4: "AUTO", 5: "ACRO", 6: "OFFBOARD", 7: "STABILIZED"}
-PX4_AUTO_SUB = {1: "READY", 2: "TAKEOFF", 3: "LOITER", 4: "MISSION", 5: "RTL", 6: "LAND"}
-AP_GUIDED, AP_GUIDED_NOGPS, AP_LAND = 4, 20, 9
 STATE_MSGS = (mavlink.MAVLINK_MSG_ID_ATTITUDE_QUATERNION, mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED,
               mavlink.MAVLINK_MSG_ID_HIGHRES_IMU)
 LOG_COLUMNS = ("t_ap_s", "t_mission_s", "phase", "controller", "x_m", "y_m", "z_m", "vx_m_s", "vy_m_s", "vz_m_s",
@@ -271,8 +274,8 @@ class OffboardApp:
         if self.custom_mode is None:
             return False
         if self.cfg.dialect == "px4":
-            return (self.custom_mode >> 16) & 0xFF == PX4_OFFBOARD
-        return self.custom_mode == AP_GUIDED_NOGPS
+            return px4_mode_of(self.custom_mode)[0] == Px4Main.OFFBOARD
+        return self.custom_mode == CopterMode.GUIDED_NOGPS
 
     def _metadata(self) -> dict:
         """What the flight log carries about its flight (Parquet key-value metadata)."""
@@ -302,9 +305,8 @@ class OffboardApp:
         if m is None:
             return "mode unknown"
         if self.cfg.dialect == "px4":
-            main, sub = (m >> 16) & 0xFF, (m >> 24) & 0xFF
-            return f"PX4 {PX4_MAIN_MODES.get(main, main)}" + (f".{PX4_AUTO_SUB.get(sub, sub)}" if main == PX4_AUTO else "")
-        return f"ArduCopter mode {m}"
+            return f"PX4 {px4_mode_name(m)}"
+        return f"ArduCopter {copter_mode_name(m)}"
 
     def _event(self, text: str) -> None:
         log.info(text)
@@ -615,16 +617,16 @@ class OffboardApp:
                 await link.command(mavlink.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, math.nan, math.nan, math.nan, math.nan)
                 self._event("baseline: armed, AUTO.TAKEOFF; the autopilot holds position")
             else:
-                await link.command(mavlink.MAV_CMD_DO_SET_MODE, 1, AP_GUIDED)
+                await link.command(mavlink.MAV_CMD_DO_SET_MODE, 1, CopterMode.GUIDED)
                 await link.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1)
                 await link.command(mavlink.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, alt)
                 self._event(f"baseline: armed, GUIDED take-off to {alt:.2f} m; the autopilot holds position")
             return
         if self.cfg.dialect == "px4":
-            await link.command(mavlink.MAV_CMD_DO_SET_MODE, 1, PX4_OFFBOARD, 0)
+            await link.command(mavlink.MAV_CMD_DO_SET_MODE, 1, Px4Main.OFFBOARD, 0)
             self._event("OFFBOARD accepted")
         else:
-            await link.command(mavlink.MAV_CMD_DO_SET_MODE, 1, AP_GUIDED_NOGPS)
+            await link.command(mavlink.MAV_CMD_DO_SET_MODE, 1, CopterMode.GUIDED_NOGPS)
             self._event("GUIDED_NOGPS accepted")
         await link.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1)
 
@@ -950,9 +952,9 @@ class OffboardApp:
             self.summary.outcome = "mission done, left in the air (land: false)"
             return
         if self.cfg.dialect == "px4":
-            await link.command(mavlink.MAV_CMD_DO_SET_MODE, 1, PX4_AUTO, PX4_AUTO_LAND)
+            await link.command(mavlink.MAV_CMD_DO_SET_MODE, 1, Px4Main.AUTO, Px4Auto.LAND)
         else:
-            await link.command(mavlink.MAV_CMD_DO_SET_MODE, 1, AP_LAND)
+            await link.command(mavlink.MAV_CMD_DO_SET_MODE, 1, CopterMode.LAND)
         self._event("LAND accepted")
         t0 = self.clock()
         t_down = None  # since when the vehicle has been still on the ground, armed

@@ -56,6 +56,19 @@ def quat_wxyz_from_rpy(rpy_rad: np.ndarray) -> np.ndarray:
     )
 
 
+def quat_mul_wxyz(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Hamilton product ``a * b`` of scalar-first quaternions (4,): the rotation b, then a."""
+    aw, ax, ay, az = a.tolist()
+    bw, bx, by, bz = b.tolist()
+    return np.array((aw * bw - ax * bx - ay * by - az * bz, aw * bx + ax * bw + ay * bz - az * by,
+                     aw * by - ax * bz + ay * bw + az * bx, aw * bz + ax * by - ay * bx + az * bw))
+
+
+def quat_conj_wxyz(q: np.ndarray) -> np.ndarray:
+    """Conjugate (the inverse of a unit quaternion), scalar first."""
+    return np.array((q[0], -q[1], -q[2], -q[3]))
+
+
 def R_from_quat_wxyz(q_wxyz: np.ndarray) -> np.ndarray:
     """Unit quaternion (w, x, y, z) -> rotation matrix (3, 3). The quaternion is normalised."""
     q = np.asarray(q_wxyz, dtype=float)

@@ -34,6 +34,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from companion.model.frames import quat_conj_wxyz, quat_mul_wxyz
 from sim_bridge.autopilot.params import ParamStore
 
 AXES = ("RLL", "PIT", "YAW")
@@ -45,15 +46,8 @@ YAW_MAX_ERROR_ANGLE_RAD = math.radians(45.0)
 
 
 # ---------------------------------------------------------------- quaternion algebra (AP_Math)
-def q_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    aw, ax, ay, az = a
-    bw, bx, by, bz = b
-    return np.array((aw * bw - ax * bx - ay * by - az * bz, aw * bx + ax * bw + ay * bz - az * by,
-                     aw * by - ax * bz + ay * bw + az * bx, aw * bz + ax * by - ay * bx + az * bw))
-
-
-def q_inv(q: np.ndarray) -> np.ndarray:
-    return np.array((q[0], -q[1], -q[2], -q[3]))
+q_mul = quat_mul_wxyz  # AP_Math's Quaternion::operator*, the one product (companion/model/frames.py)
+q_inv = quat_conj_wxyz  # Quaternion::inverse of a unit quaternion
 
 
 def q_rotate(q: np.ndarray, v: np.ndarray) -> np.ndarray:

@@ -24,6 +24,7 @@ from dataclasses import replace
 import numpy as np
 from pymavlink.dialects.v20 import common as mavlink
 
+from companion.link.modes import CopterMode
 from sim_bridge.autopilot import arducopter_att as att
 from sim_bridge.autopilot.common import ACK, FAILED, FORCE_MAGIC, AutopilotBase, _as_int
 from sim_bridge.autopilot.inner_loop import (
@@ -37,7 +38,9 @@ from sim_bridge.autopilot.params import ARDUCOPTER_PARAMS, ParamStore
 from sim_bridge.plant.plant import PlantState
 from sim_bridge.plant.rotors import RotorGeometry
 
-STABILIZE, ALT_HOLD, GUIDED, LOITER, RTL, LAND, GUIDED_NOGPS = 0, 2, 4, 5, 6, 9, 20
+STABILIZE, ALT_HOLD, GUIDED, LOITER, RTL, LAND, GUIDED_NOGPS = (  # companion/link/modes.py: the one table
+    CopterMode.STABILIZE, CopterMode.ALT_HOLD, CopterMode.GUIDED, CopterMode.LOITER, CopterMode.RTL,
+    CopterMode.LAND, CopterMode.GUIDED_NOGPS)
 MODE_NAMES = {STABILIZE: "STABILIZE", ALT_HOLD: "ALT_HOLD", GUIDED: "GUIDED", LOITER: "LOITER",
               RTL: "RTL", LAND: "LAND", GUIDED_NOGPS: "GUIDED_NOGPS"}
 GUIDED_MODES = (GUIDED, GUIDED_NOGPS)

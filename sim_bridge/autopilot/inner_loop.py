@@ -21,19 +21,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from companion.model.frames import quat_conj_wxyz, quat_mul_wxyz
 from sim_bridge.autopilot.params import ParamStore
 from sim_bridge.plant.rotors import RotorGeometry
 
-
-def quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    aw, ax, ay, az = a.tolist()
-    bw, bx, by, bz = b.tolist()
-    return np.array((aw * bw - ax * bx - ay * by - az * bz, aw * bx + ax * bw + ay * bz - az * by,
-                     aw * by - ax * bz + ay * bw + az * bx, aw * bz + ax * by - ay * bx + az * bw))
-
-
-def quat_conj(q: np.ndarray) -> np.ndarray:
-    return np.array((q[0], -q[1], -q[2], -q[3]))
+quat_mul = quat_mul_wxyz  # the one quaternion algebra (companion/model/frames.py)
+quat_conj = quat_conj_wxyz
 
 
 def quat_from_z_axis_yaw(body_z_ned: np.ndarray, yaw_rad: float) -> np.ndarray:

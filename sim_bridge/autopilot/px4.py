@@ -26,6 +26,7 @@ import math
 import numpy as np
 from pymavlink.dialects.v20 import common as mavlink
 
+from companion.link.modes import Px4Auto, Px4Main, px4_custom_mode
 from sim_bridge.autopilot.common import (
     ACK,
     DENIED,
@@ -46,10 +47,13 @@ from sim_bridge.autopilot.inner_loop import (
 from sim_bridge.autopilot.params import PX4_PARAMS
 from sim_bridge.plant.plant import PlantState
 
-# PX4 main modes (reference sec. 1)
-MANUAL, ALTCTL, POSCTL, AUTO, ACRO, OFFBOARD, STABILIZED = 1, 2, 3, 4, 5, 6, 7
-# AUTO sub modes
-AUTO_READY, AUTO_TAKEOFF, AUTO_LOITER, AUTO_MISSION, AUTO_RTL, AUTO_LAND = 1, 2, 3, 4, 5, 6
+# PX4's modes, as custom_mode carries them (companion/link/modes.py: the one table)
+MANUAL, ALTCTL, POSCTL, AUTO, ACRO, OFFBOARD, STABILIZED = (Px4Main.MANUAL, Px4Main.ALTCTL, Px4Main.POSCTL,
+                                                            Px4Main.AUTO, Px4Main.ACRO, Px4Main.OFFBOARD,
+                                                            Px4Main.STABILIZED)
+AUTO_READY, AUTO_TAKEOFF, AUTO_LOITER, AUTO_MISSION, AUTO_RTL, AUTO_LAND = (Px4Auto.READY, Px4Auto.TAKEOFF,
+                                                                            Px4Auto.LOITER, Px4Auto.MISSION,
+                                                                            Px4Auto.RTL, Px4Auto.LAND)
 MODE_NAMES = {(POSCTL, 0): "POSCTL", (ALTCTL, 0): "ALTCTL", (OFFBOARD, 0): "OFFBOARD",
               (AUTO, AUTO_TAKEOFF): "AUTO.TAKEOFF", (AUTO, AUTO_LOITER): "AUTO.LOITER",
               (AUTO, AUTO_LAND): "AUTO.LAND", (AUTO, AUTO_RTL): "AUTO.RTL"}
@@ -89,8 +93,7 @@ class Px4Autopilot(AutopilotBase):
     # ------------------------------------------------------------------ identity / state
     @property
     def custom_mode(self) -> int:
-        main, sub = self.mode
-        return (main << 16) | (sub << 24)
+        return px4_custom_mode(*self.mode)
 
     @property
     def base_mode(self) -> int:

@@ -60,3 +60,18 @@ def test_tilt_is_the_angle_between_body_down_and_ned_down(phi, theta, psi):
     z_body_in_ned = Rotation.from_euler("ZYX", [psi, theta, phi]).apply([0.0, 0.0, 1.0])
     want = math.acos(max(-1.0, min(1.0, z_body_in_ned[2])))
     assert math.isclose(tilt_rad(np.array([phi, theta, psi])), want, abs_tol=1e-7)
+
+
+def test_the_quaternion_product_composes_rotations_as_scipy_does():
+    """The one quaternion product (companion and emulated autopilots): scalar first, Hamilton,
+    ``R(a * b) = R(a) R(b)``, checked against scipy's rotations; the conjugate inverts."""
+    from companion.model.frames import quat_conj_wxyz, quat_mul_wxyz
+
+    rng = np.random.default_rng(7)
+    for _ in range(50):
+        ra, rb = Rotation.random(random_state=rng), Rotation.random(random_state=rng)
+        a = np.roll(ra.as_quat(), 1)  # scipy is scalar last
+        b = np.roll(rb.as_quat(), 1)
+        ab = quat_mul_wxyz(a, b)
+        assert_allclose(Rotation.from_quat(np.roll(ab, -1)).as_matrix(), (ra * rb).as_matrix(), atol=1e-12)
+        assert_allclose(quat_mul_wxyz(a, quat_conj_wxyz(a)), (1.0, 0.0, 0.0, 0.0), atol=1e-12)
