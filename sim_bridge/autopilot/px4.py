@@ -51,9 +51,7 @@ from sim_bridge.plant.plant import PlantState
 MANUAL, ALTCTL, POSCTL, AUTO, ACRO, OFFBOARD, STABILIZED = (Px4Main.MANUAL, Px4Main.ALTCTL, Px4Main.POSCTL,
                                                             Px4Main.AUTO, Px4Main.ACRO, Px4Main.OFFBOARD,
                                                             Px4Main.STABILIZED)
-AUTO_READY, AUTO_TAKEOFF, AUTO_LOITER, AUTO_MISSION, AUTO_RTL, AUTO_LAND = (Px4Auto.READY, Px4Auto.TAKEOFF,
-                                                                            Px4Auto.LOITER, Px4Auto.MISSION,
-                                                                            Px4Auto.RTL, Px4Auto.LAND)
+AUTO_TAKEOFF, AUTO_LOITER, AUTO_RTL, AUTO_LAND = Px4Auto.TAKEOFF, Px4Auto.LOITER, Px4Auto.RTL, Px4Auto.LAND
 MODE_NAMES = {(POSCTL, 0): "POSCTL", (ALTCTL, 0): "ALTCTL", (OFFBOARD, 0): "OFFBOARD",
               (AUTO, AUTO_TAKEOFF): "AUTO.TAKEOFF", (AUTO, AUTO_LOITER): "AUTO.LOITER",
               (AUTO, AUTO_LAND): "AUTO.LAND", (AUTO, AUTO_RTL): "AUTO.RTL"}

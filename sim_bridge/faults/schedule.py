@@ -89,7 +89,6 @@ class FaultSchedule:
         return min((f.start_s for f in self.faults), default=math.inf)
 
 
-NO_FAULTS = FaultSchedule("none", 0, ())
 
 
 def load_faults(path: str | Path) -> FaultSchedule:

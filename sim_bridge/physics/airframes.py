@@ -62,15 +62,6 @@ FIRMWARE_FRAMES: dict[tuple[str, str], tuple[MotorDef, ...]] = {
                         MotorDef(150, "ccw"), MotorDef(30, "ccw"), MotorDef(-150, "cw")),
 }
 
-#: firmware parameters that select each frame (documented in docs/firmware_sitl.md)
-FRAME_PARAMS = {
-    ("ardupilot", "quad_x"): {"FRAME_CLASS": 1, "FRAME_TYPE": 1},
-    ("ardupilot", "hexa_x"): {"FRAME_CLASS": 2, "FRAME_TYPE": 1},
-    ("px4", "quad_x"): {"SYS_AUTOSTART": 4001},
-    ("px4", "hexa_x"): {"SYS_AUTOSTART": 6001},
-}
-
-
 @dataclass(frozen=True, eq=False)
 class MotorMap:
     """``plant_index[i]`` is the plant rotor driven by firmware output i (0-based)."""

@@ -24,7 +24,6 @@ from sim_bridge.plant.multibody import gravity_dir_frd
 from sim_bridge.plant.plant import PlantState
 
 ENCODER_QUANTUM_RAD = 2.0 * math.pi / 4096.0  # 0.0879 deg
-VELOCITY_QUANTUM_RAD_S = 0.229 * 2.0 * math.pi / 60.0  # 0.02398 rad/s
 
 
 @dataclass(frozen=True)

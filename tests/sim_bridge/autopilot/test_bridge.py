@@ -403,7 +403,7 @@ async def _climb_after_entry(port: int, lockstep: bool, speed: float) -> float:
 
 
 async def test_speed_and_lockstep_fly_the_same_trajectory_as_real_time():
-    ls, dt_ls = await _climb_after_entry(_port(), lockstep=True, speed=1.0)
+    ls, _ = await _climb_after_entry(_port(), lockstep=True, speed=1.0)
     rt, dt_rt = await _climb_after_entry(_port(), lockstep=False, speed=1.0)
     fast, dt_fast = await _climb_after_entry(_port(), lockstep=False, speed=4.0)
     assert ls > 0.1
