@@ -5,10 +5,11 @@ from __future__ import annotations
 import argparse
 import asyncio
 import contextlib
-import signal
 import sys
 import time
 from dataclasses import replace
+
+from sim_bridge.stop_event import stop_on_signals
 
 BACKENDS = ("ardupilot-json", "px4-hil")
 DEFAULT_PORTS = {"ardupilot-json": 9002, "px4-hil": 4560}
@@ -81,10 +82,7 @@ def _run(args: argparse.Namespace) -> int:
         return 2
 
     async def main() -> None:
-        stop = asyncio.Event()
-        loop = asyncio.get_running_loop()
-        for sig in (signal.SIGINT, signal.SIGTERM):
-            loop.add_signal_handler(sig, stop.set)
+        stop = stop_on_signals()
         async with contextlib.AsyncExitStack() as stack:
             tlog = stack.enter_context(TruthLog(args.log)) if args.log else None
             if args.arm_pty:

@@ -4,10 +4,11 @@ from __future__ import annotations
 
 import argparse
 import asyncio
-import signal
 import sys
 import time
 from dataclasses import replace
+
+from sim_bridge.stop_event import stop_on_signals
 
 
 def add_run_parser(sub) -> None:
@@ -95,10 +96,7 @@ def _run(args: argparse.Namespace) -> int:
         return 2
 
     async def main() -> None:
-        stop = asyncio.Event()
-        loop = asyncio.get_running_loop()
-        for sig in (signal.SIGINT, signal.SIGTERM):
-            loop.add_signal_handler(sig, stop.set)
+        stop = stop_on_signals()
         async with SimBridge(cfg) as br:
             print(f"sim-bridge: {cfg.dialect} on {', '.join(cfg.mavlink_urls)}"
                   + (f", arm on {cfg.arm_pty}" if cfg.arm_pty else "")

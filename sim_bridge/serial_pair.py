@@ -184,18 +184,16 @@ def add_serial_pair_parser(sub) -> None:
 
 
 def _serial_pair_cli(args) -> int:
-    import signal
     import sys
+
+    from sim_bridge.stop_event import stop_on_signals
 
     if not args.baud > 0:
         print(f"error: --baud must be > 0, got {args.baud}", file=sys.stderr)
         return 2
 
     async def run() -> None:
-        stop = asyncio.Event()
-        loop = asyncio.get_running_loop()
-        for sig in (signal.SIGINT, signal.SIGTERM):
-            loop.add_signal_handler(sig, stop.set)
+        stop = stop_on_signals()
         await serve(args.path_a, args.path_b, args.baud, stop)
 
     try:

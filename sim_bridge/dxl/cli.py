@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
-import signal
+
+from sim_bridge.stop_event import stop_on_signals
 
 
 def add_dxl_parser(sub) -> None:
@@ -42,10 +43,7 @@ def run_dxl(args) -> int:
             s.preset("return_delay_time", max(0, min(254, args.return_delay_us // 2)))
 
     async def main() -> None:
-        stop = asyncio.Event()
-        loop = asyncio.get_running_loop()
-        for sig in (signal.SIGINT, signal.SIGTERM):
-            loop.add_signal_handler(sig, stop.set)
+        stop = stop_on_signals()
         async with PtyDxlServer(bus, args.pty) as srv:
             print(f"virtual servos {list(ids)} on {args.pty} -> {srv.device}; Ctrl-C to stop",
                   flush=True)
