@@ -40,13 +40,10 @@ from companion.control.setpoint import (
     HoverThrustEstimate,
     RateLoopModel,
     RateLoopState,
-    attitude_for_rates,
 )
 from companion.control.torque_id import (
     TorqueIdMemory,
-    realised_torque_nm,
     torque_id_report,
-    torque_id_step,
 )
 from companion.control.torque_path import (
     TorquePathError,
@@ -54,7 +51,8 @@ from companion.control.torque_path import (
     px4_torque_per_unit_nm,
 )
 from companion.control.types import ControllerFault, Reference
-from companion.estimation.estimator import estimate, estimator_initial_memory
+from companion.control_cycle import CycleInputs, CycleMemory, CycleParams, control_cycle
+from companion.estimation.estimator import estimator_initial_memory
 from companion.estimation.types import JointMeasurement
 from companion.flight_log import Histogram, LogWriterError, ParquetFlightLog
 from companion.link.mav import CommandRefused, LinkError, MavLink, mavlink
@@ -74,7 +72,6 @@ from companion.model.arm import build_vehicle_model
 from companion.model.frames import (
     R_frd2ned,
     R_from_quat_wxyz,
-    quat_wxyz_from_rpy,
     rotvec_from_R,
     tilt_rad,
 )
@@ -82,8 +79,6 @@ from companion.supervisor import (
     Saturation,
     SupervisedMemory,
     Supervisor,
-    saturate_attitude,
-    saturate_rates,
 )
 
 log = logging.getLogger(__name__)
@@ -644,8 +639,6 @@ class OffboardApp:
         rot = cfg.vehicle.rotors
         hover0 = m_model * g / (rot.count * rot.max_thrust_per_rotor_n)  # thrust model of the airframe
         hover = HoverThrustEstimate(hover0, hover0)
-        smem = self.supervisor.initial(self.controller.name)
-        emem = estimator_initial_memory(cfg.vehicle.arm.n_joints)
         period = 1.0 / cfg.control_rate_hz
         phase = "stream"
         n_seen = -1
@@ -670,9 +663,14 @@ class OffboardApp:
         # bootstrap: one setpoint so a lockstep bridge produces the first state
         _send_idle(link, 0.0)
         n_stream = 0
-        ap_state = RateLoopState.zero()  # the companion's model of the firmware's rate-loop states
         tid_p = cfg.torque_id
-        tid = TorqueIdMemory.initial(tid_p)  # the torque path's gain and lag, identified in flight
+        # every state the control cycle carries (companion/control_cycle.py): the estimator's, the
+        # supervised controller's, the hover thrust's, the torque path's gain and lag identified in
+        # flight, and the companion's model of the firmware's rate-loop states
+        cmem = CycleMemory(estimator_initial_memory(cfg.vehicle.arm.n_joints),
+                           self.supervisor.initial(self.controller.name), hover, TorqueIdMemory.initial(tid_p),
+                           RateLoopState.zero())
+        cparams = CycleParams(cfg, rate_model, self.att_p, m_model, g)
         arm_ready = arm is None
         t_stream0 = None
         t_wait0, t_wait_said = None, -math.inf  # the wait for a complete state, and its last word
@@ -782,7 +780,8 @@ class OffboardApp:
                 closed = plan_s.payload_kg > payload
                 payload = plan_s.payload_kg
                 sup = self._supervisor_for(payload)
-                smem = sup.switch(SupervisedMemory(smem.active, smem.mem), smem.active)
+                sm = cmem.supervised
+                cmem = dataclasses.replace(cmem, supervised=sup.switch(SupervisedMemory(sm.active, sm.mem), sm.active))
                 self._event(f"{'grasp' if closed else 'release'}: model payload {payload:.3f} kg")
                 if arm is not None and not arm_frozen:
                     try:
@@ -816,11 +815,11 @@ class OffboardApp:
                     why = res.why
                     if arm_fails >= sf.arm_fault_cycles or why.startswith(("hardware", "ArmFault")):
                         arm_frozen = True
-                        before = smem.active
+                        before = cmem.supervised.active
                         if not self.baseline:
-                            smem = self.supervisor.without_feedforward(smem)
+                            cmem = dataclasses.replace(cmem, supervised=self.supervisor.without_feedforward(cmem.supervised))
                         self._safety(meas.t_s, f"arm fault ({why}): arm frozen at its last goal, "
-                                               f"controller {before} -> {smem.active}")
+                                               f"controller {before} -> {cmem.supervised.active}")
                         if sf.on_arm_fault == "land":
                             land_now = "arm fault"
                 if last_reading is not None:
@@ -846,24 +845,14 @@ class OffboardApp:
                 t_prev_cycle = meas.t_s
                 self.summary.cycles += 1
                 self.log.write(_log_row(meas, tm, "autopilot", "autopilot", ref, None, 0.0, np.zeros(3),
-                                        jm.q_rad, goal_q, hover.hover_norm, 0, p_ms, (self.clock() - t0) * 1e3))
+                                        jm.q_rad, goal_q, cmem.hover.hover_norm, 0, p_ms, (self.clock() - t0) * 1e3))
                 continue
-            vs, emem = estimate(meas, jm, cfg.estimator, emem, dt)
-            if self._drill_due("nn_nan", tm) and hasattr(smem.mem, "W"):
+            if self._drill_due("nn_nan", tm) and hasattr(cmem.supervised.mem, "W"):
                 # fault drill: poison the network's weights, as an overflow would
-                smem = SupervisedMemory(smem.active, dataclasses.replace(smem.mem, W=smem.mem.W * math.nan))
-            sup = self._supervisor_for(payload)
-            out, smem_next, events = sup.step(vs, ref, smem, dt)
-            if not airborne and smem_next.active == smem.active:
-                smem_next = SupervisedMemory(smem.active, sup.controllers[smem.active].held(smem.mem, smem_next.mem))
-            smem = smem_next
-            for e in events:
-                self._safety(meas.t_s, e)
-            tilt = tilt_rad(vs.rpy_rad)
-            m_now = m_model + payload
-            thrust_norm = hover.normalised(out.thrust_n, m_now, g)
-            if tm > t_airborne:  # airborne and settled: learn the hover thrust
-                hover = hover.update(thrust_norm, float(vs.acc_ned_m_s2[2]), tilt, g, dt)
+                sm = cmem.supervised
+                cmem = dataclasses.replace(cmem, supervised=SupervisedMemory(
+                    sm.active, dataclasses.replace(sm.mem, W=sm.mem.W * math.nan)))
+            lead = None
             if rate_model.angle_p.any():
                 # ArduCopter: its attitude target's lead over the vehicle as the firmware reports
                 # it (ATTITUDE_TARGET, AC_AttitudeControl::get_attitude_target_quat), not our
@@ -872,40 +861,22 @@ class OffboardApp:
                 if at is not None and now - at[0] < sf.link_stale_periods * period:
                     R_t = R_from_quat_wxyz(np.array(at[1].q, dtype=float))
                     lead = rotvec_from_R(R_frd2ned(meas.rpy_rad).T @ R_t)
-                    ap_state = RateLoopState(ap_state.integ, lead)
-            # the nominal path gives gain x the torque asked (+ offset): ask for what realises it,
-            # the share of its torque the active controller asks of the firmware (torque_scale)
-            asked_nm = tid.torque_to_ask_nm(out.torque_frd_nm) * cfg.torque_scale_for(smem.active)
-            # the mission's excitation (system identification): asked of the firmware as it is,
-            # a disturbance to the controller, which sees and rejects its effect
             excitation = plan_s.torque_excitation_frd_nm
-            if excitation.any():
-                asked_nm = asked_nm + excitation
-            y_nm = ZERO3
-            if airborne and tid_p.enabled:
-                # what the last commands realised, against what they asked (the network's and the
-                # integrators' learning starts at the same moment, for the same reason); the
-                # identification learns from exactly this request, its new gain acts next cycle
-                J_b = self.controllers[smem.active].model.J_b_kgm2
-                y_nm = realised_torque_nm(J_b, out.coupling_inertia_frd_kgm2, vs.rates_frd_rad_s,
-                                          vs.ang_acc_frd_rad_s2,
-                                          out.coupling.torque_frd_nm if out.coupling is not None else None,
-                                          out.ang_acc_desired_frd_rad_s2)
-                tid = torque_id_step(tid_p, tid, y_nm, asked_nm, dt)
-            rates_sp, ap_next = rate_model.rates_for_torque(vs.rates_frd_rad_s, asked_nm, ap_state, dt)
-            if self._firmware_integrates(airborne):
-                ap_state = ap_next
-            if not (math.isfinite(float(rates_sp.sum())) and math.isfinite(thrust_norm)):
-                raise ControllerFault(f"non-finite setpoint after the rate mapping at mission t = {tm:.3f} s")
-            if cfg.setpoint_mode == "attitude":
-                # the autopilot's own (measured) attitude, as its attitude loop will use it
-                q_sp = attitude_for_rates(quat_wxyz_from_rpy(meas.rpy_rad), rates_sp, self.att_p)
-                q_sp, thrust_norm, sat = saturate_attitude(q_sp, thrust_norm, sf)
+            cin = CycleInputs(meas, jm, ref, dt, airborne, tm > t_airborne, self._firmware_integrates(airborne),
+                              payload, excitation, lead)
+            try:
+                res, cmem = control_cycle(cin, self._supervisor_for(payload), cmem, cparams)
+            except ControllerFault as exc:
+                raise ControllerFault(f"{exc} at mission t = {tm:.3f} s") from exc
+            for e in res.events:
+                self._safety(meas.t_s, e)
+            out, rates_sp, thrust_norm, sat = res.output, res.rates_sp_frd_rad_s, res.thrust_norm, res.saturation
+            asked_nm, y_nm = res.asked_frd_nm, res.realised_frd_nm
+            if res.mode == "attitude":
                 link.send(link.mav.set_attitude_target_encode(
                     int(meas.t_s * 1000), link.target_system, link.target_component, 0b00000111,
-                    q_sp.tolist(), 0.0, 0.0, 0.0, thrust_norm))
+                    res.q_sp_wxyz.tolist(), 0.0, 0.0, 0.0, thrust_norm))
             else:
-                rates_sp, thrust_norm, sat = saturate_rates(rates_sp, thrust_norm, meas.rpy_rad, sf)
                 link.send(link.mav.set_attitude_target_encode(
                     int(meas.t_s * 1000), link.target_system, link.target_component, type_mask,
                     [1.0, 0, 0, 0], *rates_sp.tolist(), thrust_norm))
@@ -923,14 +894,13 @@ class OffboardApp:
             self.summary.compute_ms.add(compute_ms)
             t_prev_cycle = meas.t_s
             self.summary.cycles += 1
-            w_max = getattr(self.controllers[smem.active].params, "w_max", None)
-            if w_max is not None:  # |W_c| / bound_c: <= 1 while the projection holds
-                ratio = float(np.max(out.nn_weight_norm / w_max))
-                self.summary.nn_weight_bound_ratio_max = max(self.summary.nn_weight_bound_ratio_max, ratio)
-            self.log.write(_log_row(meas, tm, phase, smem.active, ref, out, thrust_norm, rates_sp, jm.q_rad,
-                                    goal_q, hover.hover_norm, int(sat), p_ms, compute_ms, tid.gain, y_nm,
-                                    asked_nm, ap_state, excitation))
-        self.summary.torque_id = torque_id_report(tid_p, tid, period)
+            if res.nn_weight_bound_ratio is not None:  # |W_c| / bound_c: <= 1 while the projection holds
+                self.summary.nn_weight_bound_ratio_max = max(self.summary.nn_weight_bound_ratio_max,
+                                                             res.nn_weight_bound_ratio)
+            self.log.write(_log_row(meas, tm, phase, cmem.supervised.active, ref, out, thrust_norm, rates_sp, jm.q_rad,
+                                    goal_q, cmem.hover.hover_norm, int(sat), p_ms, compute_ms, cmem.torque_id.gain,
+                                    y_nm, asked_nm, cmem.rate_loop, excitation))
+        self.summary.torque_id = torque_id_report(tid_p, cmem.torque_id, period)
         self._tracemalloc_report()
         if land_now:
             self._safety(meas.t_s, f"landing: {land_now}")
