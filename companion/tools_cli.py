@@ -123,20 +123,30 @@ def _print_clock(clock: dict | None) -> None:
               + ("" if clock["determined"] else f" (not determined: {clock['reason']})"))
 
 
-def _report(args) -> int:
+def _write_from_flight(args, default_name: str, writer) -> tuple[dict, Path] | None:
+    """``report`` / ``mcap``: find the flight log and the firmware's, run ``writer(log, out,
+    firmware_log=...)``; None after printing why not (no log, an unreadable firmware log)."""
     from companion.fwlog import FirmwareLogError
-    from companion.report import write_report
 
     got = _flight_inputs(args)
     if got is None:
-        return 2
+        return None
     log, fw = got
-    out = Path(args.out) if args.out else log.with_name("report.html")
+    out = Path(args.out) if args.out else log.with_name(default_name)
     try:
-        res = write_report(log, out, firmware_log=fw)
+        return writer(log, out, firmware_log=fw), out
     except FirmwareLogError as exc:
         print(f"error: {exc}", file=sys.stderr)
+        return None
+
+
+def _report(args) -> int:
+    from companion.report import write_report
+
+    done = _write_from_flight(args, "report.html", write_report)
+    if done is None:
         return 2
+    res, out = done
     _print_clock(res["firmware"]["clock"] if res["firmware"] is not None else None)
     print(f"wrote {out}")
     return 0
@@ -144,18 +154,11 @@ def _report(args) -> int:
 
 def _mcap(args) -> int:
     from companion.export_mcap import write_mcap
-    from companion.fwlog import FirmwareLogError
 
-    got = _flight_inputs(args)
-    if got is None:
+    done = _write_from_flight(args, "flight.mcap", write_mcap)
+    if done is None:
         return 2
-    log, fw = got
-    out = Path(args.out) if args.out else log.with_name("flight.mcap")
-    try:
-        res = write_mcap(log, out, firmware_log=fw)
-    except FirmwareLogError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
+    res, out = done
     _print_clock(res["clock"])
     n = sum(res["messages"].values())
     print(f"wrote {out}: {n} messages on {len(res['messages'])} topics (open it in Foxglove or PlotJuggler)")
