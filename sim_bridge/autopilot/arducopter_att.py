@@ -120,7 +120,7 @@ class AcGains:
     """ArduCopter attitude/rate/motor parameters, per axis (3,) roll, pitch, yaw."""
 
     ang_p: np.ndarray  # ATC_ANG_*_P, (rad/s)/rad
-    rate_max_rad_s: np.ndarray  # ATC_RATE_*_MAX (0 = none -> inf)
+    rate_limit_rad_s: np.ndarray  # ATC_RATE_*_MAX (0 = none -> inf)
     accel_max_rad_s2: np.ndarray  # ATC_ACCEL_*_MAX (0 = none)
     input_tc_s: float  # ATC_INPUT_TC
     rate_ff_enabled: bool  # ATC_RATE_FF_ENAB
@@ -143,7 +143,7 @@ class AcGains:
         rmax = np.array([p["ATC_RATE_R_MAX"], p["ATC_RATE_P_MAX"], p["ATC_RATE_Y_MAX"]], dtype=float)
         acc = np.array([p["ATC_ACCEL_R_MAX"], p["ATC_ACCEL_P_MAX"], p["ATC_ACCEL_Y_MAX"]], dtype=float)
         return AcGains(
-            ang_p=v("ATC_ANG_{}_P"), rate_max_rad_s=np.where(rmax > 0, np.radians(rmax), math.inf),
+            ang_p=v("ATC_ANG_{}_P"), rate_limit_rad_s=np.where(rmax > 0, np.radians(rmax), math.inf),
             accel_max_rad_s2=np.radians(acc / 100.0), input_tc_s=float(p["ATC_INPUT_TC"]),
             rate_ff_enabled=bool(int(p["ATC_RATE_FF_ENAB"])),
             kp=v("ATC_RAT_{}_P"), ki=v("ATC_RAT_{}_I"), kd=v("ATC_RAT_{}_D"), kff=v("ATC_RAT_{}_FF"),
@@ -245,7 +245,7 @@ def _run_quat(att_target: np.ndarray, ang_vel_target: np.ndarray, q_body: np.nda
             out[i] = sqrt_controller(err[i], g.ang_p[i], min(max(a / 2.0, lim[0]), lim[1]), dt)
         else:
             out[i] = g.ang_p[i] * err[i]
-    out = np.clip(out, -g.rate_max_rad_s, g.rate_max_rad_s)  # ang_vel_limit (per axis)
+    out = np.clip(out, -g.rate_limit_rad_s, g.rate_limit_rad_s)  # ang_vel_limit (per axis)
     ff = q_rotate(q_mul(q_inv(q_body), att_target), ang_vel_target)
     scalar = 1.0
     if thrust_err > 2.0 * THRUST_ERROR_ANGLE_RAD:
@@ -293,7 +293,7 @@ def input_quaternion(q_sp: np.ndarray, rate_ff_body: np.ndarray, q_body: np.ndar
     :func:`input_rate_bf`. The target approaches ``q_sp`` with ``ATC_INPUT_TC``."""
     tgt = q_body.copy() if mem.att_target is None else mem.att_target
     tgt = _normalised(q_mul(tgt, q_from_axis_angle(mem.ang_vel_target * dt)))
-    ff = np.clip(rate_ff_body, -g.rate_max_rad_s, g.rate_max_rad_s)
+    ff = np.clip(rate_ff_body, -g.rate_limit_rad_s, g.rate_limit_rad_s)
     avt_in = q_rotate(q_sp, ff)
     if g.rate_ff_enabled:
         e = q_to_axis_angle(q_mul(q_inv(tgt), q_sp))
@@ -301,8 +301,8 @@ def input_quaternion(q_sp: np.ndarray, rate_ff_body: np.ndarray, q_body: np.ndar
         for i in range(3):
             want = avt_in[i] + sqrt_controller(math.remainder(e[i], 2 * math.pi), 1.0 / max(g.input_tc_s, 0.01),
                                                g.accel_max_rad_s2[i], dt)
-            if math.isfinite(g.rate_max_rad_s[i]):
-                want = min(max(want, -g.rate_max_rad_s[i]), g.rate_max_rad_s[i])
+            if math.isfinite(g.rate_limit_rad_s[i]):
+                want = min(max(want, -g.rate_limit_rad_s[i]), g.rate_limit_rad_s[i])
             avt[i] = _shape_ang_vel(mem.ang_vel_target[i], want, g.accel_max_rad_s2[i], dt, 0.0)
     else:
         tgt, avt = q_sp.copy(), avt_in

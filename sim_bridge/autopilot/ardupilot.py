@@ -287,7 +287,7 @@ class ArduCopterAutopilot(AutopilotBase):
         cos_tilt = max(0.5, 1.0 - 2.0 * (x * x + y * y))
         if not self.airborne and vz_up <= 0.0:
             return 0.0  # on the ground and not asked to climb: motors at idle
-        return float(np.clip(g.hover_thrust * (1.0 - a_down / self.g) / cos_tilt, 0.0, 1.0))
+        return float(np.clip(g.hover_thrust * (1.0 - a_down / self.gravity_m_s2) / cos_tilt, 0.0, 1.0))
 
     def _position_modes(self, g: PosGains, dt_s: float) -> tuple[np.ndarray, float]:
         vel_ff = np.zeros(3)
@@ -305,5 +305,5 @@ class ArduCopterAutopilot(AutopilotBase):
         if not self.airborne and not (self.mode in GUIDED_MODES and self.takeoff_z is not None):
             return np.array([math.cos(self.hold_yaw / 2), 0.0, 0.0, math.sin(self.hold_yaw / 2)]), 0.0
         q_sp, thrust, self.pos_mem = position_control(target, vel_ff, self._pos, self._vel, self.hold_yaw,
-                                                      g, self.pos_mem, dt_s, self.g)
+                                                      g, self.pos_mem, dt_s, self.gravity_m_s2)
         return q_sp, thrust

@@ -85,7 +85,7 @@ class AutopilotBase:
                  allocator: Allocator, gravity_m_s2: float, sysid: int, compid: int, mav_type: int):
         self.params = ParamStore(param_defs)
         self.alloc = allocator
-        self.g = gravity_m_s2
+        self.gravity_m_s2 = gravity_m_s2
         self.sysid, self.compid, self.mav_type = sysid, compid, mav_type
         self.mav = mavlink.MAVLink(None, sysid, compid)  # encoder only, never sends
         self.armed = False

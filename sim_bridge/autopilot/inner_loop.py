@@ -59,8 +59,8 @@ class InnerGains:
     rate_i: np.ndarray
     rate_d: np.ndarray
     rate_k: np.ndarray
-    int_lim: np.ndarray
-    rate_max_rad_s: np.ndarray
+    int_limit: np.ndarray
+    rate_limit_rad_s: np.ndarray
     gyro_cutoff_hz: float = 0.0
     dgyro_cutoff_hz: float = 0.0
 
@@ -71,8 +71,8 @@ class InnerGains:
         return InnerGains(
             att_p=v("MC_{}_P"), rate_p=v("MC_{}RATE_P"), rate_i=v("MC_{}RATE_I"),
             rate_d=v("MC_{}RATE_D"), rate_k=v("MC_{}RATE_K"),
-            int_lim=np.array([p["MC_RR_INT_LIM"], p["MC_PR_INT_LIM"], p["MC_YR_INT_LIM"]]),
-            rate_max_rad_s=np.radians(v("MC_{}RATE_MAX")),
+            int_limit=np.array([p["MC_RR_INT_LIM"], p["MC_PR_INT_LIM"], p["MC_YR_INT_LIM"]]),
+            rate_limit_rad_s=np.radians(v("MC_{}RATE_MAX")),
             gyro_cutoff_hz=p["IMU_GYRO_CUTOFF"], dgyro_cutoff_hz=p["IMU_DGYRO_CUTOFF"])
 
 
@@ -114,7 +114,7 @@ def rate_memory() -> RateMemory:
 def attitude_to_rates(q_sp: np.ndarray, q: np.ndarray, g: InnerGains) -> np.ndarray:
     qe = quat_mul(quat_conj(q), q_sp)
     s = 1.0 if qe[0] >= 0.0 else -1.0
-    return np.clip(2.0 * g.att_p * s * qe[1:], -g.rate_max_rad_s, g.rate_max_rad_s)
+    return np.clip(2.0 * g.att_p * s * qe[1:], -g.rate_limit_rad_s, g.rate_limit_rad_s)
 
 
 def rate_control(rate_sp: np.ndarray, rate: np.ndarray, g: InnerGains, mem: RateMemory,
@@ -134,7 +134,7 @@ def rate_control(rate_sp: np.ndarray, rate: np.ndarray, g: InnerGains, mem: Rate
     # PX4 RateControl::update order: the output uses the integral so far, then it integrates
     i_prev = mem.i_rate if integrate else np.zeros(3)
     out = g.rate_k * (g.rate_p * e + i_prev - g.rate_d * d)
-    i = np.clip(i_prev + g.rate_i * e * dt_s, -g.int_lim, g.int_lim) if integrate else np.zeros(3)
+    i = np.clip(i_prev + g.rate_i * e * dt_s, -g.int_limit, g.int_limit) if integrate else np.zeros(3)
     return np.clip(out, -1.0, 1.0), RateMemory(i, rate.copy(), gyro_delay, dgyro_delay)
 
 

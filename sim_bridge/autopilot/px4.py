@@ -234,7 +234,7 @@ class Px4Autopilot(AutopilotBase):
             yaw = sp.yaw_rad if math.isfinite(sp.yaw_rad) else self.hold_yaw
             q_sp, thrust, self.pos_mem = position_control(
                 sp.pos_ned_m if have_pos.any() else None, np.nan_to_num(sp.vel_ned_m_s), self._pos, self._vel,
-                yaw, PosGains.from_params(self.params), self.pos_mem, dt_s, self.g)
+                yaw, PosGains.from_params(self.params), self.pos_mem, dt_s, self.gravity_m_s2)
             if not self.airborne and thrust < 0.5 * self.params["MPC_THR_HOVER"]:
                 thrust = 0.0  # on the ground and not asked up
             rate_sp = attitude_to_rates(q_sp, q, gains)
@@ -268,7 +268,7 @@ class Px4Autopilot(AutopilotBase):
             target[2] = math.nan
             vel_ff[2] = self.params["MPC_LAND_SPEED"]
         q_sp, thrust, self.pos_mem = position_control(target, vel_ff, self._pos, self._vel, self.hold_yaw,
-                                                      pg, self.pos_mem, dt_s, self.g)
+                                                      pg, self.pos_mem, dt_s, self.gravity_m_s2)
         if not self.airborne and self.mode != (AUTO, AUTO_TAKEOFF):
             # landed: PX4 idles the motors until a takeoff (or a stick) asks for more
             return np.array([math.cos(self.hold_yaw / 2), 0.0, 0.0, math.sin(self.hold_yaw / 2)]), 0.0

@@ -59,14 +59,16 @@ def test_annb_flies_the_shortened_paper_mission_px4(tmp_path):
     assert flight["outcome"] == "landed and disarmed"
     m = res["controllers"]["annb"]["metrics"]["arm_motion"]
     assert m["x"]["rmse"] <= 0.015 and m["y"]["rmse"] <= 0.015, m
-    assert flight["loop_rate_hz_mean"] >= 200.0, flight  # autopilot time: one cycle per state
+    # one control cycle per state of the mission: in lockstep the autopilot-time period is exact
+    # (so its rate and jitter say nothing); what can fail is a state left unanswered
+    mission_s = flight["mission_end_autopilot_s"] - flight["mission_start_autopilot_s"]
+    assert flight["log_rows"] == flight["cycles"] >= 0.99 * mission_s * 250.0, flight
     # In lockstep the companion's stale cycles are wall-clock waits for the bridge (they measured
     # 10-19 % beside two CPU hogs, 7 % on CI), not lost state: the plant does not step until the
     # setpoint answering its state arrives. What would be lost is a plant step taken without one
     # (after 100 ms of wall time with no answer): bounded here, with 25 periods of margin.
     assert flight["bridge_steps_without_setpoint"] <= 0.01 * flight["cycles"], flight
     assert flight["bridge_lockstep_waits"] >= 0.9 * flight["cycles"], flight
-    assert flight["jitter_ms_p99"] <= 2.0
     assert any("OFFBOARD accepted" in e for e in flight["events"])
     pid, _, _ = _fly(tmp_path / "pid", "px4", "pid")
     mp = pid["controllers"]["pid"]["metrics"]["arm_motion"]

@@ -39,7 +39,7 @@ def test_default_parameters_are_the_firmwares():
     assert g.loop_hz == 400 and g.gyro_filter_hz == 20 and g.yaw_headroom == pytest.approx(0.2)
     # 110000 / 27000 cdeg/s^2
     assert_allclose(g.accel_max_rad_s2, np.radians([1100.0, 1100.0, 270.0]))
-    assert not np.isfinite(g.rate_max_rad_s).any()
+    assert not np.isfinite(g.rate_limit_rad_s).any()
 
 
 def test_compensation_gain_is_one_over_lift_max():
