@@ -50,13 +50,13 @@ class RateLoopModel:
     angle P through which an ArduCopter attitude target feeds back (0 for PX4, whose body-rate
     setpoint goes straight to the rate controller)."""
 
-    p: np.ndarray
-    i: np.ndarray
-    k: np.ndarray
-    int_limit: np.ndarray
-    torque_per_unit_nm: np.ndarray
+    p: np.ndarray  # normalised torque per rad/s of rate error (MC_*RATE_P, ATC_RAT_*_P)
+    i: np.ndarray  # normalised torque per rad of integrated rate error, i.e. per (rad/s) s
+    k: np.ndarray  # dimensionless multiplier of the PID's output (PX4's MC_*RATE_K; 1 on ArduCopter)
+    int_limit: np.ndarray  # normalised torque
+    torque_per_unit_nm: np.ndarray  # N m per unit normalised torque (the firmware's mixer)
     rate_limit_rad_s: np.ndarray
-    angle_p: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    angle_p: np.ndarray = field(default_factory=lambda: np.zeros(3))  # rad/s per rad of attitude error
 
     def rates_for_torque(self, rates_frd_rad_s: np.ndarray, torque_frd_nm: np.ndarray,
                          st: RateLoopState, dt_s: float) -> tuple[np.ndarray, RateLoopState]:
