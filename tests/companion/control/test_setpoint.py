@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
-from companion.control.setpoint import RateLoopModel, RateLoopState, attitude_for_rates
+from companion.control.setpoint import HoverThrustEstimate, RateLoopModel, RateLoopState, attitude_for_rates
 from companion.control.torque_path import (
     TorquePathError,
     ardupilot_torque_per_unit_nm,
@@ -137,3 +137,41 @@ def test_static_coupling_is_the_frozen_arms_weight_whatever_the_joints_did(hexa_
     # the paper form with the same joints moving differs by the motion terms
     moving_ff = coupling_feedforward(hexa_model, "paper", st, z3)
     assert np.linalg.norm(moving_ff.w0.torque_frd_nm - ff.w0.torque_frd_nm) > 1e-3
+
+
+def test_hover_thrust_estimate_converges_to_the_thrust_the_vehicle_needed():
+    """A vehicle that hovers (a_z = 0, level) on 0.50 of throttle when the seed says 0.45: the
+    estimate goes to 0.50 with its time constant, stays within its band, and ignores what says
+    nothing (motors idle, free fall)."""
+    g, dt = 9.81, 0.004
+    h = HoverThrustEstimate(0.45, 0.45, range_norm=0.2, tau_s=2.0)
+    for _ in range(int(2.0 / dt)):  # one time constant
+        h = h.update(0.50, 0.0, 0.0, g, dt)
+    assert h.hover_norm == pytest.approx(0.50 - 0.05 * math.exp(-1.0), abs=1e-3)
+    for _ in range(int(20.0 / dt)):
+        h = h.update(0.50, 0.0, 0.0, g, dt)
+    assert h.hover_norm == pytest.approx(0.50, abs=1e-4)
+    # climbing at 1 m/s^2 (NED: -1) on 0.55 needs (g + 1) / g of the hover thrust: 0.55 g / (g + 1)
+    for _ in range(int(30.0 / dt)):
+        h = h.update(0.55, -1.0, 0.0, g, dt)
+    assert h.hover_norm == pytest.approx(0.55 * g / (g + 1.0), abs=1e-4)
+    assert h.update(0.02, 0.0, 0.0, g, dt) is h  # motors idle: nothing learned
+    assert h.update(0.5, 8.0, 0.0, g, dt) is h  # near free fall: nothing learned
+    lo = HoverThrustEstimate(0.45, 0.45, range_norm=0.1)
+    for _ in range(int(60.0 / dt)):
+        lo = lo.update(0.9, 0.0, 0.0, g, dt)
+    assert lo.hover_norm == pytest.approx(0.55)  # the band's edge, not 0.9
+    assert HoverThrustEstimate(0.5, 0.5).normalised(2.0 * 9.81, 1.0, g) == 1.0  # twice hover: clipped
+
+
+def test_the_rate_mapping_clips_at_the_rate_limit_and_the_integrator_at_its_limit():
+    """The branches a nominal flight never reaches: a torque beyond what the rate limit allows
+    gives the limit, and the modelled integrator stops at its limit as the firmware's does."""
+    p, i, lim = np.full(3, 0.15), np.full(3, 0.2), np.full(3, 0.05)
+    rmax = np.radians([220.0, 220.0, 200.0])
+    model = RateLoopModel(p, i, np.ones(3), lim, np.full(3, 8.0), rmax)
+    w_sp, st = model.rates_for_torque(np.zeros(3), np.array([50.0, -50.0, 50.0]), RateLoopState.zero(), 0.004)
+    assert_allclose(w_sp, [rmax[0], -rmax[1], rmax[2]])
+    for _ in range(2000):  # a steady torque at the limit: the integrator winds to its limit, no further
+        w_sp, st = model.rates_for_torque(np.zeros(3), np.array([50.0, -50.0, 50.0]), st, 0.004)
+    assert_allclose(st.integ, [lim[0], -lim[1], lim[2]])
