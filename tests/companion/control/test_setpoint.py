@@ -8,7 +8,12 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
-from companion.control.setpoint import HoverThrustEstimate, RateLoopModel, RateLoopState, attitude_for_rates
+from companion.control.setpoint import (
+    HoverThrustEstimate,
+    RateLoopModel,
+    RateLoopState,
+    attitude_for_rates,
+)
 from companion.control.torque_path import (
     TorquePathError,
     ardupilot_torque_per_unit_nm,
