@@ -99,26 +99,6 @@ def tilt_rad(rpy_rad: np.ndarray) -> float:
     return math.acos(max(-1.0, min(1.0, math.cos(rpy_rad[0]) * math.cos(rpy_rad[1]))))
 
 
-#: WGS-84 equatorial radius (m); the flat-earth conversions below are accurate to < 1 mm
-#: within a few hundred metres of the origin, the scale of a bench or SITL flight.
-EARTH_RADIUS_M = 6_378_137.0
-
-
-def geodetic_from_ned(pos_ned_m: np.ndarray, origin_lat_deg: float, origin_lon_deg: float,
-                      origin_alt_m: float) -> tuple[float, float, float]:
-    """Local NED position (3,) m about an origin -> (lat deg, lon deg, alt m above MSL),
-    flat-earth (tangent plane) approximation."""
-    n, e, d = float(pos_ned_m[0]), float(pos_ned_m[1]), float(pos_ned_m[2])
-    lat = origin_lat_deg + math.degrees(n / EARTH_RADIUS_M)
-    lon = origin_lon_deg + math.degrees(e / (EARTH_RADIUS_M * math.cos(math.radians(origin_lat_deg))))
-    return lat, lon, origin_alt_m - d
-
-
-def isa_pressure_hpa(alt_msl_m: float) -> float:
-    """International Standard Atmosphere static pressure (hPa) at an altitude (m, < 11 km)."""
-    return 1013.25 * (1.0 - 2.25577e-5 * alt_msl_m) ** 5.25588
-
-
 def rotvec_from_R(R: np.ndarray) -> np.ndarray:
     """Rotation vector (3,) rad of the rotation matrix R (3, 3): axis x angle, angle in [0, pi)."""
     c = max(-1.0, min(1.0, (float(np.trace(R)) - 1.0) / 2.0))

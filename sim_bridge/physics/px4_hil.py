@@ -23,11 +23,8 @@ import numpy as np  # noqa: E402
 from pymavlink.dialects.v20 import common as mavlink  # noqa: E402
 
 from companion.estimation.types import VehicleMeasurement  # noqa: E402
-from companion.model.frames import (  # noqa: E402
-    R_ned2frd,
-    geodetic_from_ned,
-    isa_pressure_hpa,
-)
+from companion.model.frames import R_ned2frd  # noqa: E402
+from sim_bridge.physics.geodesy import geodetic_from_ned, isa_pressure_hpa  # noqa: E402
 
 #: acc, gyro, mag (x, y, z each), abs pressure, diff pressure, pressure alt, temperature
 HIL_SENSOR_ALL_FIELDS = 0x1FFF
