@@ -675,6 +675,7 @@ class OffboardApp:
         t_stream0 = None
         t_wait0, t_wait_said = None, -math.inf  # the wait for a complete state, and its last word
         t_pose_said = None
+        pose_fails = 0  # consecutive failed arm cycles on the way to the start pose
         while True:
             # ---- wait for fresh state
             if await self._wait_state(link, assembler, n_seen, phase) == "lost":
@@ -711,8 +712,20 @@ class OffboardApp:
                 n_stream += 1
                 if arm is not None and not arm_ready:
                     q0 = np.array(ms.arm_start_q_rad)
-                    await arm.command(q0)
-                    r = await arm.read_state()
+                    try:
+                        await arm.command(q0)
+                        r = await arm.read_state()
+                    except (DxlError, TransportError) as exc:
+                        # a missed reply on the bus before take-off: retried next cycle, as in
+                        # flight; as many in a row as make an arm fault in flight abort the flight
+                        pose_fails += 1
+                        if pose_fails >= sf.arm_fault_cycles:
+                            raise FlightAborted(f"arm bus on the way to the start pose, {pose_fails} cycles "
+                                                f"in a row: {exc}") from exc
+                        self._event(f"arm bus on the way to the start pose: {exc} (retrying)")
+                        _send_idle(link, meas.t_s)
+                        continue
+                    pose_fails = 0
                     arm_ready = bool(np.all(np.abs(r.q_rad - q0) < 0.03))
                     if arm_ready:
                         last_reading = r

@@ -144,3 +144,28 @@ def test_a_land_that_never_disarms_ends_in_the_companions_own_disarm(tmp_path):
     assert flight["outcome"].startswith("landed and disarmed by the companion"), flight["outcome"]
     assert "5 s after touch-down" in flight["forced_disarm"]
     assert any(e.startswith("disarming: on the ground") for _, e in flight["safety_events"])
+
+
+@pytest.mark.parametrize("silent_s, lands", [(0.006, True), (None, False)], ids=["a missed reply", "a dead bus"])
+def test_the_arm_bus_before_take_off_retries_a_missed_reply_and_aborts_on_a_dead_bus(tmp_path, silent_s, lands):
+    """All four joints stop answering just after the arm's start-up, on the way to the start
+    pose: one or two missed cycles are retried and the flight goes on (a loaded machine's
+    virtual servos missed one reply and the whole flight aborted); as many in a row as make an
+    arm fault in flight (safety.arm_fault_cycles) abort it, saying why, before take-off."""
+    faults = tmp_path / "f.yaml"
+    dur = f", duration_s: {silent_s}" if silent_s is not None else ""
+    faults.write_text("name: dxl_silent_at_start\nseed: 1\nfaults:\n"
+                      f"  - {{kind: dxl_silent, start_s: 0.05, ids: [11, 12, 13, 14]{dur}}}\n")
+    if lands:
+        res, flight, _ = _fly(tmp_path, "px4", "annb", ("--faults", str(faults)))
+        assert flight["outcome"] == "landed and disarmed", flight["outcome"]
+        retried = [e for e in flight["events"] if e.startswith("arm bus on the way to the start pose")]
+        assert 1 <= len(retried) < 3 and "(retrying)" in retried[0], flight["events"]
+        assert any(e.startswith("arm at start pose") for e in flight["events"])
+        return
+    with pytest.raises(AssertionError) as err:  # _fly asserts a zero exit status
+        _fly(tmp_path, "px4", "annb", ("--faults", str(faults)))
+    flight = json.loads((tmp_path / "flight" / "flight.json").read_text())
+    assert flight["outcome"].startswith("aborted: arm bus on the way to the start pose, 3 cycles in a row"), \
+        flight["outcome"]
+    assert flight["cycles"] == 0 and flight["airborne_mission_s"] is None, str(err.value)[-500:]
