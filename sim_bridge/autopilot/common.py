@@ -7,7 +7,6 @@ semantics and control. No I/O here: messages in, messages out.
 from __future__ import annotations
 
 import math
-import struct
 from collections import deque
 from dataclasses import dataclass
 
@@ -15,8 +14,9 @@ import numpy as np
 from pymavlink.dialects.v20 import common as mavlink
 
 from companion.model.frames import quat_wxyz_from_rpy
+from sim_bridge.autopilot import param_protocol
 from sim_bridge.autopilot.inner_loop import Allocator, pos_memory, rate_memory
-from sim_bridge.autopilot.params import ParamDef, ParamError, ParamStore
+from sim_bridge.autopilot.params import ParamDef, ParamStore
 from sim_bridge.plant.plant import PlantState
 
 ACK = mavlink.MAV_RESULT_ACCEPTED
@@ -356,44 +356,23 @@ class AutopilotBase:
     PARAM_BYTEWISE = False
 
     def _param_value(self, name: str):
-        d = self.params.defs[name]
-        v = self.params[name]
-        if self.PARAM_BYTEWISE and d.ptype == mavlink.MAV_PARAM_TYPE_INT32:
-            v = struct.unpack("<f", struct.pack("<i", int(v)))[0]
-        return self.mav.param_value_encode(name.encode(), v, d.ptype,
-                                           len(self.params.names), self.params.index(name))
+        return param_protocol.param_value(self.mav, self.params, name, self.PARAM_BYTEWISE)
+
+    def _param_reply(self, replies: list, error: str | None) -> list:
+        if error is None:
+            return replies
+        self.counters["param_errors"] += 1
+        return [self._text(mavlink.MAV_SEVERITY_WARNING, error), *replies]
 
     def _on_param_read(self, msg) -> list:
         if not self._for_me(msg):
             return []
-        name = msg.param_id.rstrip("\x00") if isinstance(msg.param_id, str) else msg.param_id.decode().rstrip("\x00")
-        if msg.param_index >= 0:
-            if msg.param_index >= len(self.params.names):
-                self.counters["param_errors"] += 1
-                return [self._text(mavlink.MAV_SEVERITY_WARNING, f"param index {msg.param_index} out of range")]
-            name = self.params.names[msg.param_index]
-        if name not in self.params.defs:
-            self.counters["param_errors"] += 1
-            return [self._text(mavlink.MAV_SEVERITY_WARNING, f"unknown parameter {name}")]
-        return [self._param_value(name)]
+        return self._param_reply(*param_protocol.param_read(self.mav, self.params, msg, self.PARAM_BYTEWISE))
 
     def _on_param_set(self, msg) -> list:
         if not self._for_me(msg):
             return []
-        name = msg.param_id.rstrip("\x00") if isinstance(msg.param_id, str) else msg.param_id.decode().rstrip("\x00")
-        value = float(msg.param_value)
-        d = self.params.defs.get(name)
-        if self.PARAM_BYTEWISE and d is not None and d.ptype == mavlink.MAV_PARAM_TYPE_INT32:
-            value = float(struct.unpack("<i", struct.pack("<f", value))[0])
-        try:
-            self.params.set(name, value)
-        except ParamError as exc:
-            self.counters["param_errors"] += 1
-            out = [self._text(mavlink.MAV_SEVERITY_WARNING, str(exc))]
-            if name in self.params.defs:
-                out.append(self._param_value(name))  # the unchanged value, as PX4 replies
-            return out
-        return [self._param_value(name)]
+        return self._param_reply(*param_protocol.param_set(self.mav, self.params, msg, self.PARAM_BYTEWISE))
 
     def gyro_frd_rad_s(self, st: PlantState) -> np.ndarray:
         """The gyro the firmware's rate loop runs on: its IMU's sample (the estimate's rates),
