@@ -24,8 +24,6 @@ import logging
 import math
 import os
 import time
-from collections import deque
-from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -45,16 +43,13 @@ from companion.control.torque_id import (
     TorqueIdMemory,
     torque_id_report,
 )
-from companion.control.torque_path import (
-    TorquePathError,
-    ardupilot_torque_per_unit_nm,
-    px4_torque_per_unit_nm,
-)
 from companion.control.types import ControllerFault, Reference
 from companion.control_cycle import CycleInputs, CycleMemory, CycleParams, control_cycle
 from companion.estimation.estimator import estimator_initial_memory
 from companion.estimation.types import JointMeasurement
-from companion.flight_log import Histogram, LogWriterError, ParquetFlightLog
+from companion.firmware_params import SPOOL_MARGIN_S, FirmwareParamsError, read_torque_path
+from companion.flight_log import LogWriterError, ParquetFlightLog
+from companion.flight_record import LOG_COLUMNS, SATURATION_NAMES, FlightSummary, log_row
 from companion.link.mav import CommandRefused, LinkError, MavLink, mavlink
 from companion.link.modes import (
     CopterMode,
@@ -76,7 +71,6 @@ from companion.model.frames import (
     tilt_rad,
 )
 from companion.supervisor import (
-    Saturation,
     SupervisedMemory,
     Supervisor,
 )
@@ -86,21 +80,8 @@ log = logging.getLogger(__name__)
 AUTOPILOT_BASELINE = "autopilot"
 STATE_MSGS = (mavlink.MAVLINK_MSG_ID_ATTITUDE_QUATERNION, mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED,
               mavlink.MAVLINK_MSG_ID_HIGHRES_IMU)
-LOG_COLUMNS = ("t_ap_s", "t_mission_s", "phase", "controller", "x_m", "y_m", "z_m", "vx_m_s", "vy_m_s", "vz_m_s",
-               "roll_rad", "pitch_rad", "yaw_rad", "p_frd_rad_s", "q_frd_rad_s", "r_frd_rad_s", "ref_x_m", "ref_y_m", "ref_z_m",
-               "roll_d_rad", "pitch_d_rad", "yaw_d_rad", "thrust_n", "tau_x_nm", "tau_y_nm", "tau_z_nm",
-               "thrust_norm", "p_sp_rad_s", "q_sp_rad_s", "r_sp_rad_s", "tau_dis_x_nm", "tau_dis_y_nm",
-               "tau_dis_z_nm", "nn_x", "nn_y", "nn_z", "nn_phi", "nn_theta", "nn_psi", "nn_weight_norm", "q1_rad", "q2_rad",
-               "q3_rad", "q4_rad", "q1_goal_rad", "q2_goal_rad", "q3_goal_rad", "q4_goal_rad",
-               "hover_norm", "saturation", "period_ms", "compute_ms", "tq_gain_x", "tq_gain_y", "tq_gain_z",
-               "tq_real_x_nm", "tq_real_y_nm", "tq_real_z_nm", "tau_ask_x_nm", "tau_ask_y_nm", "tau_ask_z_nm",
-               "ap_integ_x", "ap_integ_y", "ap_integ_z", "ap_lead_x_rad", "ap_lead_y_rad", "ap_lead_z_rad",
-               "tau_exc_x_nm", "tau_exc_y_nm", "tau_exc_z_nm")
-ZERO3 = (0.0, 0.0, 0.0)
 #: fault drills the companion can run on itself (``companion fly --drill KIND:T``)
 DRILLS = ("nn_nan", "arm_silent")
-#: (bit, name) of each limit, for the per-limit counts (an enum walk per cycle costs more)
-SATURATION_NAMES = tuple((b, b.name.lower()) for b in Saturation if b)
 #: a wait before the flight (the autopilot's estimator, the arm's start pose) longer than this says
 #: what it waits for, and again as often (s)
 WAIT_PROGRESS_S = 5.0
@@ -110,10 +91,6 @@ WAIT_PROGRESS_S = 5.0
 WAKE_MARGIN_S = 1.5e-3
 #: EXTENDED_SYS_STATE rate asked for (Hz): the firmware's land state gates the rate-integrator model
 LAND_STATE_RATE_HZ = 20.0
-#: ArduCopter/config.h ARMING_DELAY_SEC: motors held off this long after arming (compile time)
-ARDUCOPTER_ARMING_DELAY_S = 2.0
-#: waited past the firmware's own spool-up time before the mission clock starts
-SPOOL_MARGIN_S = 0.5
 #: the vehicle counts as airborne once it is this far above its start point (m); before that
 #: the controllers' integrators and network weights are held (a ground reaction is not a
 #: disturbance to learn)
@@ -127,32 +104,6 @@ LANDED_DISARM_AFTER_S, LAND_TIMEOUT_S = 5.0, 60.0
 FORCE_DISARM_MAGIC = 21196.0
 
 
-def _log_row(meas, tm: float, phase: str, controller: str, ref: Reference, out, thrust_norm: float,
-             rates_sp: np.ndarray, q_rad: np.ndarray, goal_q: np.ndarray, hover_norm: float, saturation: int,
-             period_ms: float, compute_ms: float, tq_gain=(1.0, 1.0, 1.0), tq_real_nm=(0.0, 0.0, 0.0),
-             asked_nm=(0.0, 0.0, 0.0), ap_state=None, excitation_nm=(0.0, 0.0, 0.0)) -> list:
-    """One row of LOG_COLUMNS, in its order. ``out`` None (the autopilot baseline: no controller
-    runs): its columns are zero. tq_gain (3,): the torque-path gain applied
-    (:mod:`companion.control.torque_id`); tq_real_nm (3,): the torque the motion implied;
-    asked_nm (3,): the torque asked of the firmware's rate loop (N m, after torque_scale and the
-    identified gain); ap_state: the companion's model of that loop (:class:`RateLoopState`: its
-    integrator, normalised, and ArduCopter's attitude-target lead, rad); excitation_nm (3,): the
-    mission's torque excitation, part of asked_nm."""
-    z3 = (0.0, 0.0, 0.0)
-    if out is None:
-        ctrl = [*z3, 0.0, *z3]
-        dis, nn, wn = z3, [0.0] * 6, 0.0
-    else:
-        ctrl = [*out.rpy_desired_rad, out.thrust_n, *out.torque_frd_nm]
-        dis = out.coupling.torque_frd_nm if out.coupling is not None else z3
-        nn, wn = out.nn_output, float(np.max(out.nn_weight_norm))
-    return [meas.t_s, tm, phase, controller, *meas.pos_ned_m, *meas.vel_ned_m_s, *meas.rpy_rad,
-            *meas.rates_frd_rad_s, *ref.pos_ned_m, *ctrl, thrust_norm, *rates_sp, *dis, *nn, wn, *q_rad,
-            *goal_q, hover_norm, saturation, period_ms, compute_ms, *tq_gain, *tq_real_nm, *asked_nm,
-            *(ap_state.integ if ap_state is not None else ZERO3),
-            *(ap_state.angle_err_rad if ap_state is not None else ZERO3), *excitation_nm]
-
-
 class FlightAborted(RuntimeError):
     pass
 
@@ -164,57 +115,6 @@ def _send_idle(link: MavLink, t_ap_s: float, thrust_norm: float = 0.0) -> None:
     link.send(link.mav.set_attitude_target_encode(
         int(t_ap_s * 1000), link.target_system, link.target_component,
         mavlink.ATTITUDE_TARGET_TYPEMASK_ATTITUDE_IGNORE, [1.0, 0, 0, 0], 0.0, 0.0, 0.0, thrust_norm))
-
-
-@dataclass
-class FlightSummary:
-    controller: str
-    dialect: str
-    outcome: str = "not started"
-    cycles: int = 0
-    stale_cycles: int = 0
-    stale_before_flight: int = 0  # state incomplete or old before arming (estimator settling)
-    mission_start_ap_s: float | None = None
-    mission_end_ap_s: float | None = None
-    period_ms: Histogram = field(default_factory=Histogram)  # autopilot-time period between cycles
-    wall_period_ms: Histogram = field(default_factory=Histogram)  # wall-clock period between cycles
-    compute_ms: Histogram = field(default_factory=Histogram)
-    events: list = field(default_factory=list)
-    #: (autopilot time s, text) of the safety events, for the fault report
-    safety_events: list = field(default_factory=list)
-    saturated_cycles: int = 0  # cycles with any limit hit
-    airborne_mission_s: float | None = None  # mission time the vehicle first left the ground
-    forced_disarm: str | None = None  # why the companion disarmed the vehicle itself after LAND
-    #: cycles each limit was hit in (a cycle can hit several)
-    saturation_cycles: dict = field(default_factory=lambda: {name: 0 for _, name in SATURATION_NAMES})
-    stale_episodes: int = 0  # times the state went stale (> link_stale_periods) in the mission
-    #: (autopilot time of the last state, ms without state when declared stale), newest 1000
-    stale_detections: deque = field(default_factory=lambda: deque(maxlen=1000))
-    log_rows: int = 0
-    nn_weight_bound_ratio_max: float = 0.0  # max over cycles and channels of |W_c| / bound_c
-    counters: dict = field(default_factory=dict)
-    torque_id: dict = field(default_factory=dict)  # what the torque-path identification found
-
-    def as_dict(self) -> dict:
-        p, c, w = self.period_ms, self.compute_ms, self.wall_period_ms
-        return {"controller": self.controller, "dialect": self.dialect, "outcome": self.outcome,
-                "cycles": self.cycles, "stale_cycles": self.stale_cycles,
-                "stale_before_flight": self.stale_before_flight, "log_rows": self.log_rows,
-                "saturated_cycles": self.saturated_cycles, "airborne_mission_s": self.airborne_mission_s,
-                "forced_disarm": self.forced_disarm, "saturation_cycles": dict(self.saturation_cycles),
-                "stale_episodes": self.stale_episodes,
-                "stale_detections": list(self.stale_detections), "nn_weight_bound_ratio_max": self.nn_weight_bound_ratio_max,
-                "mission_start_autopilot_s": self.mission_start_ap_s,
-                "mission_end_autopilot_s": self.mission_end_ap_s,
-                "loop_rate_hz_mean": float(1e3 / p.mean) if p.mean > 0 else None,
-                "period_ms_p50": p.percentile(50), "period_ms_p99": p.percentile(99), "period_ms_max": p.max,
-                "wall_period_ms_max": w.max,
-                "jitter_ms_p99": p.jitter_percentile(99),
-                "compute_ms_p50": c.percentile(50), "compute_ms_p99": c.percentile(99),
-                "wall_period_ms_p50": w.percentile(50), "wall_period_ms_p99": w.percentile(99),
-                "wall_jitter_ms_p99": w.jitter_percentile(99),
-                "safety_events": self.safety_events, "counters": self.counters, "torque_id": self.torque_id,
-                "events": self.events}
 
 
 class OffboardApp:
@@ -317,89 +217,24 @@ class OffboardApp:
                                                              f"companion: {text}".encode()[:50]))
 
     async def _rate_model(self, link: MavLink) -> RateLoopModel:
-        """The firmware's rate loop and mixer, from its own parameters: gains, limits, and the
-        geometry its mixer uses (PX4 ``CA_ROTORn_*``, ArduPilot ``FRAME_CLASS / FRAME_TYPE``).
-        Firmware settings the mapping cannot invert are reported (and kept in flight.json)."""
-        async def read(names):
-            return np.array([await link.read_param(n) for n in names])
-
-        rot = self.cfg.vehicle.rotors
-        tmax, km = rot.max_thrust_per_rotor_n, rot.torque_coeff_nm_per_rad2_s2 / rot.thrust_coeff_n_per_rad2_s2
-        angle_p = np.zeros(3)
-        cautions = []
-        if self.cfg.dialect == "px4":
-            ax = ("ROLL", "PITCH", "YAW")
-            p = await read([f"MC_{a}RATE_P" for a in ax])
-            i = await read([f"MC_{a}RATE_I" for a in ax])
-            k = await read([f"MC_{a}RATE_K" for a in ax])
-            lim = await read(["MC_RR_INT_LIM", "MC_PR_INT_LIM", "MC_YR_INT_LIM"])
-            rmax = np.radians(await read([f"MC_{a}RATE_MAX" for a in ax]))
-            n = int(await link.read_param("CA_ROTOR_COUNT"))
-            if n != rot.count:
-                raise FlightAborted(f"PX4 CA_ROTOR_COUNT {n}, the vehicle file {self.cfg.vehicle.source} has {rot.count} rotors")
-            geo = await read([f"CA_ROTOR{j}_{c}" for j in range(n) for c in ("PX", "PY", "KM")])
-            geo = geo.reshape(n, 3)
-            g = px4_torque_per_unit_nm(geo[:, :2], geo[:, 2], tmax, km_phys_m=km)
-            self.firmware_facts["mixer"] = f"PX4 pseudo-inverse over CA_ROTOR0..{n - 1}"
-            cutoff = await link.read_param("MC_YAW_TQ_CUTOFF")
-            if cutoff > 0:
-                cautions.append(f"MC_YAW_TQ_CUTOFF {cutoff:g} Hz low-passes the yaw torque: yaw torque lags")
-        else:
-            ax = ("RLL", "PIT", "YAW")
-            p = await read([f"ATC_RAT_{a}_P" for a in ax])
-            i = await read([f"ATC_RAT_{a}_I" for a in ax])
-            k = np.ones(3)
-            lim = await read([f"ATC_RAT_{a}_IMAX" for a in ax])
-            # AC_AttitudeControl.cpp ang_vel_limit(): ATC_RATE_R/P/Y_MAX deg/s, 0 = no limit; the
-            # companion's own safety limit (max_rates_rad_s) still applies
-            rmax = np.radians(await read([f"ATC_RATE_{a}_MAX" for a in ("R", "P", "Y")]))
-            rmax = np.where(rmax > 0, rmax, np.inf)
-            angle_p = await read([f"ATC_ANG_{a}_P" for a in ax])
-            fc, ft = int(await link.read_param("FRAME_CLASS")), int(await link.read_param("FRAME_TYPE"))
-            try:
-                g = ardupilot_torque_per_unit_nm(fc, ft, rot.arm_length_m, km, tmax)
-            except TorquePathError as exc:
-                raise FlightAborted(str(exc)) from exc
-            self.firmware_facts["mixer"] = f"ArduPilot matrix, FRAME_CLASS {fc} FRAME_TYPE {ft}"
-            acc = await read([f"ATC_ACCEL_{a}_MAX" for a in ("R", "P", "Y")])
-            if acc.any():
-                cautions.append(f"ATC_ACCEL_R/P/Y_MAX {acc.tolist()} shape the body-rate input: torque lags")
-            flte = await link.read_param("ATC_RAT_YAW_FLTE")
-            if flte > 0:
-                cautions.append(f"ATC_RAT_YAW_FLTE {flte:g} Hz low-passes the yaw rate error: yaw torque lags")
-            spin = await read(["MOT_SPIN_MIN", "MOT_SPIN_MAX", "MOT_THST_EXPO"])
-            if not np.allclose(spin, (0.0, 1.0, 1.0), atol=1e-3):
-                cautions.append(f"MOT_SPIN_MIN/MAX, MOT_THST_EXPO {spin.tolist()}: the thrust curve is not "
-                                f"linear in thrust for a thrust-squared rotor")
-        if self.cfg.dialect == "px4":
-            # Commander: COM_SPOOLUP_TIME, the time after arming before the motors may lift off
-            self.spool_s = float(await link.read_param("COM_SPOOLUP_TIME"))
-        else:
-            # ArduCopter/motors.cpp: no motor output for ARMING_DELAY_SEC (2 s, ArduCopter/config.h,
-            # not a parameter) after arming; then GUIDED spools up over MOT_SPOOL_TIME once a
-            # positive thrust is asked (mode_guided.cpp, land_complete && positive thrust)
-            self.spool_s = ARDUCOPTER_ARMING_DELAY_S + float(await link.read_param("MOT_SPOOL_TIME"))
-        self.spool_s += SPOOL_MARGIN_S
-        hover_name = "MPC_THR_HOVER" if self.cfg.dialect == "px4" else "MOT_THST_HOVER"
-        self.autopilot_hover = await link.read_param(hover_name)
-        # the rate limits a setpoint meets: the firmware's and the companion's own, the lower
-        self.firmware_facts["rate_limits_rad_s"] = np.minimum(
-            rmax, np.asarray(self.cfg.safety.max_rates_frd_rad_s, dtype=float)).tolist()
-        self.firmware_facts.update({"rate_p": p.tolist(), "rate_i": i.tolist(), "rate_k": k.tolist(),
-                                    "torque_per_unit_nm": np.round(g, 5).tolist(), "angle_p": angle_p.tolist(),
-                                    hover_name: self.autopilot_hover, "cautions": cautions})
-        self._event(f"rate-loop model from the autopilot's parameters: P {np.round(p, 4).tolist()} I "
-                    f"{np.round(i, 4).tolist()} K {k.tolist()}; {self.firmware_facts['mixer']}: "
-                    f"{np.round(g, 3).tolist()} N m per unit torque; {hover_name} = {self.autopilot_hover:.3f}")
-        for c in cautions:
+        """The firmware's rate loop and mixer, from its own parameters
+        (:func:`companion.firmware_params.read_torque_path`), with its facts and cautions kept."""
+        try:
+            tp = await read_torque_path(link, self.cfg)
+        except FirmwareParamsError as exc:
+            raise FlightAborted(str(exc)) from exc
+        self.spool_s, self.autopilot_hover, self.att_p = tp.spool_s, tp.autopilot_hover, tp.attitude_p
+        self.firmware_facts.update(tp.facts)
+        m = tp.rate_model
+        self._event(f"rate-loop model from the autopilot's parameters: P {np.round(m.p, 4).tolist()} I "
+                    f"{np.round(m.i, 4).tolist()} K {m.k.tolist()}; {tp.facts['mixer']}: "
+                    f"{np.round(m.torque_per_unit_nm, 3).tolist()} N m per unit torque; "
+                    f"{tp.hover_param} = {tp.autopilot_hover:.3f}")
+        for c in tp.cautions:
             self._event(f"caution: {c}")
-        if self.cfg.setpoint_mode == "attitude":
-            names = ([f"MC_{a}_P" for a in ("ROLL", "PITCH", "YAW")] if self.cfg.dialect == "px4"
-                     else [f"ATC_ANG_{a}_P" for a in ("RLL", "PIT", "YAW")])
-            self.att_p = await read(names)
-            self._event(f"attitude P from the autopilot: {self.att_p.tolist()}")
-            angle_p = np.zeros(3)  # the attitude setpoint is built from the vehicle's own attitude each cycle
-        return RateLoopModel(p, i, k, lim, g, rmax, angle_p)
+        if tp.attitude_p is not None:
+            self._event(f"attitude P from the autopilot: {tp.attitude_p.tolist()}")
+        return m
 
     def _supervisor_for(self, payload_kg: float) -> Supervisor:
         """The controllers with the companion's model carrying the declared payload."""
@@ -857,7 +692,7 @@ class OffboardApp:
                     self.summary.period_ms.add(p_ms)
                 t_prev_cycle = meas.t_s
                 self.summary.cycles += 1
-                self.log.write(_log_row(meas, tm, "autopilot", "autopilot", ref, None, 0.0, np.zeros(3),
+                self.log.write(log_row(meas, tm, "autopilot", "autopilot", ref, None, 0.0, np.zeros(3),
                                         jm.q_rad, goal_q, cmem.hover.hover_norm, 0, p_ms, (self.clock() - t0) * 1e3))
                 continue
             if self._drill_due("nn_nan", tm) and hasattr(cmem.supervised.mem, "W"):
@@ -910,7 +745,7 @@ class OffboardApp:
             if res.nn_weight_bound_ratio is not None:  # |W_c| / bound_c: <= 1 while the projection holds
                 self.summary.nn_weight_bound_ratio_max = max(self.summary.nn_weight_bound_ratio_max,
                                                              res.nn_weight_bound_ratio)
-            self.log.write(_log_row(meas, tm, phase, cmem.supervised.active, ref, out, thrust_norm, rates_sp, jm.q_rad,
+            self.log.write(log_row(meas, tm, phase, cmem.supervised.active, ref, out, thrust_norm, rates_sp, jm.q_rad,
                                     goal_q, cmem.hover.hover_norm, int(sat), p_ms, compute_ms, cmem.torque_id.gain,
                                     y_nm, asked_nm, cmem.rate_loop, excitation))
         self.summary.torque_id = torque_id_report(tid_p, cmem.torque_id, period)

@@ -307,8 +307,8 @@ def log_and_sweep_figures() -> dict:
     import os
     import tempfile
 
-    from companion.app import LOG_COLUMNS
     from companion.flight_log import ParquetFlightLog
+    from companion.flight_record import LOG_COLUMNS
     from companion.sweep import SweepSpec, run_runs
 
     n_num = len(LOG_COLUMNS) - 4  # after t_ap_s, t_mission_s, phase, controller

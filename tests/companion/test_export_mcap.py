@@ -13,9 +13,9 @@ import pytest
 from mcap.reader import make_reader
 from numpy.testing import assert_allclose
 
-from companion.app import LOG_COLUMNS
 from companion.export_mcap import TOPICS
 from companion.flight_log import ParquetFlightLog, read_flight_log
+from companion.flight_record import LOG_COLUMNS
 from tests.companion.fwlog.logwriters import ULogWriter
 
 N = 600  # rows, 250 Hz from t = 1 s

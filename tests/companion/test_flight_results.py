@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
-from companion.app import LOG_COLUMNS
 from companion.flight_log import ParquetFlightLog
+from companion.flight_record import LOG_COLUMNS
 from companion.flight_results import flight_metrics, setpoint_quality
 
 

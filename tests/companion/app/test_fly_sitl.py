@@ -78,8 +78,8 @@ def test_annb_flies_the_shortened_paper_mission_px4(tmp_path):
 def test_autopilot_baseline_flies_and_logs_every_column(tmp_path):
     """The baseline (the autopilot's own position hold; the companion only moves the arm and
     logs) writes the same log columns as a controller flight."""
-    from companion.app import LOG_COLUMNS
     from companion.flight_log import read_flight_log
+    from companion.flight_record import LOG_COLUMNS
 
     res, flight, _ = _fly(tmp_path, "px4", "autopilot")
     assert flight["outcome"] == "landed and disarmed"

@@ -15,10 +15,10 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
-from companion.app import LOG_COLUMNS
 from companion.app_config import load_companion_config
 from companion.config.vehicle import load_vehicle
 from companion.flight_log import read_flight_log
+from companion.flight_record import LOG_COLUMNS
 from companion.mission.plan import load_plan
 from companion.model.arm import build_vehicle_model
 from companion.preflight import preflight, table
