@@ -31,6 +31,7 @@ import numpy as np
 from arm_driver.bus import DxlError
 from arm_driver.manipulator import ArmFaultError, JointLimitError
 from arm_driver.transport import TransportError
+from companion import commander
 from companion.app_config import CompanionConfig
 from companion.arm_worker import ArmResult, ArmWorker
 from companion.control.controller import Controller
@@ -53,7 +54,6 @@ from companion.flight_record import LOG_COLUMNS, SATURATION_NAMES, FlightSummary
 from companion.link.mav import CommandRefused, LinkError, MavLink, mavlink
 from companion.link.modes import (
     CopterMode,
-    Px4Auto,
     Px4Main,
     copter_mode_name,
     px4_mode_name,
@@ -100,8 +100,6 @@ ARMING_WAIT_S = 120.0  # s of autopilot time the mode and arming are retried whi
 LANDED_HEIGHT_M, LANDED_SPEED_M_S = 0.15, 0.2
 #: ... for this long and still armed: disarm (then force it); or past this, whatever the state
 LANDED_DISARM_AFTER_S, LAND_TIMEOUT_S = 5.0, 60.0
-#: MAV_CMD_COMPONENT_ARM_DISARM param2 that forces a disarm (MAVLink common.xml)
-FORCE_DISARM_MAGIC = 21196.0
 
 
 class FlightAborted(RuntimeError):
@@ -438,27 +436,13 @@ class OffboardApp:
         ms = self.mission
         if self.baseline:
             alt = float(-ms.takeoff.p1[2]) if ms.takeoff is not None else 1.0
-            if self.cfg.dialect == "px4":
-                link.send(link.mav.param_set_encode(link.target_system, link.target_component,
-                                                    b"MIS_TAKEOFF_ALT", alt, mavlink.MAV_PARAM_TYPE_REAL32))
-                if abs(await link.read_param("MIS_TAKEOFF_ALT") - alt) > 1e-3:
-                    raise FlightAborted("MIS_TAKEOFF_ALT could not be set")
-                await link.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1)
-                await link.command(mavlink.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, math.nan, math.nan, math.nan, math.nan)
-                self._event("baseline: armed, AUTO.TAKEOFF; the autopilot holds position")
-            else:
-                await link.command(mavlink.MAV_CMD_DO_SET_MODE, 1, CopterMode.GUIDED)
-                await link.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1)
-                await link.command(mavlink.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, alt)
-                self._event(f"baseline: armed, GUIDED take-off to {alt:.2f} m; the autopilot holds position")
+            try:
+                self._event(await commander.baseline_takeoff(link, self.cfg.dialect, alt))
+            except commander.CommanderError as exc:
+                raise FlightAborted(str(exc)) from exc
             return
-        if self.cfg.dialect == "px4":
-            await link.command(mavlink.MAV_CMD_DO_SET_MODE, 1, Px4Main.OFFBOARD, 0)
-            self._event("OFFBOARD accepted")
-        else:
-            await link.command(mavlink.MAV_CMD_DO_SET_MODE, 1, CopterMode.GUIDED_NOGPS)
-            self._event("GUIDED_NOGPS accepted")
-        await link.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1)
+        self._event(f"{await commander.take_over(link, self.cfg.dialect)} accepted")
+        await commander.arm(link)
 
     def _drill_due(self, kind: str, tm: float) -> bool:
         for k, (d, t) in enumerate(self.drills):
@@ -769,10 +753,7 @@ class OffboardApp:
         if not self.mission.land:
             self.summary.outcome = "mission done, left in the air (land: false)"
             return
-        if self.cfg.dialect == "px4":
-            await link.command(mavlink.MAV_CMD_DO_SET_MODE, 1, Px4Main.AUTO, Px4Auto.LAND)
-        else:
-            await link.command(mavlink.MAV_CMD_DO_SET_MODE, 1, CopterMode.LAND)
+        await commander.land(link, self.cfg.dialect)
         self._event("LAND accepted")
         t0 = self.clock()
         t_down = None  # since when the vehicle has been still on the ground, armed
@@ -812,11 +793,11 @@ class OffboardApp:
         self.summary.forced_disarm = why
         self._safety(self._link_time(), f"disarming: {why}")
         try:
-            await link.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0)
+            await commander.disarm(link)
             how = "disarmed"
         except LinkError as exc:
             self._event(f"disarm refused ({exc}); forcing it")
-            await link.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0, FORCE_DISARM_MAGIC)
+            await commander.disarm(link, force=True)
             how = "force-disarmed"
         t0 = self.clock()
         while self.armed and self.clock() - t0 < 3.0:
