@@ -32,21 +32,11 @@ def add_tools_parsers(sub) -> None:
     f.set_defaults(func=_preflight)
 
     r = sub.add_parser("report", help="a self-contained HTML report of a flight (companion fly --out DIR)")
-    r.add_argument("log", help="flight_log.parquet, or the flight directory")
-    r.add_argument("--out", default=None, help="HTML path (default: report.html beside the log)")
-    r.add_argument("--firmware-log", default=None,
-                   help="the firmware's own log (.ulg PX4, .BIN ArduPilot) to align and plot beside the "
-                        "companion's (default: firmware_log/ in or beside the flight directory, if there)")
-    r.add_argument("--no-firmware-log", action="store_true", help="do not look for the firmware's log")
+    _flight_log_arguments(r, "HTML path (default: report.html beside the log)", "align and plot beside the companion's")
     r.set_defaults(func=_report)
 
     m = sub.add_parser("mcap", help="the flight log (and the firmware's, aligned) as MCAP for Foxglove / PlotJuggler")
-    m.add_argument("log", help="flight_log.parquet, or the flight directory")
-    m.add_argument("--out", default=None, help="MCAP path (default: flight.mcap beside the log)")
-    m.add_argument("--firmware-log", default=None,
-                   help="the firmware's own log (.ulg / .BIN) to add (default: firmware_log/ in or beside the "
-                        "flight directory, if there)")
-    m.add_argument("--no-firmware-log", action="store_true", help="do not look for the firmware's log")
+    _flight_log_arguments(m, "MCAP path (default: flight.mcap beside the log)", "add")
     m.set_defaults(func=_mcap)
 
     s = sub.add_parser("sweep", help="many in-process simulations in parallel: one table, one plot")
@@ -98,6 +88,16 @@ def _preflight(args) -> int:
     checks = asyncio.run(preflight(cfg, Path(args.log_dir), args.timeout))
     print(table(checks))
     return 0 if all(c.ok for c in checks) else 1
+
+
+def _flight_log_arguments(p, out_help: str, firmware_use: str) -> None:
+    """The arguments ``report`` and ``mcap`` share: the flight, the output, the firmware's log."""
+    p.add_argument("log", help="flight_log.parquet, or the flight directory")
+    p.add_argument("--out", default=None, help=out_help)
+    p.add_argument("--firmware-log", default=None,
+                   help=f"the firmware's own log (.ulg PX4, .BIN ArduPilot) to {firmware_use} (default: "
+                        "firmware_log/ in or beside the flight directory, if there)")
+    p.add_argument("--no-firmware-log", action="store_true", help="do not look for the firmware's log")
 
 
 def _flight_inputs(args) -> tuple[Path, Path | None] | None:
