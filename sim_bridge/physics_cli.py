@@ -7,7 +7,6 @@ import asyncio
 import contextlib
 import sys
 import time
-from dataclasses import replace
 
 from sim_bridge.stop_event import stop_on_signals
 
@@ -56,6 +55,7 @@ def _run(args: argparse.Namespace) -> int:
     from sim_bridge.physics.airframes import AirframeError
     from sim_bridge.physics.core import FIRMWARE_SENSORS, PhysicsConfig, PhysicsCore
     from sim_bridge.physics.servers import ArduPilotJsonServer, Px4HilServer
+    from sim_bridge.plant.sensors import reseeded
     from sim_bridge.scenario.config import load_sensors
 
     port = args.port if args.port is not None else DEFAULT_PORTS[args.backend]
@@ -68,12 +68,7 @@ def _run(args: argparse.Namespace) -> int:
     try:
         sensors = {"firmware": FIRMWARE_SENSORS, "ideal": None}.get(args.sensors) \
             if args.sensors in ("firmware", "ideal") else load_sensors(args.sensors)
-        if args.sensor_seed is not None:
-            if args.sensor_seed < 0:
-                raise ValueError(f"--sensor-seed must be >= 0, got {args.sensor_seed}")
-            if sensors is None:
-                raise ValueError("--sensor-seed: the 'ideal' sensors have no noise to seed")
-            sensors = replace(sensors, seed=args.sensor_seed)
+        sensors = reseeded(sensors, args.sensor_seed)
         faults = load_faults(args.faults) if args.faults else None
         firmware = "ardupilot" if args.backend == "ardupilot-json" else "px4"
         core = PhysicsCore(PhysicsConfig(load_vehicle(args.vehicle), firmware, sensors=sensors, faults=faults))

@@ -6,7 +6,6 @@ import argparse
 import asyncio
 import sys
 import time
-from dataclasses import replace
 
 from sim_bridge.stop_event import stop_on_signals
 
@@ -53,14 +52,12 @@ def _run(args: argparse.Namespace) -> int:
     from companion.link.signing import SigningKeyError, fingerprint, load_signing_key
     from sim_bridge.autopilot.bridge import BridgeConfig, SimBridge
     from sim_bridge.faults.schedule import load_faults
+    from sim_bridge.plant.sensors import reseeded
     from sim_bridge.scenario.config import load_sensors
 
     try:
         sensors = load_sensors(args.sensors) if args.sensors else None
-        if args.sensor_seed is not None:
-            if sensors is None or args.sensor_seed < 0:
-                raise ValueError(f"--sensor-seed {args.sensor_seed}: needs --sensors and a seed >= 0")
-            sensors = replace(sensors, seed=args.sensor_seed)
+        sensors = reseeded(sensors, args.sensor_seed)
         faults = load_faults(args.faults) if args.faults else None
         key = load_signing_key(args.signing_key_file) if args.signing_key_file else None
         params, not_modelled = [], []

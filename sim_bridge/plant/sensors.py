@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import math
 from collections import deque
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -90,6 +90,18 @@ class SensorConfig:
         return all(getattr(self, c).ideal for c in CHANNELS)
 
 
+def reseeded(sensors: SensorConfig | None, seed: int | None) -> SensorConfig | None:
+    """``sensors`` with its noise seed replaced by ``seed`` (None: as it is): another realisation
+    of the same noise. ValueError for a negative seed, or for no sensor models to seed."""
+    if seed is None:
+        return sensors
+    if seed < 0:
+        raise ValueError(f"--sensor-seed must be >= 0, got {seed}")
+    if sensors is None:
+        raise ValueError("--sensor-seed: the ideal sensors (the plant's truth) have no noise to seed")
+    return replace(sensors, seed=seed)
+
+
 @dataclass
 class _Line:
     """Delay line + sample-and-hold of one channel."""
@@ -99,6 +111,8 @@ class _Line:
     held: np.ndarray | None = None
     t_last: float = -math.inf
     drift: np.ndarray | None = None  # the Gauss-Markov error's state, per axis
+    _drift_sd: np.ndarray | None = None  # drift_std and drift_tau_s broadcast to the value's shape
+    _drift_tau: np.ndarray | None = None
 
     def sample(self, t: float, truth: np.ndarray, rng: np.random.Generator) -> np.ndarray:
         ch = self.ch
@@ -118,15 +132,15 @@ class _Line:
             value = truth
         out = value + np.asarray(ch.bias, dtype=float)
         if ch.has_drift:
-            sd = np.broadcast_to(np.asarray(ch.drift_std, dtype=float), np.shape(value))
-            if self.drift is None:  # from the stationary distribution
-                self.drift = rng.normal(0.0, 1.0, size=np.shape(value)) * sd
+            if self.drift is None:  # from the stationary distribution; the per-axis arrays once
+                self._drift_sd = np.broadcast_to(np.asarray(ch.drift_std, dtype=float), np.shape(value))
+                self._drift_tau = np.broadcast_to(np.asarray(ch.drift_tau_s, dtype=float), np.shape(value))
+                self.drift = rng.normal(0.0, 1.0, size=np.shape(value)) * self._drift_sd
             else:
                 # an axis that does not drift has tau 0: a = 0 there, and sd 0 keeps it at zero
-                tau = np.broadcast_to(np.asarray(ch.drift_tau_s, dtype=float), np.shape(value))
                 with np.errstate(divide="ignore"):
-                    a = np.exp(-(t - self.t_last) / tau)
-                self.drift = a * self.drift + np.sqrt(np.maximum(0.0, 1.0 - a * a)) * sd * rng.normal(
+                    a = np.exp(-(t - self.t_last) / self._drift_tau)
+                self.drift = a * self.drift + np.sqrt(np.maximum(0.0, 1.0 - a * a)) * self._drift_sd * rng.normal(
                     0.0, 1.0, size=np.shape(value))
             out = out + self.drift
         if ch.noise_std:
