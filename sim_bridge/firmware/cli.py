@@ -66,9 +66,10 @@ def _conformance(args: argparse.Namespace) -> int:
         firmware = rec["spec"]["firmware"]
         print(f"open loop: replaying the {firmware} flight {args.out}", file=sys.stderr, flush=True)
         if firmware == "arducopter":
-            from sim_bridge.firmware.conformance_ac import replay_arducopter
+            from sim_bridge.firmware.conformance_ac import ac_inputs, replay_arducopter
 
-            r = replay_arducopter(Path(args.out), Path(args.vehicle), tuple(args.window))
+            inp = ac_inputs(Path(args.out), Path(args.vehicle))  # read once for both replays
+            r = replay_arducopter(Path(args.out), Path(args.vehicle), tuple(args.window), inputs=inp)
         else:
             r = replay_px4_rate_loop(Path(args.out), Path(args.vehicle), tuple(args.window))
         out = {"firmware": firmware, "open_loop": r.as_dict()}
@@ -77,7 +78,7 @@ def _conformance(args: argparse.Namespace) -> int:
                 from sim_bridge.firmware.conformance_ac_closed import replay_arducopter_closed_loop
 
                 c = replay_arducopter_closed_loop(Path(args.out), Path(args.vehicle), tuple(args.window),
-                                                  args.segment, open_loop=r, progress=say)
+                                                  args.segment, open_loop=r, progress=say, inputs=inp)
             else:
                 from sim_bridge.firmware.conformance_closed import replay_px4_closed_loop
 

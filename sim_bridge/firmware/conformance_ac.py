@@ -203,11 +203,12 @@ def attitude_targets_relative(facts: dict) -> list[np.ndarray]:
 
 def replay_arducopter(flight_out: Path, vehicle_path: Path, window_s: tuple[float, float] = (10.0, 40.0),
                       lags: tuple[int, ...] = (4, 5, 6), max_out_delay_frames: int = 60,
-                      density_ratio: float | None = None) -> AcReplayResult:
+                      density_ratio: float | None = None, inputs: AcInputs | None = None) -> AcReplayResult:
     """Replay one ArduCopter firmware flight's folder through the emulator's ArduCopter loops;
     compare over ``window_s`` of mission time. ``density_ratio``: the air density ratio the
-    mixer compensates (default: ISA at the log's barometer altitude, SITL's home 584 m: 0.945)."""
-    inp = ac_inputs(flight_out, vehicle_path, density_ratio)
+    mixer compensates (default: ISA at the log's barometer altitude, SITL's home 584 m: 0.945).
+    ``inputs``: the flight's :func:`ac_inputs`, if already read (then ``density_ratio`` is theirs)."""
+    inp = inputs if inputs is not None else ac_inputs(flight_out, vehicle_path, density_ratio)
     store, used, g, A, factors, tmax, facts = (inp.store, inp.params_from_log, inp.gains, inp.allocation,
                                                inp.factors, inp.tmax_n, inp.facts)
     t_ap, tm, sp, thr = inp.setpoints
@@ -296,4 +297,5 @@ def _with_target(mem: att.AcMemory, target: np.ndarray) -> att.AcMemory:
     return replace(mem, att_target=target)
 
 
-__all__ = ["AcReplayResult", "firmware_log_values", "isa_density_ratio", "replay_arducopter"]
+__all__ = ["AcInputs", "AcReplayResult", "ac_inputs", "firmware_log_values", "isa_density_ratio",
+           "replay_arducopter"]

@@ -40,6 +40,7 @@ from companion.model.types import ArmJointState
 from sim_bridge.autopilot import arducopter_att as att
 from sim_bridge.firmware.conformance import ConformanceError
 from sim_bridge.firmware.conformance_ac import (
+    AcInputs,
     AcReplayResult,
     _start_memory,
     ac_inputs,
@@ -58,19 +59,22 @@ LOWPASS_HZ = 5.0
 def replay_arducopter_closed_loop(flight_out: Path, vehicle_path: Path,
                                   window_s: tuple[float, float] = (10.0, 40.0), segment_s: float = 2.0,
                                   open_loop: AcReplayResult | None = None,
-                                  progress: Callable[[int, int], None] | None = None) -> ClosedLoopResult:
+                                  progress: Callable[[int, int], None] | None = None,
+                                  inputs: AcInputs | None = None) -> ClosedLoopResult:
     """Replay one ArduCopter ``firmware-flight`` folder closed loop through the emulator's
     ArduCopter loops and the truth plant, in segments of ``segment_s`` over ``window_s``.
     ``open_loop``: this flight's open-loop replay, if already run (its lag and output delay);
-    ``progress(i, n)``: called before segment i of n."""
+    ``progress(i, n)``: called before segment i of n; ``inputs``: the flight's
+    :func:`~sim_bridge.firmware.conformance_ac.ac_inputs`, if already read (the truth log and the
+    dataflash log are read once for both replays)."""
     from companion.config.vehicle import (
         load_vehicle,  # the vehicle file's reader (shared value types)
     )
 
     flight_out = Path(flight_out)
-    ol = open_loop if open_loop is not None else replay_arducopter(flight_out, vehicle_path, window_s)
+    inp = inputs if inputs is not None else ac_inputs(flight_out, vehicle_path)
+    ol = open_loop if open_loop is not None else replay_arducopter(flight_out, vehicle_path, window_s, inputs=inp)
     lag, delay = ol.lag_frames, ol.out_delay_frames
-    inp = ac_inputs(flight_out, vehicle_path)
     g, factors, tmax, store = inp.gains, inp.factors, inp.tmax_n, inp.store
     t_ap, tm, sp, thr = inp.setpoints
     T, w_true, tq_real, tr = inp.T, inp.w, inp.tq_real, inp.truth
@@ -83,7 +87,6 @@ def replay_arducopter_closed_loop(flight_out: Path, vehicle_path: Path,
     q_arm = np.stack([tr[f"q{i}_rad"] for i in range(1, vehicle.arm.n_joints + 1)], axis=1)
     dq_arm = np.gradient(q_arm, T, axis=0)
     ddq_arm = np.gradient(dq_arm, T, axis=0)
-    noise = np.zeros_like(w_true)  # see the module's docstring
     est, target_rel = inp.facts["att"], attitude_targets_relative(inp.facts)
     mix_ratio = float(store["ATC_THR_MIX_MAX"])
     hover = float(store["MOT_THST_HOVER"])
@@ -115,7 +118,7 @@ def replay_arducopter_closed_loop(flight_out: Path, vehicle_path: Path,
     for k in run:
         if k in want:
             mems[k] = (mem, next_t, held)
-        gyro, mem = att.gyro_filter(w_true[k] + noise[k], g, mem, 1.0 / frame_s)
+        gyro, mem = att.gyro_filter(w_true[k], g, mem, 1.0 / frame_s)
         if T[k] >= next_t - 1e-9:
             next_t += loop_s
             if n_att < len(est) and T[k] >= est[n_att, 0]:
@@ -143,7 +146,7 @@ def replay_arducopter_closed_loop(flight_out: Path, vehicle_path: Path,
             k = k0 + n  # the row the loop sees (the state before this frame's step)
             kn = k + 1  # the frame stepped, and the truth row it ends on
             rates = st.rigid.rates_frd_rad_s
-            gyro, mem = att.gyro_filter(rates + noise[k], g, mem, 1.0 / frame_s)
+            gyro, mem = att.gyro_filter(rates, g, mem, 1.0 / frame_s)  # no noise: module docstring
             if T[k] >= next_t - 1e-9:
                 next_t += loop_s
                 rpy = rpy_from_R(R_from_quat_wxyz(st.rigid.quat_wxyz)) + inp.est_offset_rpy[k]

@@ -180,9 +180,10 @@ def test_arducopter_hexa_real_firmware_short_flight(tmp_path, controller):
     # does not give: 48 % full band on a loaded run, 8-18 % quiet): measured 2 / 2 % (PID) and
     # 2 / 4 % (ANNB) on the paper mission; gain real / emulated 0.99-1.01 with the battery
     # (12.6 V of 12.8) and air-density (584 m) compensation, 1.04-1.06 without the density
-    from sim_bridge.firmware.conformance_ac import replay_arducopter
+    from sim_bridge.firmware.conformance_ac import ac_inputs, replay_arducopter
 
-    r = replay_arducopter(out, ROOT / "configs/vehicles/paper_hexa.yaml", window_s=(6.0, 14.0))
+    inp = ac_inputs(out, ROOT / "configs/vehicles/paper_hexa.yaml")  # read once for both replays
+    r = replay_arducopter(out, ROOT / "configs/vehicles/paper_hexa.yaml", window_s=(6.0, 14.0), inputs=inp)
     d = r.as_dict()
     assert (r.rel_rms_error_below_5hz[:2] < 0.15).all(), d
     assert (np.abs(r.gain_below_5hz[:2] - 1.0) < 0.1).all(), d
@@ -196,7 +197,7 @@ def test_arducopter_hexa_real_firmware_short_flight(tmp_path, controller):
     from sim_bridge.firmware.conformance_ac_closed import replay_arducopter_closed_loop
 
     c = replay_arducopter_closed_loop(out, ROOT / "configs/vehicles/paper_hexa.yaml", window_s=(6.0, 14.0),
-                                      open_loop=r)
+                                      open_loop=r, inputs=inp)
     dc = c.as_dict()
     assert len(c.segment_rate_error) >= 3, dc
     assert (c.torque_rel_rms_error_below_5hz[:2] < 0.10).all(), dc
