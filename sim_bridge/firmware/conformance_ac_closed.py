@@ -47,9 +47,8 @@ from sim_bridge.firmware.conformance_ac import (
     attitude_targets_relative,
     replay_arducopter,
 )
-from sim_bridge.firmware.conformance_closed import ClosedLoopResult
-from sim_bridge.plant.multibody import RigidState
-from sim_bridge.plant.plant import PlantInputs, PlantParams, PlantState, RotorCommand, plant_step
+from sim_bridge.firmware.conformance_closed import ClosedLoopResult, truth_state
+from sim_bridge.plant.plant import PlantInputs, PlantParams, RotorCommand, plant_step
 from sim_bridge.plant.rotors import mix
 
 #: the band the comparison below it is made in (the arm's motion and the loops' response)
@@ -133,11 +132,7 @@ def replay_arducopter_closed_loop(flight_out: Path, vehicle_path: Path,
     for i_seg, k0 in enumerate(starts):
         if progress is not None:
             progress(i_seg, len(starts))
-        quat0 = quat_wxyz_from_rpy(np.array([tr["roll_rad"][k0], tr["pitch_rad"][k0], tr["yaw_rad"][k0]]))
-        vel_ned = np.array([tr["vx_ned_m_s"][k0], tr["vy_ned_m_s"][k0], tr["vz_ned_m_s"][k0]])
-        rigid = RigidState.make([tr["x_ned_m"][k0], tr["y_ned_m"][k0], tr["z_ned_m"][k0]], quat0,
-                                R_from_quat_wxyz(quat0).T @ vel_ned, w_true[k0], q_arm[k0], dq_arm[k0])
-        st = PlantState(float(T[k0]), rigid, mix(plant.rotors, float(tr["thrust_cmd_n"][k0]), tq_real[k0]), None, 0.0)
+        st = truth_state(tr, k0, plant, q_arm, dq_arm)
         # the loops' memory and their last output (held until their next tick) at the segment start
         mem, next_t, held = mems[k0]
         out = np.zeros((seg, plant.rotors.count))  # the emulator's per-rotor thrust (N) of each frame

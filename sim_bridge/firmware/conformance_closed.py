@@ -99,6 +99,20 @@ def _truth(flight_out: Path) -> dict[str, np.ndarray]:
     return {k: np.asarray(v, dtype=float) for k, v in tr.items() if k not in ("mode",)}
 
 
+def truth_state(tr: dict[str, np.ndarray], k: int, plant: PlantParams, q_arm: np.ndarray,
+                dq_arm: np.ndarray) -> PlantState:
+    """The plant's state at truth row ``k``: pose, velocity (body), body rates, the arm's joints
+    (``q_arm``, ``dq_arm`` (n, joints)), and the rotors at the speeds that row's commanded thrust
+    and torque ask for: where a closed-loop segment starts."""
+    quat = quat_wxyz_from_rpy(np.array([tr["roll_rad"][k], tr["pitch_rad"][k], tr["yaw_rad"][k]]))
+    vel_ned = np.array([tr["vx_ned_m_s"][k], tr["vy_ned_m_s"][k], tr["vz_ned_m_s"][k]])
+    rates = np.array([tr["p_frd_rad_s"][k], tr["q_frd_rad_s"][k], tr["r_frd_rad_s"][k]])
+    rigid = RigidState.make([tr["x_ned_m"][k], tr["y_ned_m"][k], tr["z_ned_m"][k]], quat,
+                            R_from_quat_wxyz(quat).T @ vel_ned, rates, q_arm[k], dq_arm[k])
+    torque = np.array([tr["torque_cmd_x_nm"][k], tr["torque_cmd_y_nm"][k], tr["torque_cmd_z_nm"][k]])
+    return PlantState(float(tr["t_s"][k]), rigid, mix(plant.rotors, float(tr["thrust_cmd_n"][k]), torque), None, 0.0)
+
+
 def replay_px4_closed_loop(flight_out: Path, vehicle_path: Path, window_s: tuple[float, float] = (10.0, 40.0),
                            segment_s: float = 2.0, lag_frames: int | None = None,
                            progress: Callable[[int, int], None] | None = None) -> ClosedLoopResult:
@@ -153,12 +167,7 @@ def replay_px4_closed_loop(flight_out: Path, vehicle_path: Path, window_s: tuple
     for i_seg, k0 in enumerate(starts):
         if progress is not None:
             progress(i_seg, len(starts))
-        quat = quat_wxyz_from_rpy(np.array([tr["roll_rad"][k0], tr["pitch_rad"][k0], tr["yaw_rad"][k0]]))
-        vel_ned = np.array([tr["vx_ned_m_s"][k0], tr["vy_ned_m_s"][k0], tr["vz_ned_m_s"][k0]])
-        rigid = RigidState.make([tr["x_ned_m"][k0], tr["y_ned_m"][k0], tr["z_ned_m"][k0]], quat,
-                                R_from_quat_wxyz(quat).T @ vel_ned, w_true[k0], q_arm[k0], dq_arm[k0])
-        # the rotors at the speeds the real throttles of that frame ask for
-        st = PlantState(float(T[k0]), rigid, mix(plant.rotors, float(tr["thrust_cmd_n"][k0]), tq_real[k0]), None, 0.0)
+        st = truth_state(tr, k0, plant, q_arm, dq_arm)
         mem = mems[k0]
         w_emu, tq_emu = np.empty((seg_frames, 3)), np.empty((seg_frames, 3))
         for n in range(seg_frames):
