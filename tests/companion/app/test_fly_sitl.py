@@ -154,8 +154,11 @@ def test_the_arm_bus_before_take_off_retries_a_missed_reply_and_aborts_on_a_dead
     arm fault in flight (safety.arm_fault_cycles) abort it, saying why, before take-off."""
     faults = tmp_path / "f.yaml"
     dur = f", duration_s: {silent_s}" if silent_s is not None else ""
+    # 0.25 s of plant time: mid-way through the arm's travel to the start pose (it moves from
+    # 0.05 s and arrives at 0.51 s on this mission), so the window meets the start-pose reads
+    # however many idle cycles the stream phase began with (at 0.05 s, one run missed them)
     faults.write_text("name: dxl_silent_at_start\nseed: 1\nfaults:\n"
-                      f"  - {{kind: dxl_silent, start_s: 0.05, ids: [11, 12, 13, 14]{dur}}}\n")
+                      f"  - {{kind: dxl_silent, start_s: 0.25, ids: [11, 12, 13, 14]{dur}}}\n")
     if lands:
         res, flight, _ = _fly(tmp_path, "px4", "annb", ("--faults", str(faults)))
         assert flight["outcome"] == "landed and disarmed", flight["outcome"]
