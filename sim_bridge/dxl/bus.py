@@ -21,6 +21,7 @@ class DxlFaults:
     corrupt_next_replies: int = 0  # flip a CRC byte of the next N status packets
     extra_delay_s: float = 0.0  # added to every reply's return delay
     vanished_ids: set[int] = field(default_factory=set)  # servos that no longer answer
+    missed_replies_left: dict[int, int] = field(default_factory=dict)  # id -> replies it withholds
     oversize_next_replies: int = 0  # append junk params (declared length grows) to N replies
     drop_percent: float = 0.0  # each status packet is swallowed with this probability (%)
     corrupt_percent: float = 0.0  # each status packet gets a bad CRC with this probability (%)
@@ -59,8 +60,14 @@ class VirtualDxlBus:
                 s.advance(dt)
             self.time_s = t_s
 
-    def _alive(self, dxl_id: int) -> VirtualServo | None:
+    def _alive(self, dxl_id: int, *, replies: bool = True) -> VirtualServo | None:
+        """The servo, if it takes this instruction; ``replies`` False for the writes that
+        are never answered (sync and bulk write), which a count of missed replies skips."""
         if dxl_id in self.faults.vanished_ids:
+            return None
+        left = self.faults.missed_replies_left.get(dxl_id, 0)
+        if replies and left > 0 and dxl_id in self.servos:
+            self.faults.missed_replies_left[dxl_id] = left - 1
             return None
         return self.servos.get(dxl_id)
 
@@ -149,7 +156,7 @@ class VirtualDxlBus:
             if length == 0 or (len(p) - 4) % step:
                 raise ValueError("sync write length mismatch")
             for k in range(4, len(p), step):
-                s = self._alive(p[k])
+                s = self._alive(p[k], replies=False)
                 if s is not None:
                     s.write(addr, p[k + 1 : k + step])
             return []
@@ -157,7 +164,7 @@ class VirtualDxlBus:
             k = 0
             while k < len(p):
                 i, addr, length = p[k], P.from_le(p[k + 1 : k + 3]), P.from_le(p[k + 3 : k + 5])
-                s = self._alive(i)
+                s = self._alive(i, replies=False)
                 if s is not None:
                     s.write(addr, p[k + 5 : k + 5 + length])
                 k += 5 + length

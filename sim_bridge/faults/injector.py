@@ -60,8 +60,13 @@ class FaultInjector:
         bf = bus.faults
         bf.drop_percent = sum(f["percent"] for f in self.schedule.active(t_s, "dxl_drop"))
         bf.corrupt_percent = sum(f["percent"] for f in self.schedule.active(t_s, "dxl_corrupt"))
-        bf.vanished_ids = {i for f in self.schedule.active(t_s, "dxl_silent") for i in f["ids"]}
+        bf.vanished_ids = {i for f in self.schedule.active(t_s, "dxl_silent")
+                           if "missed_replies" not in f.params for i in f["ids"]}
         for k, f in enumerate(self.schedule.faults):
+            if f.kind == "dxl_silent" and "missed_replies" in f.params and f.active(t_s) and k not in self._fired:
+                self._fired.add(k)  # counted down by the bus, reply by reply
+                for i in f["ids"]:
+                    bf.missed_replies_left[i] = bf.missed_replies_left.get(i, 0) + f["missed_replies"]
             if f.kind == "dxl_hardware_error" and f.active(t_s) and k not in self._fired:
                 self._fired.add(k)  # latched in the servo until a reboot, as on the XM430
                 for i in f["ids"]:

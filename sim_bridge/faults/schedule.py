@@ -39,7 +39,7 @@ KINDS = MappingProxyType({
     # Dynamixel bus
     "dxl_drop": {"percent": "pct"},
     "dxl_corrupt": {"percent": "pct"},
-    "dxl_silent": {"ids": "ids"},
+    "dxl_silent": {"ids": "ids"},  # optional missed_replies: N (see _OPTIONAL)
     "dxl_hardware_error": {"ids": "ids", "error": "str"},
     # IMU (added to the telemetry's sensor model)
     "imu_noise": {"gyro_std_rad_s": "num", "accel_std_m_s2": "num"},
@@ -51,7 +51,12 @@ KINDS = MappingProxyType({
     # operator
     "mode_switch": {"mode": "str"},
 })
-_OPTIONAL = {"direction": ("both", "to_vehicle", "from_vehicle")}
+_OPTIONAL = {"direction": ("both", "to_vehicle", "from_vehicle"),
+             # dxl_silent only: each listed servo withholds exactly this many replies from
+             # start_s on and then answers again: a miss counted in replies, not in seconds, so it
+             # lands on the same read whatever the reader's timing (a 6 ms window on the plant's
+             # clock can fall between two reads of a companion paced by the wall clock)
+             "missed_replies": "count"}
 #: the Hardware Error Status bits, by name (arm_driver.protocol.HardwareError)
 HARDWARE_ERRORS = tuple(e.name.lower() for e in HardwareError if e.value)
 
@@ -104,6 +109,12 @@ def load_faults(path: str | Path) -> FaultSchedule:
         kind = r.string(key + ("kind",), choices=tuple(KINDS))
         spec = KINDS[kind]
         r.unknown_keys(key, ("kind", "start_s", "duration_s", *spec, *_OPTIONAL))
+        if r.has(key + ("missed_replies",)):
+            if kind != "dxl_silent":
+                raise doc.error(key + ("missed_replies",), "only dxl_silent has missed_replies")
+            if r.has(key + ("duration_s",)):
+                raise doc.error(key + ("duration_s",),
+                                "give duration_s or missed_replies, not both: missed_replies ends the fault")
         start = r.number(key + ("start_s",), nonnegative=True)
         end = start + r.number(key + ("duration_s",), positive=True) if r.has(key + ("duration_s",)) else math.inf
         params = {}
@@ -122,6 +133,8 @@ def load_faults(path: str | Path) -> FaultSchedule:
                 params[p] = tuple(ids)
             else:
                 params[p] = r.string(k)
+        if r.has(key + ("missed_replies",)):
+            params["missed_replies"] = r.integer(key + ("missed_replies",), minimum=1)
         if kind == "dxl_hardware_error" and params["error"] not in HARDWARE_ERRORS:
             raise doc.error(key + ("error",), f"'{params['error']}' is not one of {list(HARDWARE_ERRORS)}")
         if kind == "wind_gust" and end == math.inf:

@@ -146,24 +146,27 @@ def test_a_land_that_never_disarms_ends_in_the_companions_own_disarm(tmp_path):
     assert any(e.startswith("disarming: on the ground") for _, e in flight["safety_events"])
 
 
-@pytest.mark.parametrize("silent_s, lands", [(0.006, True), (None, False)], ids=["a missed reply", "a dead bus"])
-def test_the_arm_bus_before_take_off_retries_a_missed_reply_and_aborts_on_a_dead_bus(tmp_path, silent_s, lands):
-    """All four joints stop answering just after the arm's start-up, on the way to the start
-    pose: one or two missed cycles are retried and the flight goes on (a loaded machine's
-    virtual servos missed one reply and the whole flight aborted); as many in a row as make an
-    arm fault in flight (safety.arm_fault_cycles) abort it, saying why, before take-off."""
+@pytest.mark.parametrize("missed", [2, None], ids=["a missed reply", "a dead bus"])
+def test_the_arm_bus_before_take_off_retries_a_missed_reply_and_aborts_on_a_dead_bus(tmp_path, missed):
+    """All four joints stop answering on the way to the start pose: one missed cycle is retried
+    and the flight goes on (a loaded machine's virtual servos missed one reply and the whole
+    flight aborted); as many in a row as make an arm fault in flight (safety.arm_fault_cycles)
+    abort it, saying why, before take-off."""
     faults = tmp_path / "f.yaml"
-    dur = f", duration_s: {silent_s}" if silent_s is not None else ""
-    # 0.25 s of plant time: mid-way through the arm's travel to the start pose (it moves from
-    # 0.05 s and arrives at 0.51 s on this mission), so the window meets the start-pose reads
-    # however many idle cycles the stream phase began with (at 0.05 s, one run missed them)
+    # the miss is counted in replies (missed_replies), not in seconds of plant time: a 6 ms
+    # window fell between two reads of the companion, paced by the wall clock, on a CI run.
+    # 0.25 s of plant time is mid-way through the arm's travel to the start pose (0.05-0.51 s).
+    # The companion's bus tries each transaction twice (retries=1), so two missed replies are
+    # one failed cycle.
+    count = f", missed_replies: {missed}" if missed is not None else ""
+    lands = missed is not None
     faults.write_text("name: dxl_silent_at_start\nseed: 1\nfaults:\n"
-                      f"  - {{kind: dxl_silent, start_s: 0.25, ids: [11, 12, 13, 14]{dur}}}\n")
+                      f"  - {{kind: dxl_silent, start_s: 0.25, ids: [11, 12, 13, 14]{count}}}\n")
     if lands:
         res, flight, _ = _fly(tmp_path, "px4", "annb", ("--faults", str(faults)))
         assert flight["outcome"] == "landed and disarmed", flight["outcome"]
         retried = [e for e in flight["events"] if e.startswith("arm bus on the way to the start pose")]
-        assert 1 <= len(retried) < 3 and "(retrying)" in retried[0], flight["events"]
+        assert len(retried) == 1 and "(retrying)" in retried[0], flight["events"]
         assert any(e.startswith("arm at start pose") for e in flight["events"])
         return
     with pytest.raises(AssertionError) as err:  # _fly asserts a zero exit status

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
+from arm_driver import protocol as P
 from companion.config.vehicle import load_vehicle
 from companion.config.yamlio import ConfigError
 from companion.estimation.types import VehicleMeasurement
@@ -47,6 +48,11 @@ def test_every_shipped_fault_file_loads():
     ("name: x\nfaults:\n  - {kind: rotor_loss, start_s: 1, rotor: 1, thrust_fraction: 1.5}\n", "thrust_fraction", "[0, 1]"),
     ("name: x\nfaults:\n  - {kind: mavlink_outage, start_s: 1, duration: 2}\n", "duration", "unknown key"),
     ("name: x\nfaults:\n  - {kind: dxl_hardware_error, start_s: 1, ids: [12], error: melted}\n", "error", "overload"),
+    ("name: x\nfaults:\n  - {kind: dxl_drop, start_s: 1, percent: 5, missed_replies: 2}\n", "missed_replies",
+     "only dxl_silent"),
+    ("name: x\nfaults:\n  - {kind: dxl_silent, start_s: 1, ids: [11], missed_replies: 0}\n", "missed_replies", ">= 1"),
+    ("name: x\nfaults:\n  - {kind: dxl_silent, start_s: 1, duration_s: 1, ids: [11], missed_replies: 1}\n",
+     "duration_s", "not both"),
 ])
 def test_bad_fault_files_name_the_key_and_line(tmp_path, body, key, why):
     with pytest.raises(ConfigError) as ei:
@@ -108,6 +114,32 @@ faults:
     assert (1.5, "start", "dxl_silent") in fi.events and (2.5, "end", "dxl_silent") in fi.events
     with pytest.raises(ValueError, match="rotor 2"):
         FaultInjector(s, 0.004, 1)
+
+
+def test_a_count_of_missed_replies_skips_exactly_that_many_reads_and_no_write(tmp_path):
+    """dxl_silent with missed_replies: the listed servos withhold that many replies from start_s
+    and answer again after, however long the reader waits between reads; sync writes (never
+    answered) neither count nor are lost. Replies are decoded with the driver's own parser."""
+    s = _sched(tmp_path, "name: x\nfaults:\n  - {kind: dxl_silent, start_s: 1.0, ids: [11, 12], missed_replies: 2}\n")
+    fi = FaultInjector(s, 0.004, 4)
+    bus = VirtualDxlBus.open_manipulator_x()
+    parser = P.StreamParser()
+
+    def answered() -> list[int]:
+        return sorted(pkt.dxl_id for r in bus.handle(parser.feed(P.sync_read(132, 4, (11, 12, 13)))[0])
+                      for pkt in parser.feed(r))
+
+    fi.apply_bus(0.5, bus)
+    assert answered() == [11, 12, 13]
+    fi.apply_bus(1.0, bus)
+    bus.handle(parser.feed(P.sync_write(116, 4, {11: P.le(1000, 4), 12: P.le(1500, 4)}))[0])
+    assert bus.servos[11].get("goal_position") == 1000 and bus.servos[12].get("goal_position") == 1500
+    fi.apply_bus(1.5, bus)
+    assert answered() == [13]
+    fi.apply_bus(60.0, bus)  # a minute later: the count, not the clock, ends the miss
+    assert answered() == [13]
+    assert answered() == [11, 12, 13] and answered() == [11, 12, 13]
+    assert bus.faults.vanished_ids == set()
 
 
 def test_a_servo_with_torque_off_lets_its_joint_swing():
