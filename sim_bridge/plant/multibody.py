@@ -60,6 +60,15 @@ class TruthModel:
     uav_inertia_kgm2: np.ndarray  # (3, 3)
     gravity_m_s2: float
 
+    @property
+    def uav_inertia_rows(self) -> tuple[tuple[float, float, float], ...]:
+        """The UAV body's inertia (kg m^2, FRD at o) as nested float tuples, for scalar code."""
+        rows = self.__dict__.get("_rows")
+        if rows is None:  # cached on the frozen instance: built once per model
+            rows = tuple(tuple(r) for r in self.uav_inertia_kgm2.tolist())
+            self.__dict__["_rows"] = rows
+        return rows
+
 
 def build_truth_model(
     vehicle: VehicleConfig, payload_kg: float = 0.0, armature_kgm2: float = 0.0
@@ -171,7 +180,8 @@ class RigidState:
 
 @dataclass(frozen=True, eq=False)
 class Accelerations:
-    """Result of one dynamics evaluation.
+    """Result of one dynamics evaluation; the vectors are built when read (most steps read
+    none of them: sensors and logs sample a fraction of the plant's steps).
 
     acc_frd_m_s2 [3]: inertial acceleration of o, body axes (what an ideal accelerometer plus
     gravity sees); ang_acc_frd_rad_s2 [3]; ddq_rad_s2 [n];
@@ -180,12 +190,34 @@ class Accelerations:
     the coupling wrench of docs/model.md for the torque).
     """
 
-    acc_frd_m_s2: np.ndarray
-    ang_acc_frd_rad_s2: np.ndarray
-    ddq_rad_s2: np.ndarray
-    mount_force_frd_n: np.ndarray
-    mount_torque_frd_nm: np.ndarray
+    #: (acc_frd_m_s2, ang_acc_frd_rad_s2, mount_force_frd_n, mount_torque_frd_nm), each three floats
+    base_floats: tuple[tuple[float, float, float], ...]
     dv: np.ndarray  # Pinocchio acceleration vector (6 + n), kernel use
+
+    @property
+    def acc_frd_m_s2(self) -> np.ndarray:
+        return np.array(self.base_floats[0])
+
+    @property
+    def ang_acc_frd_rad_s2(self) -> np.ndarray:
+        return np.array(self.base_floats[1])
+
+    @property
+    def ddq_rad_s2(self) -> np.ndarray:
+        return self.dv[6:].copy()
+
+    @property
+    def mount_force_frd_n(self) -> np.ndarray:
+        return np.array(self.base_floats[2])
+
+    @property
+    def mount_torque_frd_nm(self) -> np.ndarray:
+        return np.array(self.base_floats[3])
+
+    def held_still(self) -> Accelerations:
+        """The same with the body's linear and angular acceleration zero (held by the ground)."""
+        a, dw, f, t = self.base_floats
+        return Accelerations(((0.0, 0.0, 0.0), (0.0, 0.0, 0.0), f, t), self.dv)
 
 
 def accelerations(
@@ -204,7 +236,6 @@ def accelerations(
     """
     model, data = tm.model, tm.data
     q, v = s.pin_q(), s.pin_v()
-    n = tm.n_joints
     if (ddq_prescribed is None) == (tau_joints_nm is None):
         raise ValueError("give exactly one of ddq_prescribed and tau_joints_nm")
     if ddq_prescribed is not None:
@@ -215,24 +246,26 @@ def accelerations(
     else:
         tau = np.concatenate((wrench_body, tau_joints_nm))
         dv = np.array(pin.aba(model, data, q, v, tau))
-    w, vb = v[3:6], v[:3]
-    acc_o = dv[:3] + cross3(w, vb)
-    dw = dv[3:6]
+    # The rest in plain floats: a dozen 3-vector numpy operations cost more than the ABA
+    vx, vy, vz, wx, wy, wz = v[:6].tolist()
+    ax, ay, az, dwx, dwy, dwz = dv[:6].tolist()
+    fx, fy, fz, tx, ty, tz = wrench_body.tolist()
+    ax, ay, az = ax + wy * vz - wz * vy, ay + wz * vx - wx * vz, az + wx * vy - wy * vx
     # Mount wrench from the UAV body alone (a single rigid body with its centroid at o):
     # m_b (a_o - g) = F_ext + F_mount, J_b dw + w x J_b w = tau_ext + tau_mount.
     x, y, z, qw = q[3:7].tolist()
-    g_body = tm.gravity_m_s2 * _down_axis_frd(qw, x, y, z)
-    f_mount = tm.uav_mass_kg * (acc_o - g_body) - wrench_body[:3]
-    J = tm.uav_inertia_kgm2
-    tau_mount = J @ dw + cross3(w, J @ w) - wrench_body[3:]
-    return Accelerations(
-        acc_frd_m_s2=acc_o,
-        ang_acc_frd_rad_s2=dw.copy(),
-        ddq_rad_s2=dv[6:6 + n].copy(),
-        mount_force_frd_n=f_mount,
-        mount_torque_frd_nm=tau_mount,
-        dv=dv,
-    )
+    g = tm.gravity_m_s2
+    gx, gy, gz = g * 2.0 * (x * z - qw * y), g * 2.0 * (y * z + qw * x), g * (1.0 - 2.0 * (x * x + y * y))
+    m = tm.uav_mass_kg
+    (j00, j01, j02), (j10, j11, j12), (j20, j21, j22) = tm.uav_inertia_rows
+    hx, hy, hz = j00 * wx + j01 * wy + j02 * wz, j10 * wx + j11 * wy + j12 * wz, j20 * wx + j21 * wy + j22 * wz
+    return Accelerations((
+        (ax, ay, az),
+        (dwx, dwy, dwz),
+        (m * (ax - gx) - fx, m * (ay - gy) - fy, m * (az - gz) - fz),
+        (j00 * dwx + j01 * dwy + j02 * dwz + (wy * hz - wz * hy) - tx,
+         j10 * dwx + j11 * dwy + j12 * dwz + (wz * hx - wx * hz) - ty,
+         j20 * dwx + j21 * dwy + j22 * dwz + (wx * hy - wy * hx) - tz)), dv)
 
 
 def gravity_dir_frd(quat_wxyz: np.ndarray) -> np.ndarray:
@@ -271,4 +304,4 @@ def integrate(tm: TruthModel, s: RigidState, dv: np.ndarray, dt: float) -> Rigid
     """Semi-implicit Euler step on the configuration manifold (pin.integrate keeps the
     quaternion unit)."""
     v_next = s.v_pin + dv * dt
-    return RigidState(np.asarray(pin.integrate(tm.model, s.q_pin, v_next * dt)), v_next)
+    return RigidState(pin.integrate(tm.model, s.q_pin, v_next * dt), v_next)

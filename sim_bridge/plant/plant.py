@@ -13,7 +13,7 @@ lag and the thrust curve. Joints: ``prescribed`` (q, dq, ddq imposed exactly) or
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -32,6 +32,9 @@ from sim_bridge.plant.rotors import RotorGeometry, motor_lag, rotor_geometry, ro
 from sim_bridge.plant.servo import ServoParams, servo_torque
 
 ACTUATOR_MODES = ("ideal", "rotors")
+#: the external force of a step without disturbances: one read-only zero, not one per step
+_NO_FORCE_NED_N = np.zeros(3)
+_NO_FORCE_NED_N.flags.writeable = False
 JOINT_MODES = ("prescribed", "servo")
 
 
@@ -102,7 +105,8 @@ class PlantParams:
     #: Flat ground at this NED height (None: no ground, the paper's scenarios start in the
     #: air). Contact is plastic: on touching it the vehicle stops and levels (keeps yaw).
     ground_z_ned_m: float | None = None
-    _models: dict = field(default_factory=dict, repr=False)
+    _models: dict = field(default_factory=dict, repr=False, init=False)
+    _last: tuple | None = field(default=None, repr=False, init=False)  # (payload_kg, model) of the last step
 
     def __post_init__(self):
         if self.actuator_mode not in ACTUATOR_MODES:
@@ -112,12 +116,16 @@ class PlantParams:
         self.rotors: RotorGeometry = rotor_geometry(self.vehicle.rotors)
 
     def model(self, payload_kg: float) -> TruthModel:
+        last = self._last
+        if last is not None and last[0] == payload_kg:  # the same payload as the step before
+            return last[1]
         key = round(payload_kg, 9)
         tm = self._models.get(key)
         if tm is None:
             arm = self.servo.armature_kgm2 if self.joint_mode == "servo" else 0.0
             tm = build_truth_model(self.vehicle, payload_kg=key, armature_kgm2=arm)
             self._models[key] = tm
+        self._last = (payload_kg, tm)
         return tm
 
 
@@ -141,10 +149,10 @@ def initial_state(params: PlantParams, pos_ned_m, yaw_rad: float, q_rad, hover: 
 def plant_step(state: PlantState, inputs: PlantInputs, params: PlantParams, dt_s: float) -> PlantState:
     """Advance the truth plant by ``dt_s`` (semi-implicit Euler, see :mod:`.multibody`)."""
     t = state.t_s
-    payload = params.disturbances.payload_kg(t)
+    dist = params.disturbances
+    payload = dist.payload_kg(t)
     tm = params.model(payload)
     s = state.rigid
-    R = s.R_frd2ned
 
     act = inputs.actuator
     rotor_speed = state.rotor_speed_rad_s
@@ -158,10 +166,13 @@ def plant_step(state: PlantState, inputs: PlantInputs, params: PlantParams, dt_s
         wrench = rotor_wrench_frd(params.rotors, rotor_speed)
         rotor_speed = motor_lag(params.rotors, rotor_speed, act.speed_cmd_rad_s, dt_s)
 
-    vel_ned = R @ s.vel_frd_m_s
-    f_ext_ned = params.disturbances.force_ned_n(t, vel_ned)
-    if f_ext_ned.any():
-        wrench[:3] += R.T @ f_ext_ned
+    if dist.steps or dist.gusts:
+        R = s.R_frd2ned
+        f_ext_ned = dist.force_ned_n(t, R @ s.vel_frd_m_s)
+        if f_ext_ned.any():
+            wrench[:3] += R.T @ f_ext_ned
+    else:
+        f_ext_ned = _NO_FORCE_NED_N
 
     joints = inputs.joints
     if params.joint_mode == "prescribed":
@@ -175,8 +186,8 @@ def plant_step(state: PlantState, inputs: PlantInputs, params: PlantParams, dt_s
     else:
         if not isinstance(joints, ServoGoals):
             raise TypeError("servo joints take ServoGoals")
-        q_goal = joints.q_goal_rad + joints.dq_goal_rad_s * (t - joints.issued_t_s)
-        tau_j = servo_torque(params.servo, q_goal, joints.dq_goal_rad_s, s.q_rad, s.dq_rad_s)
+        tau_j = servo_torque(params.servo, joints.q_goal_rad, joints.dq_goal_rad_s, s.q_rad, s.dq_rad_s,
+                             t - joints.issued_t_s)
         if joints.torque_on is not None:
             tau_j = np.where(joints.torque_on, tau_j, 0.0)
         acc = accelerations(tm, s, wrench, tau_joints_nm=tau_j)
@@ -185,7 +196,7 @@ def plant_step(state: PlantState, inputs: PlantInputs, params: PlantParams, dt_s
         nxt = _on_ground(nxt, params.ground_z_ned_m)
         # the ground's reaction holds the body still: an accelerometer at rest reads -g, not
         # the free fall the contact-free dynamics computed (the joints keep their motion)
-        acc = replace(acc, acc_frd_m_s2=np.zeros(3), ang_acc_frd_rad_s2=np.zeros(3))
+        acc = acc.held_still()
     return PlantState(t + dt_s, nxt, rotor_speed, acc, payload, f_ext_ned)
 
 

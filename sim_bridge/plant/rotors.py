@@ -37,6 +37,9 @@ class RotorGeometry:
     spin: np.ndarray  # (k,)
     allocation: np.ndarray  # (4, k)
     allocation_pinv: np.ndarray  # (k, 4)
+    #: (6, k): body wrench [force_frd_n, torque_frd_nm] per squared rotor speed (rad/s)^2,
+    #: the allocation rows with the thrust coefficient folded in (one matmul per plant step)
+    wrench_per_speed2: np.ndarray
 
     @property
     def count(self) -> int:
@@ -51,7 +54,10 @@ def rotor_geometry(params: RotorParams) -> RotorGeometry:
     spin_a = np.array(spin, dtype=float)
     km_kf = params.torque_coeff_nm_per_rad2_s2 / params.thrust_coeff_n_per_rad2_s2
     A = np.vstack((np.ones_like(az), -pos[:, 1], pos[:, 0], spin_a * km_kf))
-    return RotorGeometry(params, pos, spin_a, A, np.linalg.pinv(A))
+    W = np.zeros((6, len(az)))
+    W[2], W[3:] = -A[0], A[1:]
+    W *= params.thrust_coeff_n_per_rad2_s2
+    return RotorGeometry(params, pos, spin_a, A, np.linalg.pinv(A), W)
 
 
 def mix(geom: RotorGeometry, thrust_n: float, torque_frd_nm: np.ndarray) -> np.ndarray:
@@ -68,15 +74,16 @@ def mix(geom: RotorGeometry, thrust_n: float, torque_frd_nm: np.ndarray) -> np.n
 def motor_lag(geom: RotorGeometry, speed_rad_s: np.ndarray, cmd_rad_s: np.ndarray, dt_s: float) -> np.ndarray:
     """Exact discretisation of ``d omega/dt = (omega_cmd - omega) / tau`` over dt (zero-order
     hold on the command), saturated to [0, max_speed]."""
-    cmd = np.clip(cmd_rad_s, 0.0, geom.params.max_speed_rad_s)
+    mx = geom.params.max_speed_rad_s
     tau = geom.params.time_constant_s
+    # plain floats: at six rotors numpy's per-call cost (np.clip's most of all) is the step
+    cmd = [mx if c > mx else (c if c > 0.0 else 0.0) for c in cmd_rad_s.tolist()]
     if tau <= 0.0:
-        return cmd
-    return speed_rad_s + (1.0 - math.exp(-dt_s / tau)) * (cmd - speed_rad_s)
+        return np.array(cmd)
+    a = 1.0 - math.exp(-dt_s / tau)
+    return np.array([w + a * (c - w) for w, c in zip(speed_rad_s.tolist(), cmd, strict=True)])
 
 
 def rotor_wrench_frd(geom: RotorGeometry, speed_rad_s: np.ndarray) -> np.ndarray:
     """Propeller wrench on the body at o, body axes: [force_frd_n (3), torque_frd_nm (3)]."""
-    T = geom.params.thrust_coeff_n_per_rad2_s2 * speed_rad_s * speed_rad_s
-    u = geom.allocation @ T
-    return np.array((0.0, 0.0, -u[0], u[1], u[2], u[3]))
+    return geom.wrench_per_speed2 @ (speed_rad_s * speed_rad_s)

@@ -15,6 +15,7 @@ from __future__ import annotations
 import math
 from collections import deque
 from dataclasses import dataclass, field, replace
+from functools import cached_property
 
 import numpy as np
 
@@ -61,13 +62,20 @@ class Channel:
                              f"on every axis that drifts, got drift_std {self.drift_std}, "
                              f"drift_tau_s {self.drift_tau_s}")
 
-    @property
+    # cached: the channel is frozen, and these are asked at every sample
+    @cached_property
     def has_drift(self) -> bool:
         return bool(np.any(np.asarray(self.drift_std, dtype=float) > 0.0))
 
-    @property
+    @cached_property
+    def bias_array(self) -> np.ndarray:
+        b = np.asarray(self.bias, dtype=float)
+        b.flags.writeable = False
+        return b
+
+    @cached_property
     def ideal(self) -> bool:
-        return not (self.noise_std or np.any(np.asarray(self.bias, dtype=float)) or self.delay_s
+        return not (self.noise_std or np.any(self.bias_array) or self.delay_s
                     or self.rate_hz or self.quantum or self.has_drift)
 
 
@@ -130,7 +138,7 @@ class _Line:
                     value = v
         else:
             value = truth
-        out = value + np.asarray(ch.bias, dtype=float)
+        out = value + ch.bias_array
         if ch.has_drift:
             if self.drift is None:  # from the stationary distribution; the per-axis arrays once
                 self._drift_sd = np.broadcast_to(np.asarray(ch.drift_std, dtype=float), np.shape(value))

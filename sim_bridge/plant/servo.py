@@ -52,18 +52,26 @@ class ServoParams:
             raise ValueError("ServoParams: kd and armature must be >= 0")
 
 
+    @property
+    def peak_torque_nm(self) -> float:
+        """The lower of the stall torque and the torque at the current limit."""
+        kt = self.stall_torque_nm / self.stall_current_a  # N m / A at the output shaft
+        return min(self.stall_torque_nm, kt * self.current_limit_a)
+
+
 def servo_torque(p: ServoParams, q_goal: np.ndarray, dq_goal: np.ndarray, q: np.ndarray,
-                 dq: np.ndarray) -> np.ndarray:
-    """Joint torques (n,) N m the servos apply, after the torque-speed and current limits."""
-    tau = (p.kp_nm_per_rad * (q_goal - q) + p.kd_nms_per_rad * (dq_goal - dq)).tolist()
-    kt = p.stall_torque_nm / p.stall_current_a  # N m / A at the output shaft
-    tau_peak = min(p.stall_torque_nm, kt * p.current_limit_a)
-    w0 = p.no_load_speed_rad_s
+                 dq: np.ndarray, goal_age_s: float = 0.0) -> np.ndarray:
+    """Joint torques (n,) N m the servos apply, after the torque-speed and current limits.
+    ``goal_age_s``: time since the goal was written; the goal has moved on by ``dq_goal``
+    times it (the velocity profile of :class:`~sim_bridge.plant.plant.ServoGoals`)."""
+    kp, kd, tau_peak, w0 = p.kp_nm_per_rad, p.kd_nms_per_rad, p.peak_torque_nm, p.no_load_speed_rad_s
     out = []
-    # Torque-speed line: the torque available in the direction of tau falls linearly with the
-    # speed along that direction (zero at no-load speed; capped at the peak when braking).
-    for t, w in zip(tau, dq.tolist()):
-        along = w if t >= 0.0 else -w
-        avail = min(tau_peak, max(0.0, tau_peak * (1.0 - along / w0)))
-        out.append(max(-avail, min(avail, t)))
+    # plain floats: at four joints numpy's per-call cost is most of the step
+    for qg, dqg, qj, w in zip(q_goal.tolist(), dq_goal.tolist(), q.tolist(), dq.tolist(), strict=True):
+        t = kp * (qg + dqg * goal_age_s - qj) + kd * (dqg - w)
+        # Torque-speed line: the torque available in the direction of tau falls linearly with
+        # the speed along that direction (zero at no-load speed; capped at the peak when braking).
+        avail = tau_peak * (1.0 - (w if t >= 0.0 else -w) / w0)
+        avail = tau_peak if avail > tau_peak else (avail if avail > 0.0 else 0.0)
+        out.append(avail if t > avail else (-avail if t < -avail else t))
     return np.array(out)
