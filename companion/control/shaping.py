@@ -10,10 +10,9 @@ import numpy as np
 
 from companion.control.types import VehicleState
 from companion.model.arm import VehicleModel
-from companion.model.coupling import coupling_wrench_exact, coupling_wrench_paper_from_vip
+from companion.model.coupling import coupling_wrench_exact, paper_wrench_floats
 from companion.model.frames import R_frd2ned
 from companion.model.inertia import variable_inertia_parameters
-from companion.model.linalg import cross3
 from companion.model.types import ArmJointState, CouplingWrench, UavMotion
 
 #: "static": the paper's form with the joints held still (dq = ddq = 0) at their measured angles:
@@ -100,12 +99,24 @@ class FeedForward:
     R_frd2ned: np.ndarray  # (3, 3) attitude it was evaluated at
 
     def at(self, acc_ned_m_s2: np.ndarray, ang_acc_frd: np.ndarray) -> CouplingWrench:
-        R = self.R_frd2ned
-        da = R.T @ (acc_ned_m_s2 - self.acc0_ned_m_s2)
+        # plain floats: a dozen 3-vector operations, each dearer in numpy than its arithmetic
+        R = self.R_frd2ned.tolist()
+        a, a0 = acc_ned_m_s2.tolist(), self.acc0_ned_m_s2.tolist()
+        dw, mr = ang_acc_frd.tolist(), self.m_r_frd_kgm.tolist()
+        d0, d1, d2 = a[0] - a0[0], a[1] - a0[1], a[2] - a0[2]
+        (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = R
+        da0, da1, da2 = r00 * d0 + r10 * d1 + r20 * d2, r01 * d0 + r11 * d1 + r21 * d2, r02 * d0 + r12 * d1 + r22 * d2
+        w0, w1, w2 = dw
+        m0, m1, m2 = mr
+        c0, c1, c2 = w1 * m2 - w2 * m1, w2 * m0 - w0 * m2, w0 * m1 - w1 * m0  # dw x m_r
+        (i00, i01, i02), (i10, i11, i12), (i20, i21, i22) = self.inertia_o_frd_kgm2.tolist()
+        F0, T0 = self.w0.force_ned_n.tolist(), self.w0.torque_frd_nm.tolist()
         return CouplingWrench(
-            force_ned_n=self.w0.force_ned_n - R @ cross3(ang_acc_frd, self.m_r_frd_kgm),
-            torque_frd_nm=self.w0.torque_frd_nm - cross3(self.m_r_frd_kgm, da)
-            - self.inertia_o_frd_kgm2 @ ang_acc_frd)
+            force_ned_n=np.array((F0[0] - (r00 * c0 + r01 * c1 + r02 * c2), F0[1] - (r10 * c0 + r11 * c1 + r12 * c2),
+                                  F0[2] - (r20 * c0 + r21 * c1 + r22 * c2))),
+            torque_frd_nm=np.array((T0[0] - (m1 * da2 - m2 * da1) - (i00 * w0 + i01 * w1 + i02 * w2),
+                                    T0[1] - (m2 * da0 - m0 * da2) - (i10 * w0 + i11 * w1 + i12 * w2),
+                                    T0[2] - (m0 * da1 - m1 * da0) - (i20 * w0 + i21 * w1 + i22 * w2))))
 
 
 def coupling_feedforward(model: VehicleModel, mode: str, state: VehicleState,
@@ -115,23 +126,27 @@ def coupling_feedforward(model: VehicleModel, mode: str, state: VehicleState,
     controller's choice (paper error 8 of docs/model.md): never measured ones, see :meth:`FeedForward.at`."""
     if mode == "none":
         return None
+    if mode not in COUPLING_MODELS:
+        raise ValueError(f"coupling model must be one of {COUPLING_MODELS}, got {mode!r}")
     if R is None:
         R = R_frd2ned(state.rpy_rad)
-    uav = UavMotion(state.rpy_rad, R.T @ state.vel_ned_m_s, state.rates_frd_rad_s,
-                    R.T @ acc0_ned_m_s2, np.zeros(3))
+    acc0 = np.asarray(acc0_ned_m_s2, dtype=float)
     arm = state.arm
     if mode == "static":
         z = np.zeros_like(arm.q_rad)
         arm = ArmJointState(arm.q_rad, z, z)
     vip = variable_inertia_parameters(model, arm)
-    if mode in ("paper", "static"):
-        w0 = coupling_wrench_paper_from_vip(model, uav, vip)
-    elif mode == "exact":
+    if mode == "exact":
+        uav = UavMotion(state.rpy_rad, R.T @ state.vel_ned_m_s, state.rates_frd_rad_s, R.T @ acc0, np.zeros(3))
         w0 = coupling_wrench_exact(model, uav, state.arm)
-    else:
-        raise ValueError(f"coupling model must be one of {COUPLING_MODELS}, got {mode!r}")
-    return FeedForward(w0, np.asarray(acc0_ned_m_s2, dtype=float),
-                       model.mass_arm_kg * vip.r_omc_frd_m, vip.inertia_man_o_frd_kgm2, R)
+    else:  # the paper's form, on floats (it does not depend on the velocity: Galilean invariance)
+        Rt = R.tolist()
+        x, y, z = acc0.tolist()
+        a_b = (Rt[0][0] * x + Rt[1][0] * y + Rt[2][0] * z, Rt[0][1] * x + Rt[1][1] * y + Rt[2][1] * z,
+               Rt[0][2] * x + Rt[1][2] * y + Rt[2][2] * z)  # R^T a0
+        f, tau = paper_wrench_floats(model, Rt, state.rates_frd_rad_s.tolist(), a_b, (0.0, 0.0, 0.0), vip)
+        w0 = CouplingWrench(np.array(f), np.array(tau))
+    return FeedForward(w0, acc0, model.mass_arm_kg * vip.r_omc_frd_m, vip.inertia_man_o_frd_kgm2, R)
 
 
 def realised_acc_ned(thrust_n: float, R_frd2ned: np.ndarray, force_dis_ned_n: np.ndarray,

@@ -46,29 +46,48 @@ from companion.model.types import (
 )
 
 
+def _cross(a, b) -> tuple[float, float, float]:
+    return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
+
+
+def _mv(M, x) -> tuple[float, float, float]:
+    return (M[0][0] * x[0] + M[0][1] * x[1] + M[0][2] * x[2], M[1][0] * x[0] + M[1][1] * x[1] + M[1][2] * x[2],
+            M[2][0] * x[0] + M[2][1] * x[1] + M[2][2] * x[2])
+
+
+def paper_wrench_floats(model: VehicleModel, R, w, a, dw,
+                        vip: VariableInertiaParameters) -> tuple[tuple, tuple]:
+    """The paper's closed form on plain floats: ``R`` body FRD -> NED as three rows,
+    ``w`` (rad/s), ``a`` (inertial acceleration of o, m/s^2) and ``dw`` (rad/s^2) body-axis
+    sequences of three floats. Returns (force_ned_n, torque_frd_nm) as 3-tuples. At 3-vectors numpy's per-call
+    cost is most of the arithmetic; this is the form the controllers call every cycle."""
+    m_man, m_s = model.mass_arm_kg, model.mass_total_kg
+    r, dr, ddr = (vip.r_omc_frd_m.tolist(), vip.r_omc_dot_frd_m_s.tolist(), vip.r_omc_ddot_frd_m_s2.tolist())
+    r_oc = vip.r_oc_frd_m.tolist()
+    I, dI = vip.inertia_man_o_frd_kgm2.tolist(), vip.inertia_man_o_dot_frd_kgm2_s.tolist()
+    wwr, dwr, wdr = _cross(w, _cross(w, r)), _cross(dw, r), _cross(w, dr)
+    f_body = (-m_man * (wwr[0] + dwr[0] + 2.0 * wdr[0] + ddr[0]), -m_man * (wwr[1] + dwr[1] + 2.0 * wdr[1] + ddr[1]),
+              -m_man * (wwr[2] + dwr[2] + 2.0 * wdr[2] + ddr[2]))
+    g = model.gravity_m_s2
+    ga = (g * R[2][0] - a[0], g * R[2][1] - a[1], g * R[2][2] - a[2])  # R^T g e3 - a
+    t1, t2, t3 = _cross(r_oc, ga), _cross(w, _cross(r, dr)), _cross(r, ddr)
+    dIw, Idw, wIw = _mv(dI, w), _mv(I, dw), _cross(w, _mv(I, w))
+    tau = (m_s * t1[0] - m_man * (t2[0] + t3[0]) - dIw[0] - wIw[0] - Idw[0],
+           m_s * t1[1] - m_man * (t2[1] + t3[1]) - dIw[1] - wIw[1] - Idw[1],
+           m_s * t1[2] - m_man * (t2[2] + t3[2]) - dIw[2] - wIw[2] - Idw[2])
+    return _mv(R, f_body), tau
+
+
 def coupling_wrench_paper_from_vip(
     model: VehicleModel, uav: UavMotion, vip: VariableInertiaParameters
 ) -> CouplingWrench:
-    """Paper's closed form evaluated from precomputed variable inertia parameters."""
-    R = R_frd2ned(uav.rpy_rad)
-    w, dw, a = uav.rates_frd_rad_s, uav.ang_acc_frd_rad_s2, uav.acc_frd_m_s2
-    m_man, m_s = model.mass_arm_kg, model.mass_total_kg
-    r, dr, ddr = vip.r_omc_frd_m, vip.r_omc_dot_frd_m_s, vip.r_omc_ddot_frd_m_s2
-    r_oc = vip.r_oc_frd_m
-    I, dI = vip.inertia_man_o_frd_kgm2, vip.inertia_man_o_dot_frd_kgm2_s
-    cross = cross3
-
-    f_body = -m_man * (cross(w, cross(w, r)) + cross(dw, r) + 2.0 * cross(w, dr) + ddr)
-    g_body = model.gravity_m_s2 * R[2, :]  # R^T g e3
-    Iw = I @ w
-    tau = (
-        m_s * cross(r_oc, g_body - a)
-        - m_man * (cross(w, cross(r, dr)) + cross(r, ddr))
-        - dI @ w
-        - cross(w, Iw)
-        - I @ dw
-    )
-    return CouplingWrench(force_ned_n=R @ f_body, torque_frd_nm=tau)
+    """Paper's closed form evaluated from precomputed variable inertia parameters:
+    ``F = R (-m_man (w x (w x r) + dw x r + 2 w x dr + ddr))`` and
+    ``tau = m_s r_oc x (R^T g e3 - a) - m_man (w x (r x dr) + r x ddr) - dI w - w x (I w) - I dw``
+    (r = r_omc and its body-frame derivatives)."""
+    f, tau = paper_wrench_floats(model, R_frd2ned(uav.rpy_rad).tolist(), uav.rates_frd_rad_s.tolist(),
+                                 uav.acc_frd_m_s2.tolist(), uav.ang_acc_frd_rad_s2.tolist(), vip)
+    return CouplingWrench(force_ned_n=np.array(f), torque_frd_nm=np.array(tau))
 
 
 def coupling_wrench_paper(model: VehicleModel, uav: UavMotion, arm: ArmJointState) -> CouplingWrench:
