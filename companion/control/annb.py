@@ -34,6 +34,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, replace
+from functools import cached_property
 
 import numpy as np
 
@@ -42,14 +43,11 @@ from companion.control.shaping import (
     CommandFilterParams,
     command_filter_step,
     coupling_feedforward,
-    realised_acc_ned,
     thrust_and_tilt,
-    wrap_pi,
 )
 from companion.control.types import ControllerFault, ControlOutput, Reference, VehicleState
 from companion.model.arm import VehicleModel
 from companion.model.frames import R_frd2ned
-from companion.model.linalg import cross3
 
 E3 = np.array([0.0, 0.0, 1.0])
 
@@ -74,6 +72,15 @@ class AnnbParams:
     max_tilt_rad: float = 0.6
     learn: bool = True
 
+    @cached_property
+    def gains_floats(self) -> tuple[list[float], list[float], list[float], list[float]]:
+        """(k_pos, k_vel, k_att, k_rate) as float lists, for the step's scalar algebra."""
+        return self.k_pos.tolist(), self.k_vel.tolist(), self.k_att.tolist(), self.k_rate.tolist()
+
+    @cached_property
+    def input_scale_floats(self) -> list[list[float]]:
+        return self.input_scale.tolist()
+
 
 @dataclass(frozen=True, eq=False)
 class AnnbMemory:
@@ -89,90 +96,105 @@ def annb_initial_memory(p: AnnbParams) -> AnnbMemory:
 
 def annb_step(state: VehicleState, ref: Reference, p: AnnbParams, model: VehicleModel,
               mem: AnnbMemory, dt_s: float) -> tuple[ControlOutput, AnnbMemory]:
+    # The 3-vector algebra is on plain floats (lists, per axis): at three elements numpy's
+    # per-call cost is several times the arithmetic. The networks (6 channels x N nodes) stay
+    # in numpy. Each expression keeps the operand order of the equations in the docstring.
     m = model.mass_total_kg
     g = model.gravity_m_s2
-    J = model.J_b_kgm2
+    kp, kv, ka, kr = p.gains_floats
+    P, V = state.pos_ned_m.tolist(), state.vel_ned_m_s.tolist()
+    RP, RV, RA = ref.pos_ned_m.tolist(), ref.vel_ned_m_s.tolist(), ref.acc_ned_m_s2.tolist()
+    rpy, w = state.rpy_rad.tolist(), state.rates_frd_rad_s.tolist()
 
     # --- position loop -------------------------------------------------------------------
-    z1 = state.pos_ned_m - ref.pos_ned_m
-    alpha = -p.k_pos * z1 + ref.vel_ned_m_s
-    z2 = state.vel_ned_m_s - alpha
-    dalpha = -p.k_pos * (state.vel_ned_m_s - ref.vel_ned_m_s) + ref.acc_ned_m_s2
+    z1 = [P[i] - RP[i] for i in range(3)]
+    z2 = [V[i] - (-kp[i] * z1[i] + RV[i]) for i in range(3)]
+    dalpha = [-kp[i] * (V[i] - RV[i]) + RA[i] for i in range(3)]
 
     # --- attitude errors need phi_c from the previous filter state ------------------------
-    yaw_err = float(wrap_pi(state.rpy_rad[2] - ref.yaw_rad))
+    yaw_err = (rpy[2] - ref.yaw_rad + math.pi) % (2.0 * math.pi) - math.pi
     if not mem.started:
         mem = replace(mem, att_c=state.rpy_rad[:2].copy(), started=True)
+    (c0, c1), (dc0, dc1) = mem.att_c.tolist(), mem.datt_c.tolist()
 
     # NN inputs: (z_odd, z_even) per channel, normalised. Attitude errors use the filter state
     # at the start of the step (the same phi_c the attitude loop below is built on).
-    z7 = np.array([state.rpy_rad[0] - mem.att_c[0], state.rpy_rad[1] - mem.att_c[1], yaw_err])
-    att_rate_c0 = np.array([mem.datt_c[0], mem.datt_c[1], ref.yaw_rate_rad_s])
-    alpha_att0 = -p.k_att * z7 + att_rate_c0
-    z8 = state.rates_frd_rad_s - alpha_att0
-    X = np.stack((np.concatenate((z1, z7)), np.concatenate((z2, z8))), axis=1) / p.input_scale
+    z7 = [rpy[0] - c0, rpy[1] - c1, yaw_err]
+    rate_c0 = (dc0, dc1, ref.yaw_rate_rad_s)
+    z8 = [w[i] - (-ka[i] * z7[i] + rate_c0[i]) for i in range(3)]
     # Saturate onto the centres' span: outside it every Gaussian dies and the network forgets
     # the very disturbance that drove the error out (seen: the z channel let a 3.75 N step go
     # once z_5 passed 0.2 m).
-    X = np.clip(X, -1.0, 1.0)
+    sc = p.input_scale_floats
+    X = np.array([(min(1.0, max(-1.0, a / sa)), min(1.0, max(-1.0, b / sb)))
+                  for a, b, (sa, sb) in zip(z1 + z7, z2 + z8, sc, strict=True)])
     S = rbf_basis(p.layout, X)
-    nn = rbf_output(mem.W, S)
+    nn = rbf_output(mem.W, S).tolist()
 
-    a_des = -p.k_vel * z2 + dalpha - nn[:3] - z1  # NED, excluding gravity
+    a_des = [-kv[i] * z2[i] + dalpha[i] - nn[i] - z1[i] for i in range(3)]  # NED, excluding gravity
     R = R_frd2ned(state.rpy_rad)
-    ff = coupling_feedforward(model, p.coupling_model, state, a_des, R)
+    ff = coupling_feedforward(model, p.coupling_model, state, np.array(a_des), R)
     # F_dis_hat at dw = 0: its dw term (-m_man R dw x r_omc) fed from the previous dw_des closes
     # a loop dw_des -> F_hat -> theta_d -> command filter (wn^2) -> dalpha -> dw_des of gain
     # ~ m_man |r_omc| wn^2 / (m_s g) = 0.7 * 0.2 * 1600 / 33 ~ 7: it diverges (seen in a run).
-    F_hat = ff.w0.force_ned_n if ff else np.zeros(3)
-    u = m * (a_des - g * E3) - F_hat
-    thrust, phi_d, theta_d = thrust_and_tilt(u, ref.yaw_rad, p.max_tilt_rad)
+    F_hat = ff.w0.force_ned_n.tolist() if ff else [0.0, 0.0, 0.0]
+    u = [m * a_des[0] - F_hat[0], m * a_des[1] - F_hat[1], m * (a_des[2] - g) - F_hat[2]]
+    thrust, phi_d, theta_d = thrust_and_tilt(np.array(u), ref.yaw_rad, p.max_tilt_rad)
     # plus the NN's estimate of the additional acceleration (f_add of the paper's model):
     # an unknown force on the body (the 3.75 N step) changes the arm's inertial reaction too.
-    acc_pred = realised_acc_ned(thrust, R, F_hat, m, g) + nn[:3]
+    # (realised_acc_ned on floats: the thrust along the current body z axis, R[:, 2])
+    Rl = R.tolist()
+    acc_pred = [(F_hat[i] - thrust * Rl[i][2]) / m for i in range(3)]
+    acc_pred[2] += g
+    acc_pred = [acc_pred[i] + nn[i] for i in range(3)]
 
     # --- command filter on (phi_d, theta_d) -----------------------------------------------
     att_c, datt_c, ddatt_c = command_filter_step(p.command_filter, mem.att_c, mem.datt_c,
                                                  np.array([phi_d, theta_d]), dt_s)
-    att_ref = np.array([att_c[0], att_c[1], ref.yaw_rad])
-    datt_ref = np.array([datt_c[0], datt_c[1], ref.yaw_rate_rad_s])
-    ddatt_ref = np.array([ddatt_c[0], ddatt_c[1], 0.0])
+    (c0, c1), (dc0, dc1), (ddc0, ddc1) = att_c.tolist(), datt_c.tolist(), ddatt_c.tolist()
+    att_ref = [c0, c1, ref.yaw_rad]
+    datt_ref = (dc0, dc1, ref.yaw_rate_rad_s)
+    ddatt_ref = (ddc0, ddc1, 0.0)
 
     # --- attitude loop ---------------------------------------------------------------------
-    z7 = np.array([state.rpy_rad[0] - att_c[0], state.rpy_rad[1] - att_c[1], yaw_err])
-    alpha_att = -p.k_att * z7 + datt_ref
-    w = state.rates_frd_rad_s
-    z8 = w - alpha_att
-    dalpha_att = -p.k_att * (w - datt_ref) + ddatt_ref
-    dw_des = -p.k_rate * z8 + dalpha_att - nn[3:] - z7
+    z7 = [rpy[0] - c0, rpy[1] - c1, yaw_err]
+    alpha_att = [-ka[i] * z7[i] + datt_ref[i] for i in range(3)]
+    z8 = [w[i] - alpha_att[i] for i in range(3)]
+    dalpha_att = [-ka[i] * (w[i] - datt_ref[i]) + ddatt_ref[i] for i in range(3)]
+    dw_des = [-kr[i] * z8[i] + dalpha_att[i] - nn[3 + i] - z7[i] for i in range(3)]
     if ff is not None:
-        cw = ff.at(acc_pred, dw_des)
-        tau_hat = cw.torque_frd_nm
+        cw = ff.at(np.array(acc_pred), np.array(dw_des))
+        tau_hat = cw.torque_frd_nm.tolist()
     else:
-        cw, tau_hat = None, np.zeros(3)
-    torque = J @ dw_des + cross3(w, J @ w) - tau_hat
+        cw, tau_hat = None, [0.0, 0.0, 0.0]
+    J = model.J_b_kgm2.tolist()
+    Jw = [J[i][0] * w[0] + J[i][1] * w[1] + J[i][2] * w[2] for i in range(3)]
+    w_x_Jw = (w[1] * Jw[2] - w[2] * Jw[1], w[2] * Jw[0] - w[0] * Jw[2], w[0] * Jw[1] - w[1] * Jw[0])
+    torque = [J[i][0] * dw_des[0] + J[i][1] * dw_des[1] + J[i][2] * dw_des[2] + w_x_Jw[i] - tau_hat[i]
+              for i in range(3)]
 
     # --- NN update (online gradient descent, projection) ---------------------------------
     W = mem.W
     if p.learn:
-        dz2 = state.acc_ned_m_s2 - dalpha
-        dz8 = state.ang_acc_frd_rad_s2 - dalpha_att
-        E = np.concatenate((dz2 + z1 + p.k_vel * z2, dz8 + z7 + p.k_rate * z8))
-        W = rbf_update(W, S, E, p.eta, dt_s, p.w_max)
+        A, D = state.acc_ned_m_s2.tolist(), state.ang_acc_frd_rad_s2.tolist()
+        # dz2 = a - dalpha, dz8 = dw - dalpha_att
+        E = [A[i] - dalpha[i] + z1[i] + kv[i] * z2[i] for i in range(3)] + \
+            [D[i] - dalpha_att[i] + z7[i] + kr[i] * z8[i] for i in range(3)]
+        W = rbf_update(W, S, np.array(E), p.eta, dt_s, p.w_max)
 
+    # NaN / Inf anywhere propagates into this sum; one check instead of three
+    if not math.isfinite(torque[0] + torque[1] + torque[2] + thrust + float(W.sum())):
+        raise ControllerFault(f"ANNB produced a non-finite command at t={state.t_s:.4f} s")
     out = ControlOutput(
         thrust_n=float(thrust),
-        torque_frd_nm=torque,
-        force_ned_n=u,
-        rpy_desired_rad=att_ref,
-        rates_desired_frd_rad_s=alpha_att,
-        ang_acc_desired_frd_rad_s2=dw_des,
+        torque_frd_nm=np.array(torque),
+        force_ned_n=np.array(u),
+        rpy_desired_rad=np.array(att_ref),
+        rates_desired_frd_rad_s=np.array(alpha_att),
+        ang_acc_desired_frd_rad_s2=np.array(dw_des),
         coupling=cw,
-        nn_output=nn,
+        nn_output=np.array(nn),
         nn_weight_norm=np.sqrt(np.einsum("cn,cn->c", W, W)),
         coupling_inertia_frd_kgm2=ff.inertia_o_frd_kgm2 if ff is not None else None,
     )
-    # NaN / Inf anywhere propagates into this sum; one check instead of three
-    if not math.isfinite(float(torque.sum()) + thrust + float(W.sum())):
-        raise ControllerFault(f"ANNB produced a non-finite command at t={state.t_s:.4f} s")
     return out, AnnbMemory(W, att_c, datt_c, True)

@@ -36,6 +36,9 @@ class RbfLayout:
 
     centres: np.ndarray
     width: float
+    #: (m,) the per-input axis when the centres are its full grid (every combination, in
+    #: ``meshgrid(indexing="ij")`` order); None for any other set of centres
+    grid_axis: np.ndarray | None = None
 
     def __post_init__(self):
         if self.centres.ndim != 2 or self.centres.shape[0] == 0:
@@ -57,13 +60,26 @@ class RbfLayout:
             raise ValueError("nodes_per_dim must be >= 1")
         axis = np.linspace(-span, span, nodes_per_dim) if nodes_per_dim > 1 else np.zeros(1)
         mesh = np.meshgrid(*([axis] * input_dim), indexing="ij")
-        return RbfLayout(np.stack([m.ravel() for m in mesh], axis=1), float(width))
+        return RbfLayout(np.stack([m.ravel() for m in mesh], axis=1), float(width), axis)
 
 
 def rbf_basis(layout: RbfLayout, X: np.ndarray) -> np.ndarray:
-    """Basis vectors for several channels: X (channels, d) -> S (channels, N)."""
-    diff = X[:, None, :] - layout.centres[None, :, :]
-    return np.exp(-np.einsum("cnd,cnd->cn", diff, diff) / (layout.width * layout.width))
+    """Basis vectors for several channels: X (channels, d) -> S (channels, N).
+
+    On a grid layout the Gaussian factors per input: ``exp(-|x - c|^2 / b^2)`` is the product
+    over the d inputs of ``exp(-(x_k - c_k)^2 / b^2)``, so m exponentials per input and one
+    outer product replace m^d exponentials of d-vectors (11 x 11 nodes: 22 in place of 121)."""
+    b2 = layout.width * layout.width
+    axis = layout.grid_axis
+    if axis is None:
+        diff = X[:, None, :] - layout.centres[None, :, :]
+        return np.exp(-np.einsum("cnd,cnd->cn", diff, diff) / b2)
+    d = X[:, :, None] - axis  # (channels, d, m)
+    G = np.exp(-(d * d) / b2)
+    S = G[:, 0]
+    for k in range(1, G.shape[1]):
+        S = (S[:, :, None] * G[:, k, None, :]).reshape(S.shape[0], -1)
+    return S
 
 
 def rbf_output(W: np.ndarray, S: np.ndarray) -> np.ndarray:

@@ -42,6 +42,18 @@ def test_rbf_basis_against_direct_formula_and_gradient_sign():
     assert np.all(np.abs(target - rbf_output(W, S)) < 0.2 * np.abs(target))
 
 
+@pytest.mark.parametrize("nodes, dim", [(11, 2), (4, 3), (5, 1)])
+def test_the_factored_grid_basis_equals_the_gaussians_of_the_centres(nodes, dim):
+    """rbf_basis factors a grid's Gaussians per input; against exp(-|x - c|^2 / b^2) over the
+    same centres with the grid forgotten (the direct sum), inside and outside [-1, 1]."""
+    grid = RbfLayout.grid(nodes, dim, 0.8)
+    plain = RbfLayout(grid.centres, grid.width)
+    X = np.random.default_rng(2).uniform(-1.5, 1.5, size=(6, dim))
+    direct = np.exp(-((X[:, None, :] - grid.centres[None]) ** 2).sum(axis=2) / 0.64)
+    assert_allclose(rbf_basis(grid, X), direct, rtol=1e-13, atol=1e-300)
+    assert_allclose(rbf_basis(plain, X), direct, rtol=1e-13, atol=1e-300)
+
+
 def test_weight_projection_bounds_the_norm_under_any_error():
     lay = RbfLayout.grid(5, 2, 1.0)
     rng = np.random.default_rng(1)
