@@ -393,7 +393,7 @@ class SimBridge:
                 self.state = step_with_arm(self.state, self.plant, self.bus, speeds, dt, 1)
         self.t = self.state.t_s
         if self._suite is not None:
-            self._meas = self._suite.sample(self.state)[0]
+            self._meas = self._suite.sample_vehicle(self.state)
             if fi is not None:
                 self._meas = fi.imu(self.t, self._meas)
         self._send_due_telemetry()

@@ -7,13 +7,21 @@ horn. No I/O, no clock: the bus server (or the plant, in lockstep) advances time
 from __future__ import annotations
 
 import math
+import struct
 from dataclasses import dataclass, field
 
 from arm_driver import control_table as CT
-from arm_driver.protocol import ALERT_BIT, HardwareError, StatusError, from_le, le
+from arm_driver.protocol import ALERT_BIT, HardwareError, StatusError, from_le
 
 TABLE_SIZE = 662  # up to indirect data 56
 F = CT.XM430
+_FMT = {1: "B", 2: "H", 4: "I"}
+#: name -> (address, size, unsigned packer, packer that reads the field's own signedness): the
+#: plant writes the Present registers of five servos every millisecond, so a field is one
+#: struct call, not a dict of Field lookups and a bytes object per access
+_CODECS = {name: (f.address, f.size, struct.Struct("<" + _FMT[f.size]),
+                  struct.Struct("<" + (_FMT[f.size].lower() if f.signed else _FMT[f.size])))
+           for name, f in F.items()}
 
 
 @dataclass
@@ -26,6 +34,10 @@ class VirtualServo:
     load_current_a: float = 0.0
     time_s: float = 0.0
     pending_reg_write: tuple[int, bytes] | None = None
+    #: Present-register values the horn's motion produced and no one has read yet: written to
+    #: the table at the next access (a physics backend steps the servos at 1.2 kHz and the bus
+    #: reads them at 250 Hz; most steps' values are overwritten unseen)
+    _unsynced: dict[str, int] = field(default_factory=dict, repr=False)
 
     def __post_init__(self):
         for name, value in CT.DEFAULTS.items():
@@ -36,36 +48,55 @@ class VirtualServo:
 
     # --- table access --------------------------------------------------------------------
 
+    def _sync(self) -> None:
+        if self._unsynced:
+            pending, self._unsynced = self._unsynced, {}
+            for name, value in pending.items():
+                self._put(name, value)
+
     def _put(self, name: str, value: int) -> None:
-        f = F[name]
-        self.table[f.address : f.address + f.size] = le(int(value), f.size)
+        """Little-endian two's complement, as :func:`arm_driver.protocol.le`: any value in
+        [-2^(8n-1), 2^(8n) - 1] (struct.error outside it)."""
+        addr, size, unsigned, _ = _CODECS[name]
+        v = int(value)
+        unsigned.pack_into(self.table, addr, v + (1 << (8 * size)) if v < 0 else v)
 
     def preset(self, name: str, value: int) -> None:
         """Set a control-table field directly, bypassing access rules: bench setup (IDs,
         return delay, operating mode) as if configured beforehand with the ROBOTIS Wizard."""
         if name not in F:
             raise KeyError(f"unknown XM430 control-table field '{name}'")
+        self._sync()
         self._put(name, value)
 
     def get(self, name: str) -> int:
-        f = F[name]
-        return from_le(bytes(self.table[f.address : f.address + f.size]), f.signed)
+        if self._unsynced:
+            self._sync()
+        return self._raw(name)
+
+    def _raw(self, name: str) -> int:
+        """A field as the table holds it, without the unsynced Present registers: for the
+        fields the servo's own motion never writes (modes, limits, profiles, goal, torque)."""
+        addr, _, _, own = _CODECS[name]
+        return own.unpack_from(self.table, addr)[0]
 
     @property
     def torque_on(self) -> bool:
-        return self.get("torque_enable") == 1
+        return self._raw("torque_enable") == 1
 
     @property
     def error_flags(self) -> int:
-        return ALERT_BIT if self.get("hardware_error_status") else 0
+        return ALERT_BIT if self._raw("hardware_error_status") else 0
 
     def read(self, address: int, length: int) -> tuple[int, bytes]:
+        self._sync()
         if address < 0 or length < 0 or address + length > TABLE_SIZE:
             return StatusError.DATA_RANGE | self.error_flags, b""
         return self.error_flags, bytes(self.table[address : address + length])
 
     def write(self, address: int, data: bytes) -> int:
         """Apply a write; returns the status error byte (alert bit included)."""
+        self._sync()
         err = self._check_write(address, data)
         if err:
             return err | self.error_flags
@@ -141,12 +172,13 @@ class VirtualServo:
     def _step(self, dt_s: float) -> None:
         self.time_s += dt_s
         v = self.velocity_ticks_s
-        if self.torque_on and self.get("operating_mode") in (3, 4, 5):
-            goal = float(self.get("goal_position"))
-            vlim = self.get("velocity_limit") * 0.229 / 60.0 * 4096.0
-            pv = self.get("profile_velocity") * 0.229 / 60.0 * 4096.0
+        torque_on = self.torque_on
+        if torque_on and self._raw("operating_mode") in (3, 4, 5):
+            goal = float(self._raw("goal_position"))
+            vlim = self._raw("velocity_limit") * 0.229 / 60.0 * 4096.0
+            pv = self._raw("profile_velocity") * 0.229 / 60.0 * 4096.0
             vmax = min(pv, vlim) if pv > 0 else vlim
-            pa = self.get("profile_acceleration") * 214.577 / 3600.0 * 4096.0
+            pa = self._raw("profile_acceleration") * 214.577 / 3600.0 * 4096.0
             amax = pa if pa > 0 else math.inf
             e = goal - self.position_ticks
             # fastest speed from which we can still stop at the goal
@@ -164,13 +196,14 @@ class VirtualServo:
         else:
             accel = 0.0
             self.velocity_ticks_s = 0.0
-        self._put("present_position", int(round(self.position_ticks)))
-        self._put("present_velocity", int(round(self.velocity_ticks_s * 60.0 / 4096.0 / 0.229)))
+        u = self._unsynced
+        u["present_position"] = int(round(self.position_ticks))
+        u["present_velocity"] = int(round(self.velocity_ticks_s * 60.0 / 4096.0 / 0.229))
         # current: the plant's load plus a term for accelerating the geared rotor (chosen)
-        amps = self.load_current_a + 2.0e-5 * accel if self.torque_on else 0.0
-        self._put("present_current", max(-1193, min(1193, CT.a_to_current_units(amps))))
-        self._put("moving", 1 if abs(self.velocity_ticks_s) > 1.0 else 0)
-        self._put("realtime_tick", int(self.time_s * 1000.0) % 32768)
+        amps = self.load_current_a + 2.0e-5 * accel if torque_on else 0.0
+        u["present_current"] = max(-1193, min(1193, CT.a_to_current_units(amps)))
+        u["moving"] = 1 if abs(self.velocity_ticks_s) > 1.0 else 0
+        u["realtime_tick"] = int(self.time_s * 1000.0) % 32768
 
     @property
     def position_rad(self) -> float:
@@ -184,5 +217,6 @@ class VirtualServo:
         """Show a position and velocity measured elsewhere (the truth plant's joint) in the
         Present registers, as the encoder of a servo whose horn the plant moves. The servo's
         own profile keeps running and stays the plant's goal."""
-        self._put("present_position", CT.rad_to_ticks(position_rad))
-        self._put("present_velocity", int(round(velocity_rad_s / CT.RAD_PER_TICK * 60.0 / 4096.0 / 0.229)))
+        u = self._unsynced
+        u["present_position"] = CT.rad_to_ticks(position_rad)
+        u["present_velocity"] = int(round(velocity_rad_s / CT.RAD_PER_TICK * 60.0 / 4096.0 / 0.229))

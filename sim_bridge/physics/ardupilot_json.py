@@ -19,6 +19,7 @@ specific force, body FRD), ``position`` (m, NED from the origin), ``velocity`` (
 from __future__ import annotations
 
 import json
+import math
 import struct
 from dataclasses import dataclass
 
@@ -86,9 +87,21 @@ def throttle_from_pwm(pwm_us: np.ndarray, pwm_min_us: float, pwm_max_us: float) 
     return np.clip((pwm_us - pwm_min_us) / (pwm_max_us - pwm_min_us), 0.0, 1.0)
 
 
+_STATE_LINE = ('\n{"timestamp":%r,"imu":{"gyro":[%r,%r,%r],"accel_body":[%r,%r,%r]},'
+               '"position":[%r,%r,%r],"velocity":[%r,%r,%r],"quaternion":[%r,%r,%r,%r]}\n')
+
+
 def encode_state(timestamp_s: float, gyro_frd_rad_s, accel_body_frd_m_s2, pos_ned_m, vel_ned_m_s,
                  quat_wxyz) -> bytes:
-    """The reply line, ASCII, newline before and after as SITL's own examples send it."""
+    """The reply line, ASCII, newline before and after as SITL's own examples send it.
+
+    Formatted by hand (a frame at 1.2 kHz: json.dumps of the nested document was a tenth of the
+    frame's cost): ``repr`` of a finite float is what json writes for it. A non-finite value
+    goes through json.dumps, which spells it as SITL's parser expects (NaN, Infinity)."""
+    vals = (round(float(timestamp_s), 9), *np.concatenate(
+        (gyro_frd_rad_s, accel_body_frd_m_s2, pos_ned_m, vel_ned_m_s, quat_wxyz), dtype=float).tolist())
+    if len(vals) == 17 and all(map(math.isfinite, vals)):
+        return (_STATE_LINE % vals).encode("ascii")
     doc = {
         "timestamp": round(float(timestamp_s), 9),
         "imu": {"gyro": [float(v) for v in gyro_frd_rad_s],

@@ -112,7 +112,7 @@ class PhysicsCore:
                                                np.zeros(self.cfg.vehicle.arm.n_joints), hover=False)
         self.bus.time_s = 0.0
         self._suite = SensorSuite(self.cfg.sensors or SensorConfig(), self.cfg.vehicle.gravity_m_s2)
-        self.measurement: VehicleMeasurement = self._suite.sample(self.state)[0]
+        self.measurement: VehicleMeasurement = self._suite.sample_vehicle(self.state)
         self.throttle_plant = np.zeros(self.plant.rotors.count)
 
     @property
@@ -132,7 +132,8 @@ class PhysicsCore:
             raise ValueError(f"throttle has shape {th.shape}, the airframe has {k} motors")
         if not (dt_s > 0 and math.isfinite(dt_s)):
             raise ValueError(f"frame time must be > 0, got {dt_s}")
-        self.throttle_plant = self.motors.to_plant(np.clip(np.nan_to_num(th, nan=0.0), 0.0, 1.0))
+        # NaN -> 0, then 0..1 (one where: nan_to_num + clip cost a tenth of the frame)
+        self.throttle_plant = self.motors.to_plant(np.where(th >= 0.0, np.minimum(th, 1.0), 0.0))
         speeds = self.throttle_plant * self.cfg.vehicle.rotors.max_speed_rad_s
         fi = self.faults
         if fi is not None:
@@ -141,7 +142,7 @@ class PhysicsCore:
             speeds = speeds * fi.rotor_speed_scale(self.t_s)
         n = max(1, math.ceil(dt_s / self.cfg.max_substep_s - 1e-9))
         self.state = step_with_arm(self.state, self.plant, self.bus, speeds, dt_s / n, n)
-        self.measurement = self._suite.sample(self.state)[0]
+        self.measurement = self._suite.sample_vehicle(self.state)
         if fi is not None:
             self.measurement = fi.imu(self.t_s, self.measurement)
         self.stats.frames += 1

@@ -174,6 +174,11 @@ class SensorSuite:
         self.lines = {c: _Line(getattr(cfg, c)) for c in CHANNELS}
 
     def sample(self, st: PlantState) -> tuple[VehicleMeasurement, JointMeasurement]:
+        return self.sample_vehicle(st), self.sample_joints(st)
+
+    def sample_vehicle(self, st: PlantState) -> VehicleMeasurement:
+        """The vehicle's channels alone (the autopilot's view: position, velocity, attitude,
+        gyro, accelerometer), for whoever reads the joints through the servos instead."""
         t, s, last = st.t_s, st.rigid, st.last
         R = st.R_frd2ned
         # At t = 0 there is no step yet: the vehicle starts at rest in equilibrium.
@@ -181,7 +186,7 @@ class SensorSuite:
         f_true = acc - self.g * gravity_dir_frd(s.quat_wxyz)
         L = self.lines
         rng = self.rng
-        vm = VehicleMeasurement(
+        return VehicleMeasurement(
             t_s=t,
             pos_ned_m=L["position"].sample(t, s.pos_ned_m, rng),
             vel_ned_m_s=L["velocity"].sample(t, R @ s.vel_frd_m_s, rng),
@@ -191,11 +196,17 @@ class SensorSuite:
             ang_acc_frd_rad_s2=(last.ang_acc_frd_rad_s2 if last is not None else np.zeros(3))
             if self.cfg.gyro.ideal else None,
         )
-        jm = JointMeasurement(
+
+    def sample_joints(self, st: PlantState) -> JointMeasurement:
+        """The joint channels (encoders). Draws its noise after :meth:`sample_vehicle`'s, as
+        :meth:`sample` calls them: a run that samples both keeps one random sequence."""
+        t, s, last = st.t_s, st.rigid, st.last
+        L = self.lines
+        rng = self.rng
+        return JointMeasurement(
             t_s=t,
             q_rad=L["joint_position"].sample(t, s.q_rad, rng),
             dq_rad_s=L["joint_velocity"].sample(t, s.dq_rad_s, rng),
             ddq_rad_s2=(last.ddq_rad_s2 if last is not None else np.zeros_like(s.q_rad))
             if (self.cfg.joint_position.ideal and self.cfg.joint_velocity.ideal) else None,
         )
-        return vm, jm

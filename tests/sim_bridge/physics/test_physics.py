@@ -574,3 +574,4 @@ async def test_cli_rejects_a_negative_speed():
         "--speed", "-1", stdout=asyncio.subprocess.PIPE, stderr=asyncio.subprocess.PIPE)
     _, err = await proc.communicate()
     assert proc.returncode == 2 and b"--speed must be >= 0" in err
+
