@@ -117,7 +117,8 @@ def _send_idle(link: MavLink, t_ap_s: float, thrust_norm: float = 0.0) -> None:
 
 class OffboardApp:
     def __init__(self, cfg: CompanionConfig, mission: MissionPlan, controller: str, out_dir: Path,
-                 clock=time.monotonic, drills: tuple[tuple[str, float], ...] = ()):
+                 clock=time.monotonic, drills: tuple[tuple[str, float], ...] = (),
+                 cpu_clock=time.process_time):
         #: "autopilot" = the baseline: the autopilot's own position hold flies, the companion only
         #: moves the arm and logs ("what the autopilot does alone"; PX4 dialect)
         self.baseline = controller == AUTOPILOT_BASELINE
@@ -130,6 +131,7 @@ class OffboardApp:
                 raise ValueError(f"unknown drill {kind!r} (known: {DRILLS})")
         self.cfg, self.mission, self.out = cfg, mission, Path(out_dir)
         self.clock = clock
+        self.cpu_clock = cpu_clock  # this process's CPU seconds (all threads), for its CPU share
         self.drills = tuple(sorted(drills, key=lambda d: d[1]))
         self.model = build_vehicle_model(cfg.vehicle)
         first = next(iter(cfg.controllers))
@@ -462,6 +464,7 @@ class OffboardApp:
         phase = "stream"
         n_seen = -1
         start = None
+        cpu_start: tuple[float, float] | None = None  # (CPU s, wall s) at the mission's start
         t_prev_cycle = None
         t_prev_wall = self.clock()
         t_phase = self.clock()
@@ -597,6 +600,7 @@ class OffboardApp:
                 self._start_pos_ned_m = start
                 yaw_start = float(meas.rpy_rad[2])  # the mission's yaw is relative to the heading it starts at
                 self.summary.mission_start_ap_s = meas.t_s
+                cpu_start = (self.cpu_clock(), self.clock())
                 self._event(f"mission start at autopilot t = {meas.t_s:.3f} s, heading {yaw_start:.3f} rad")
             tm = meas.t_s - self.summary.mission_start_ap_s
             tilt_m = tilt_rad(meas.rpy_rad)
@@ -607,6 +611,9 @@ class OffboardApp:
                 land_now = rs.aborted
             if rs.done or land_now:
                 self.summary.mission_end_ap_s = meas.t_s
+                wall = self.clock() - cpu_start[1] if cpu_start is not None else 0.0
+                if wall > 0:  # a core's share: what an onboard computer must have spare
+                    self.summary.cpu_share_mission = (self.cpu_clock() - cpu_start[0]) / wall
                 break
             if plan_s.payload_kg != payload:  # a grasp or a release step began
                 closed = plan_s.payload_kg > payload

@@ -64,6 +64,8 @@ class FlightSummary:
     stale_before_flight: int = 0  # state incomplete or old before arming (estimator settling)
     mission_start_ap_s: float | None = None
     mission_end_ap_s: float | None = None
+    #: the process's CPU time over the mission's wall time (1.0 = one core busy), all threads
+    cpu_share_mission: float | None = None
     period_ms: Histogram = field(default_factory=Histogram)  # autopilot-time period between cycles
     wall_period_ms: Histogram = field(default_factory=Histogram)  # wall-clock period between cycles
     compute_ms: Histogram = field(default_factory=Histogram)
@@ -94,6 +96,7 @@ class FlightSummary:
                 "stale_detections": list(self.stale_detections), "nn_weight_bound_ratio_max": self.nn_weight_bound_ratio_max,
                 "mission_start_autopilot_s": self.mission_start_ap_s,
                 "mission_end_autopilot_s": self.mission_end_ap_s,
+                "cpu_share_mission": self.cpu_share_mission,
                 "loop_rate_hz_mean": float(1e3 / p.mean) if p.mean > 0 else None,
                 "period_ms_p50": p.percentile(50), "period_ms_p99": p.percentile(99), "period_ms_max": p.max,
                 "wall_period_ms_max": w.max,

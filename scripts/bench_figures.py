@@ -262,7 +262,8 @@ def e2e_figures() -> dict:
     return {"outcome": f["outcome"], "loop_rate_hz": f["loop_rate_hz_mean"],
             "wall_period_ms_p50": f["wall_period_ms_p50"], "wall_period_ms_p99": f["wall_period_ms_p99"],
             "wall_jitter_ms_p99": f["wall_jitter_ms_p99"], "compute_ms_p50": f["compute_ms_p50"],
-            "compute_ms_p99": f["compute_ms_p99"], "cpu_share_companion": cpu(ru_c),
+            "compute_ms_p99": f["compute_ms_p99"], "cpu_share_companion_mission": f["cpu_share_mission"],
+            "cpu_share_companion": cpu(ru_c),
             "cpu_share_bridge": cpu(ru_b), "wall_s": wall,
             "targets": {"loop_rate_hz_min": 200, "jitter_ms_p99_max": 2.0}}
 

@@ -142,21 +142,54 @@ class MavLink:
 
     # ------------------------------------------------------------------ tasks
     async def _reader(self) -> None:
-        while True:
-            got = False
+        """Wakes when the link's descriptor is readable (the event loop's selector), drains
+        every complete message, and sleeps again: no polling. A sub-millisecond poll loop
+        woke the process ~2500 times a second for ~1000 messages and was a third of its CPU.
+        Links without a descriptor (pymavlink sets none on some platforms) fall back to
+        polling; one that changes it (a reconnected TCP link) is registered again."""
+        loop = asyncio.get_running_loop()
+        readable = asyncio.Event()
+        fd = None
+        try:
             while True:
+                cur = getattr(self.conn, "fd", None)
+                if cur != fd:
+                    if fd is not None:
+                        loop.remove_reader(fd)
+                    fd = cur
+                    if fd is not None:
+                        loop.add_reader(fd, readable.set)
+                readable.clear()  # before draining: a message after the drain sets it again
+                if self._drain():
+                    self.new_message.set()
+                if fd is None:
+                    await asyncio.sleep(0.0005)
+                    continue
+                # a timer re-checks the descriptor now and then. Not asyncio.wait_for: before
+                # Python 3.12 it can swallow a cancellation that meets the timeout, and the
+                # link's close then waits on this task for ever (seen: a hang after landing)
+                recheck = loop.call_later(0.1, readable.set)
                 try:
-                    m = self.conn.recv_msg()
-                except (OSError, ConnectionError) as exc:
-                    log.warning("mavlink read: %s", exc)
-                    m = None
-                if m is None:
-                    break
-                got = True
-                self._file(m)
-            if got:
-                self.new_message.set()
-            await asyncio.sleep(0.0002 if got else 0.0005)
+                    await readable.wait()
+                finally:
+                    recheck.cancel()
+        finally:
+            if fd is not None:
+                loop.remove_reader(fd)
+
+    def _drain(self) -> bool:
+        """File every message the link has ready; True if there was any."""
+        got = False
+        while True:
+            try:
+                m = self.conn.recv_msg()
+            except (OSError, ConnectionError) as exc:
+                log.warning("mavlink read: %s", exc)
+                return got
+            if m is None:
+                return got
+            got = True
+            self._file(m)
 
     def _file(self, m) -> None:
         kind = m.get_type()
