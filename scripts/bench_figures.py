@@ -1,7 +1,19 @@
-"""Benchmark figures, printed as one JSON object. Run through ``./scripts/bench``."""
+"""Benchmark figures, printed as one JSON object. Run through ``./scripts/bench``.
+
+Every timed figure is printed with its spread over repeats and as a ratio to a reference
+operation timed in the same run on the same machine (``references``): a loaded or slower
+machine moves the figure and its reference together, so the verdict ``met`` (ratio against
+``target_ratio``) holds on a noisy shared box where the microseconds do not. The targets are
+issue 19's, in microseconds on the machine they were set on; ``target_ratio`` is that target
+over the reference as measured there (``BASELINE_REF_US``, quiet machine, session 10).
+
+``--quick`` runs fewer repeats and shorter flights (CI's smoke run of this script).
+"""
 
 from __future__ import annotations
 
+import argparse
+import asyncio
 import json
 import platform
 import sys
@@ -12,9 +24,15 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 
+#: the references on the machine the targets were set on (x86_64, 2 cores, Python 3.11.7;
+#: quiet, session 10, ``./scripts/bench`` references section): us per operation
+BASELINE_REF_US = {"numpy_matmul3": 1.30, "pin_rnea_10dof": 1.40, "asyncio_iteration": 3.56}
+QUICK = False
 
-def median_us(fn, n: int = 2000, repeats: int = 7) -> float:
-    for _ in range(200):
+
+def repeats_us(fn, n: int = 2000, repeats: int = 7) -> list[float]:
+    """us per call of ``fn``, one value per repeat of ``n`` calls (after a warm-up)."""
+    for _ in range(min(n, 200)):
         fn()
     per = []
     for _ in range(repeats):
@@ -22,10 +40,88 @@ def median_us(fn, n: int = 2000, repeats: int = 7) -> float:
         for _ in range(n):
             fn()
         per.append((time.perf_counter() - t0) / n * 1e6)
-    return float(np.median(per))
+    return per
 
 
-def model_figures() -> dict:
+def median_us(fn, n: int = 2000, repeats: int = 7) -> float:
+    return float(np.median(repeats_us(fn, n, repeats)))
+
+
+def summary(values: list[float]) -> dict:
+    """Median and spread (inter-quartile range, as a share of the median) of repeats."""
+    v = np.asarray(values, dtype=float)
+    med = float(np.median(v))
+    q1, q3 = np.percentile(v, [25, 75])
+    return {"median": round(med, 3), "min": round(float(v.min()), 3), "max": round(float(v.max()), 3),
+            "iqr_pct": round(float((q3 - q1) / med * 100.0), 1) if med else None, "repeats": int(v.size)}
+
+
+def references() -> dict[str, dict]:
+    """The reference operations: one 3x3 numpy matmul (numpy's per-call cost, which most of
+    the Python figures are made of), one Pinocchio RNEA on the 10-DOF free-flyer model (the
+    C++ the plant and the model call), one asyncio event-loop iteration (the companion's and
+    the bridge's I/O)."""
+    import pinocchio as pin
+
+    from companion.config.vehicle import load_vehicle
+    from companion.model import build_vehicle_model
+
+    m = build_vehicle_model(load_vehicle(ROOT / "configs/vehicles/paper_hexa.yaml"))
+    q, v = pin.neutral(m.ff_model), np.full(m.ff_model.nv, 0.1)
+    A, B = np.eye(3) * 1.1, np.ones((3, 3))
+
+    async def loop_iterations(n: int = 20000) -> list[float]:
+        per = []
+        for _ in range(500):
+            await asyncio.sleep(0)
+        for _ in range(5):
+            t0 = time.perf_counter()
+            for _ in range(n):
+                await asyncio.sleep(0)  # one trip through the loop's ready queue
+            per.append((time.perf_counter() - t0) / n * 1e6)
+        return per
+
+    return {"numpy_matmul3": summary(repeats_us(lambda: A @ B, n=20000, repeats=5)),
+            "pin_rnea_10dof": summary(repeats_us(lambda: pin.rnea(m.ff_model, m.ff_data, q, v, v), n=20000,
+                                                 repeats=5)),
+            "asyncio_iteration": summary(asyncio.run(loop_iterations()))}
+
+
+class Judge:
+    """Figures against targets as ratios to this run's references."""
+
+    def __init__(self, refs: dict[str, dict]):
+        self.refs = refs
+        self.verdicts: dict[str, bool] = {}
+
+    def cost(self, name: str, values_us: list[float] | float, ref: str, target_max_us: float | None) -> dict:
+        """A cost (lower is better), in us, against ``target_max_us`` on the baseline machine."""
+        s = summary(values_us if isinstance(values_us, list) else [values_us])
+        r = self.refs[ref]["median"]
+        out = {**s, "unit": "us", "reference": ref, "ratio": round(s["median"] / r, 2)}
+        if target_max_us is not None:
+            tr = target_max_us / BASELINE_REF_US[ref]
+            out.update(target_max_us=target_max_us, target_ratio_max=round(tr, 2), met=out["ratio"] <= tr)
+            self.verdicts[name] = out["met"]
+        return out
+
+    def speed(self, name: str, x_real_time: list[float] | float, ref: str, target_min_x: float | None) -> dict:
+        """A speed (x real time, higher is better), judged as its cost: wall us per simulated
+        second against 1e6 / target."""
+        xs = x_real_time if isinstance(x_real_time, list) else [x_real_time]
+        s = summary(xs)
+        r = self.refs[ref]["median"]
+        cost_us = 1e6 / s["median"]
+        out = {**s, "unit": "x real time", "reference": ref, "wall_us_per_sim_s_ratio": round(cost_us / r, 1)}
+        if target_min_x is not None:
+            tr = 1e6 / target_min_x / BASELINE_REF_US[ref]
+            out.update(target_min_x=target_min_x, target_ratio_max=round(tr, 1),
+                       met=out["wall_us_per_sim_s_ratio"] <= tr)
+            self.verdicts[name] = out["met"]
+        return out
+
+
+def model_figures(j: Judge) -> dict:
     from companion.config.vehicle import load_vehicle
     from companion.model import (
         ArmJointState,
@@ -42,13 +138,46 @@ def model_figures() -> dict:
                     rng.normal(size=3), rng.normal(size=3))
     arm = ArmJointState(rng.normal(size=4), rng.normal(size=4), rng.normal(size=4))
     return {
-        "coupling_wrench_paper_us": {
-            "median": median_us(lambda: coupling_wrench_paper(model, uav, arm)), "target_max": 60},
-        "coupling_wrench_exact_us": {
-            "median": median_us(lambda: coupling_wrench_exact(model, uav, arm)), "target_max": 40},
-        "variable_inertia_parameters_us": {
-            "median": median_us(lambda: variable_inertia_parameters(model, arm))},
+        "coupling_wrench_paper": j.cost("coupling_wrench_paper",
+                                        repeats_us(lambda: coupling_wrench_paper(model, uav, arm)), "numpy_matmul3", 25),
+        "coupling_wrench_exact": j.cost("coupling_wrench_exact",
+                                        repeats_us(lambda: coupling_wrench_exact(model, uav, arm)), "pin_rnea_10dof", 40),
+        "variable_inertia_parameters": j.cost("variable_inertia_parameters",
+                                              repeats_us(lambda: variable_inertia_parameters(model, arm)),
+                                              "numpy_matmul3", None),
     }
+
+
+def plant_figures(j: Judge) -> dict:
+    """One truth-plant step (1 ms): rotors with lag through the mixer's speeds and XM430 servo
+    joints (the bridges' and the realistic scenario's plant), and the paper's ideal actuators
+    with prescribed joints."""
+    from companion.config.vehicle import load_vehicle
+    from companion.model import ArmJointState
+    from sim_bridge.plant.plant import (
+        PlantInputs,
+        PlantParams,
+        RotorCommand,
+        ServoGoals,
+        WrenchCommand,
+        initial_state,
+        plant_step,
+    )
+
+    v = load_vehicle(ROOT / "configs/vehicles/paper_hexa.yaml")
+    q0 = np.array([0.0, 0.3, -1.2, 0.0])
+    out = {}
+    for name, am, jm, target in (("plant_step_rotors_servo", "rotors", "servo", 20), ("plant_step_ideal_prescribed",
+                                                                                      "ideal", "prescribed", None)):
+        p = PlantParams(v, actuator_mode=am, joint_mode=jm)
+        st = initial_state(p, (0, 0, -10), 0.0, q0)
+        act = RotorCommand(st.rotor_speed_rad_s * 1.01) if am == "rotors" else WrenchCommand(20.0, np.zeros(3))
+        jt = (ServoGoals(q0 + 0.1, np.zeros(4)) if jm == "servo"
+              else ArmJointState(q0, np.full(4, 0.1), np.full(4, 0.1)))
+        inp = PlantInputs(act, jt)
+        out[name] = j.cost(name, repeats_us(lambda p=p, st=st, inp=inp: plant_step(st, inp, p, 0.001)),
+                           "numpy_matmul3", target)
+    return out
 
 
 def arm_bus_figures(cycles: int = 500) -> dict:
@@ -128,10 +257,10 @@ def codec_figures() -> dict:
     return {"parse_packets_per_s": n / parse_s, "encode_status_us": enc_us}
 
 
-def control_figures() -> dict:
+def control_figures(j: Judge) -> dict:
     """Median of one ANNB step (model + 6 NNs + backstepping) on a state from the paper
     scenario, and simulated seconds per wall second for the paper mission at 1 kHz physics and
-    250 Hz control (the realistic scenario's rates, one controller, 10 s)."""
+    250 Hz control (the realistic scenario's rates, one controller), over repeated runs."""
     from companion.config.vehicle import load_vehicle
     from companion.control.config import load_controller_params
     from companion.control.controller import Controller
@@ -143,7 +272,7 @@ def control_figures() -> dict:
     model = build_vehicle_model(load_vehicle(ROOT / "configs/vehicles/paper_hexa.yaml"))
     out = {}
     import dataclasses as dc
-    for mode in ("paper", "exact"):
+    for mode, target in (("paper", 100), ("exact", None)):
         p = dc.replace(load_controller_params(ROOT / "configs/controllers/annb.yaml"), coupling_model=mode)
         ctrl = Controller("annb", p, model)
         arm = ArmJointState(np.array([0.5, 0.3, -1.57, 0.0]), np.array([0.1, 0.2, 0, 0]), np.array([0.1, -0.3, 0, 0]))
@@ -153,19 +282,24 @@ def control_figures() -> dict:
         ref = Reference.hold([0.0, 0.0, -1.0])
         mem = ctrl.initial_memory()
         _, mem = ctrl.step(st, ref, mem, 0.004)
+
         def one(ctrl=ctrl, st=st, ref=ref, mem=mem):
             return ctrl.step(st, ref, mem, 0.004)
-        out[f"annb_step_{mode}_us"] = {"median": median_us(one, n=500, repeats=5), "target_max": 250}
-    sc = load_scenario(ROOT / "configs/scenarios/paper_sim_realistic.yaml")
-    r = run_closed_loop(sc, "annb", progress=False, duration_s=10.0)
-    out["sim_speed_realistic_annb_x_real_time"] = {"value": r.sim_seconds / r.wall_seconds, "target_min": 20}
-    sc = load_scenario(ROOT / "configs/scenarios/paper_sim.yaml")
-    r = run_closed_loop(sc, "annb", progress=False, duration_s=10.0)
-    out["sim_speed_ideal_1khz_control_annb_x_real_time"] = {"value": r.sim_seconds / r.wall_seconds}
+        out[f"annb_step_{mode}"] = j.cost(f"annb_step_{mode}", repeats_us(one, n=500, repeats=7), "numpy_matmul3",
+                                          target)
+    runs, dur = (2, 3.0) if QUICK else (3, 8.0)
+    for key, scenario, target in (("sim_realistic_annb", "paper_sim_realistic", 20),
+                                  ("sim_ideal_1khz_control_annb", "paper_sim", None)):
+        sc = load_scenario(ROOT / f"configs/scenarios/{scenario}.yaml")
+        xs = []
+        for _ in range(runs):
+            r = run_closed_loop(sc, "annb", progress=False, duration_s=dur)
+            xs.append(r.sim_seconds / r.wall_seconds)
+        out[key] = j.speed(key, xs, "numpy_matmul3", target)
     return out
 
 
-def bridge_figures() -> dict:
+def bridge_figures(j: Judge) -> dict:
     """The emulated PX4 through real UDP: real-time factor in lockstep (a pymavlink client
     sending one SET_ATTITUDE_TARGET per 4 ms control period, telemetry raised to 250 Hz), and
     the latency from a setpoint's arrival to the rotor command computed from it, in real time."""
@@ -221,16 +355,22 @@ def bridge_figures() -> dict:
                 "setpoint_to_rotor_ms_p50": float(np.percentile(lat, 50)) if lat.size else None,
                 "setpoint_to_rotor_ms_p99": float(np.percentile(lat, 99)) if lat.size else None}
 
-    return {"lockstep_250hz": dict(asyncio.run(one(True, 2500)), target_min_x=10),
-            "real_time_250hz": dict(asyncio.run(one(False, 750)), target_p99_ms=2.0),
-            "real_time_1khz_control": dict(asyncio.run(one(False, 3000, 1000.0)), target_p99_ms=2.0)}
+    runs, periods = (1, 750) if QUICK else (3, 2500)
+    lock = [asyncio.run(one(True, periods)) for _ in range(runs)]
+    return {"lockstep_250hz": {**j.speed("bridge_lockstep_250hz", [r["x_real_time"] for r in lock],
+                                         "asyncio_iteration", 10),
+                               "setpoint_to_rotor_ms_p99": max(r["setpoint_to_rotor_ms_p99"] for r in lock)},
+            "real_time_250hz": dict(asyncio.run(one(False, 250 if QUICK else 750)), target_p99_ms=2.0),
+            "real_time_1khz_control": dict(asyncio.run(one(False, 1000 if QUICK else 3000, 1000.0)),
+                                           target_p99_ms=2.0)}
 
 
-def e2e_figures() -> dict:
-    """End to end in real time (not lockstep): bridge and companion as two processes, the
-    shortened paper mission with ANNB; loop rate and jitter from the companion's flight summary
-    (wall clock), CPU share of each process from the kernel's accounting (wait4 rusage)."""
-    import json
+def _fly_e2e(pinned: bool = False, hog: bool = False) -> dict:
+    """Bridge and companion as two processes in real time (not lockstep), the shortened paper
+    mission with ANNB. ``pinned``: the bridge on CPU 0, the companion on CPU 1 (``taskset``);
+    ``hog``: a busy process on the companion's CPU beside it, as an onboard computer's other
+    work would be. Returns the companion's flight summary and each process's CPU share of the
+    whole run (kernel accounting, wait4)."""
     import os
     import random
     import subprocess
@@ -238,39 +378,86 @@ def e2e_figures() -> dict:
 
     bin_dir = Path(sys.executable).parent
     port = random.randint(50001, 60000)
+    on = (lambda cpu: ["taskset", "-c", str(cpu)]) if pinned else (lambda cpu: [])
+    hog_p = None
     with tempfile.TemporaryDirectory() as d:
         d = Path(d)
         t0 = time.perf_counter()
         bridge = subprocess.Popen(
-            [str(bin_dir / "sim-bridge"), "run", "--vehicle", str(ROOT / "configs/vehicles/paper_hexa.yaml"),
+            [*on(0), str(bin_dir / "sim-bridge"), "run", "--vehicle", str(ROOT / "configs/vehicles/paper_hexa.yaml"),
              "--mavlink", f"udpout:127.0.0.1:{port}", "--arm-pty", str(d / "omx"),
              "--sensors", str(ROOT / "configs/sensors/realistic.yaml")],
             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-        while not (d / "omx").exists():
-            time.sleep(0.05)
-        comp = subprocess.Popen(
-            [str(bin_dir / "companion"), "fly", "--config", str(ROOT / "configs/companion/sitl_px4.yaml"),
-             "--mission", str(ROOT / "configs/missions/paper_sim_short.yaml"), "--controller", "annb",
-             "--mavlink", f"udpin:127.0.0.1:{port}", "--arm-port", str(d / "omx"), "--out", str(d / "f")],
-            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-        _, _, ru_c = os.wait4(comp.pid, 0)
-        wall = time.perf_counter() - t0
-        bridge.terminate()
+        try:
+            while not (d / "omx").exists():
+                if bridge.poll() is not None:
+                    raise RuntimeError(f"bench: the bridge exited with {bridge.returncode} before opening its pty")
+                time.sleep(0.05)
+            if hog:
+                hog_p = subprocess.Popen([*on(1), sys.executable, "-c", "while True: pass"])
+            comp = subprocess.Popen(
+                [*on(1), str(bin_dir / "companion"), "fly", "--config", str(ROOT / "configs/companion/sitl_px4.yaml"),
+                 "--mission", str(ROOT / "configs/missions/paper_sim_short.yaml"), "--controller", "annb",
+                 "--mavlink", f"udpin:127.0.0.1:{port}", "--arm-port", str(d / "omx"), "--out", str(d / "f")],
+                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+            _, _, ru_c = os.wait4(comp.pid, 0)
+            wall = time.perf_counter() - t0
+        finally:
+            if hog_p is not None:
+                hog_p.kill()
+                hog_p.wait()
+            bridge.terminate()
         _, _, ru_b = os.wait4(bridge.pid, 0)
         f = json.loads((d / "f" / "flight.json").read_text())
     cpu = lambda ru: (ru.ru_utime + ru.ru_stime) / wall  # noqa: E731
+    return {"flight": f, "cpu_share_companion_run": cpu(ru_c), "cpu_share_bridge_run": cpu(ru_b), "wall_s": wall}
+
+
+def e2e_figures(j: Judge) -> dict:
+    """End to end in real time: loop rate and jitter from the companion's flight summary (wall
+    clock), its compute per cycle, and its CPU share over the mission (process time / wall
+    time, ``cpu_share_mission``) also as CPU us per 250 Hz cycle, judged against 15 % of a core."""
+    r = _fly_e2e()
+    f = r["flight"]
+    rate = f["loop_rate_hz_mean"] or 250.0
+    share = f["cpu_share_mission"]
     return {"outcome": f["outcome"], "loop_rate_hz": f["loop_rate_hz_mean"],
             "wall_period_ms_p50": f["wall_period_ms_p50"], "wall_period_ms_p99": f["wall_period_ms_p99"],
-            "wall_jitter_ms_p99": f["wall_jitter_ms_p99"], "compute_ms_p50": f["compute_ms_p50"],
-            "compute_ms_p99": f["compute_ms_p99"], "cpu_share_companion_mission": f["cpu_share_mission"],
-            "cpu_share_companion": cpu(ru_c),
-            "cpu_share_bridge": cpu(ru_b), "wall_s": wall,
-            "targets": {"loop_rate_hz_min": 200, "jitter_ms_p99_max": 2.0}}
+            "wall_jitter_ms_p99": f["wall_jitter_ms_p99"],
+            "compute_p50": j.cost("companion_compute_p50", f["compute_ms_p50"] * 1e3, "numpy_matmul3", 500),
+            "compute_ms_p99": f["compute_ms_p99"],
+            "cpu_share_mission": share,
+            "cpu_per_cycle": j.cost("companion_cpu_per_cycle", share * 1e6 / rate, "numpy_matmul3", 0.15e6 / 250),
+            "cpu_share_companion_run": r["cpu_share_companion_run"], "cpu_share_bridge_run": r["cpu_share_bridge_run"],
+            "wall_s": r["wall_s"], "targets": {"loop_rate_hz_min": 200, "jitter_ms_p99_max": 2.0}}
 
 
-def physics_figures(frames: int = 2000) -> dict:
+def onboard_budget_figures() -> dict:
+    """The onboard case: the companion pinned to one core (``taskset -c 1``; the bridge on the
+    other) with a busy process sharing that core, as a Raspberry Pi's other work would. What
+    it keeps of its loop rate, its compute tail and its CPU share. Skipped, saying why,
+    without ``taskset`` or with one core."""
+    import os
+    import shutil
+
+    if shutil.which("taskset") is None or (os.cpu_count() or 1) < 2:
+        return {"skipped": "needs taskset and two cores"}
+    out = {}
+    for key, hog in (("pinned_alone", False), ("pinned_with_a_busy_process", True)):
+        r = _fly_e2e(pinned=True, hog=hog)
+        f = r["flight"]
+        out[key] = {"outcome": f["outcome"], "loop_rate_hz": f["loop_rate_hz_mean"],
+                    "compute_ms_p50": f["compute_ms_p50"], "compute_ms_p99": f["compute_ms_p99"],
+                    "wall_period_ms_p99": f["wall_period_ms_p99"], "cpu_share_mission": f["cpu_share_mission"],
+                    "stale_cycles": f["stale_cycles"]}
+    out["targets"] = {"loop_rate_hz_min": 200}
+    return out
+
+
+def physics_figures(j: Judge, frames: int = 2000) -> dict:
     """``sim-bridge physics`` per-frame cost, in process (decode, plant + arm step, sensors,
-    reply encode), for the JSON backend at SITL's 1200 Hz and PX4's 250 Hz HIL rate."""
+    reply encode), for the JSON backend at SITL's 1200 Hz and PX4's 250 Hz HIL rate; each of
+    ``repeats`` runs is a fresh server flying ``frames`` frames."""
     import struct
 
     from pymavlink.dialects.v20 import common as mavlink
@@ -280,26 +467,30 @@ def physics_figures(frames: int = 2000) -> dict:
     from sim_bridge.physics.servers import ArduPilotJsonServer, Px4HilServer
 
     v = load_vehicle(ROOT / "configs/vehicles/paper_hexa.yaml")
-    out = {}
-    srv = ArduPilotJsonServer(PhysicsCore(PhysicsConfig(v, "ardupilot", ground=False, start_pos_ned_m=(0, 0, -50))))
-    pkts = [struct.pack("<HHI16H", 18458, 1200, f, *([1500] * 6 + [1000] * 10)) for f in range(1, frames + 1)]
-    t0 = time.perf_counter()
-    for p in pkts:
-        srv.handle_datagram(p, ("127.0.0.1", 1))
-    wall = time.perf_counter() - t0
-    out["ardupilot_json_1200hz"] = {"us_per_frame": round(wall / frames * 1e6, 1),
-                                    "realtime_factor": round(frames / 1200 / wall, 2)}
-    srv = Px4HilServer(PhysicsCore(PhysicsConfig(v, "px4", ground=False, start_pos_ned_m=(0, 0, -50))))
-    mav = mavlink.MAVLink(None)
-    msgs = [mav.hil_actuator_controls_encode(f * 4000, [0.6] * 6 + [0.0] * 10, 128, 1) for f in range(1, frames + 1)]
-    t0 = time.perf_counter()
-    for m in msgs:
-        for r in srv.handle_message(m):
-            r.pack(mav)
-    wall = time.perf_counter() - t0
-    out["px4_hil_250hz"] = {"us_per_frame": round(wall / frames * 1e6, 1),
-                            "realtime_factor": round(frames * 0.004 / wall, 2)}
-    return out
+    repeats = 2 if QUICK else 5
+    frames = 500 if QUICK else frames
+    json_us, hil_us = [], []
+    for _ in range(repeats):
+        srv = ArduPilotJsonServer(PhysicsCore(PhysicsConfig(v, "ardupilot", ground=False,
+                                                            start_pos_ned_m=(0, 0, -50))))
+        pkts = [struct.pack("<HHI16H", 18458, 1200, f, *([1500] * 6 + [1000] * 10)) for f in range(1, frames + 1)]
+        t0 = time.perf_counter()
+        for p in pkts:
+            srv.handle_datagram(p, ("127.0.0.1", 1))
+        json_us.append((time.perf_counter() - t0) / frames * 1e6)
+        srv = Px4HilServer(PhysicsCore(PhysicsConfig(v, "px4", ground=False, start_pos_ned_m=(0, 0, -50))))
+        mav = mavlink.MAVLink(None)
+        msgs = [mav.hil_actuator_controls_encode(f * 4000, [0.6] * 6 + [0.0] * 10, 128, 1)
+                for f in range(1, frames + 1)]
+        t0 = time.perf_counter()
+        for m in msgs:
+            for r in srv.handle_message(m):
+                r.pack(mav)
+        hil_us.append((time.perf_counter() - t0) / frames * 1e6)
+    json_fig = j.cost("ardupilot_json_frame", json_us, "numpy_matmul3", 80)
+    hil_fig = j.cost("px4_hil_frame", hil_us, "numpy_matmul3", None)
+    return {"ardupilot_json_1200hz": {**json_fig, "realtime_factor": round(1e6 / 1200 / json_fig["median"], 2)},
+            "px4_hil_250hz": {**hil_fig, "realtime_factor": round(4000 / hil_fig["median"], 2)}}
 
 
 def log_and_sweep_figures() -> dict:
@@ -337,19 +528,46 @@ def log_and_sweep_figures() -> dict:
     return out
 
 
-def main() -> int:
-    figures = {
-        "machine": {"python": sys.version.split()[0], "platform": platform.platform(),
-                    "processor": platform.machine()},
-        "model": model_figures(),
-        "arm_bus_pty": arm_bus_figures(),
-        "codec": codec_figures(),
-        "control_and_sim": control_figures(),
-        "bridge": bridge_figures(),
-        "physics_backends": physics_figures(),
-        "log_and_sweep": log_and_sweep_figures(),
-        "end_to_end": e2e_figures(),
+def main(argv: list[str] | None = None) -> int:
+    global QUICK
+    ap = argparse.ArgumentParser(prog="scripts/bench", description=__doc__.split("\n\n")[0])
+    ap.add_argument("--quick", action="store_true", help="fewer repeats, shorter runs (a smoke run)")
+    ap.add_argument("--only", nargs="+", metavar="GROUP", help="these groups only (names as in the JSON)")
+    args = ap.parse_args(argv)
+    QUICK = args.quick
+    refs_before = references()
+    j = Judge(refs_before)
+    groups = {
+        "model": lambda: model_figures(j),
+        "plant": lambda: plant_figures(j),
+        "arm_bus_pty": arm_bus_figures,
+        "codec": codec_figures,
+        "control_and_sim": lambda: control_figures(j),
+        "bridge": lambda: bridge_figures(j),
+        "physics_backends": lambda: physics_figures(j),
+        "log_and_sweep": log_and_sweep_figures,
+        "end_to_end": lambda: e2e_figures(j),
+        "onboard_budget": onboard_budget_figures,
     }
+    unknown = sorted(set(args.only or ()) - set(groups))
+    if unknown:
+        ap.error(f"unknown group(s) {unknown}; groups: {sorted(groups)}")
+    figures = {"machine": {"python": sys.version.split()[0], "platform": platform.platform(),
+                           "processor": platform.machine()},
+               "references_us": refs_before}
+    for name, fn in groups.items():
+        if args.only and name not in args.only:
+            continue
+        print(f"[bench] {name} ...", file=sys.stderr, flush=True)
+        t0 = time.perf_counter()
+        figures[name] = fn()
+        print(f"[bench] {name}: {time.perf_counter() - t0:.0f} s", file=sys.stderr, flush=True)
+    figures["references_us_after"] = references()
+    drift = {k: round(figures["references_us_after"][k]["median"] / v["median"], 2) for k, v in refs_before.items()}
+    figures["reference_drift"] = drift  # after / before: far from 1, the machine's load changed mid-run
+    figures["targets"] = {"met": sorted(k for k, v in j.verdicts.items() if v),
+                          "missed": sorted(k for k, v in j.verdicts.items() if not v),
+                          "baseline_references_us": BASELINE_REF_US}
     json.dump(figures, sys.stdout, indent=2)
     sys.stdout.write("\n")
     return 0

@@ -28,6 +28,7 @@ _.ft_noise_force_n  # scenario: the F/T sensor's force noise (the paper's MAPE t
 # set for pymavlink / asyncio, which read them
 _.sign_outgoing, _.allow_unsigned_callback, _.robust_parsing  # pymavlink's signing and parser
 _.datagram_received  # asyncio.DatagramProtocol callback
+_.writeable  # numpy's array flag: shared zero and bias arrays made read-only
 # pytest's own names
 _.pytestmark  # module-level marks
 _.quad_path  # a fixture, requested by name

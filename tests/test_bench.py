@@ -1,0 +1,39 @@
+"""scripts/bench, shortened (``--quick``, two groups): every judged figure carries its spread,
+its reference and a ratio that is its median over that reference's median in the same run,
+and its verdict is that ratio against the target over the baseline reference."""
+
+import io
+import json
+from contextlib import redirect_stdout
+
+import pytest
+
+from scripts import bench_figures as B
+
+
+def test_bench_prints_figures_as_ratios_to_its_own_references():
+    buf = io.StringIO()
+    with redirect_stdout(buf):
+        assert B.main(["--quick", "--only", "model", "plant"]) == 0
+    out = json.loads(buf.getvalue())
+    refs = out["references_us"]
+    assert set(refs) == set(B.BASELINE_REF_US) and all(r["median"] > 0 for r in refs.values())
+    judged = {**out["model"], **out["plant"]}
+    assert set(judged) == {"coupling_wrench_paper", "coupling_wrench_exact", "variable_inertia_parameters",
+                           "plant_step_rotors_servo", "plant_step_ideal_prescribed"}
+    for name, f in judged.items():
+        assert f["min"] <= f["median"] <= f["max"] and f["repeats"] >= 5, name
+        assert f["ratio"] == pytest.approx(f["median"] / refs[f["reference"]]["median"], abs=0.01), name
+        if "target_max_us" in f:
+            tr = f["target_max_us"] / B.BASELINE_REF_US[f["reference"]]
+            assert f["target_ratio_max"] == pytest.approx(tr, abs=0.01)
+            assert f["met"] == (f["ratio"] <= tr)
+            assert (name in out["targets"]["met"]) == f["met"] and (name in out["targets"]["missed"]) != f["met"]
+    assert set(out["targets"]["met"]) | set(out["targets"]["missed"]) == {
+        "coupling_wrench_paper", "coupling_wrench_exact", "plant_step_rotors_servo"}
+
+
+def test_bench_refuses_an_unknown_group(capsys):
+    with pytest.raises(SystemExit) as e:
+        B.main(["--only", "modle"])
+    assert e.value.code == 2 and "unknown group(s) ['modle']" in capsys.readouterr().err
