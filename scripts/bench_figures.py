@@ -1,7 +1,8 @@
 """Benchmark figures, printed as one JSON object. Run through ``./scripts/bench``.
 
 Every timed figure is printed with its spread over repeats and as a ratio to a reference
-operation timed in the same run on the same machine (``references``): a loaded or slower
+operation timed in the same run on the same machine, just before the figure's group
+(``references``, printed as ``reference_us`` beside each figure): a loaded or slower
 machine moves the figure and its reference together, so the verdict ``met`` (ratio against
 ``target_ratio``) holds on a noisy shared box where the microseconds do not. The targets are
 issue 19's, in microseconds on the machine they were set on; ``target_ratio`` is that target
@@ -98,7 +99,7 @@ class Judge:
         """A cost (lower is better), in us, against ``target_max_us`` on the baseline machine."""
         s = summary(values_us if isinstance(values_us, list) else [values_us])
         r = self.refs[ref]["median"]
-        out = {**s, "unit": "us", "reference": ref, "ratio": round(s["median"] / r, 2)}
+        out = {**s, "unit": "us", "reference": ref, "reference_us": r, "ratio": round(s["median"] / r, 2)}
         if target_max_us is not None:
             tr = target_max_us / BASELINE_REF_US[ref]
             out.update(target_max_us=target_max_us, target_ratio_max=round(tr, 2), met=out["ratio"] <= tr)
@@ -112,7 +113,8 @@ class Judge:
         s = summary(xs)
         r = self.refs[ref]["median"]
         cost_us = 1e6 / s["median"]
-        out = {**s, "unit": "x real time", "reference": ref, "wall_us_per_sim_s_ratio": round(cost_us / r, 1)}
+        out = {**s, "unit": "x real time", "reference": ref, "reference_us": r,
+               "wall_us_per_sim_s_ratio": round(cost_us / r, 1)}
         if target_min_x is not None:
             tr = 1e6 / target_min_x / BASELINE_REF_US[ref]
             out.update(target_min_x=target_min_x, target_ratio_max=round(tr, 1),
@@ -535,6 +537,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--only", nargs="+", metavar="GROUP", help="these groups only (names as in the JSON)")
     args = ap.parse_args(argv)
     QUICK = args.quick
+    references()  # a first pass warms the process (frequency, caches): its figures are slow and discarded
     refs_before = references()
     j = Judge(refs_before)
     groups = {
@@ -560,6 +563,9 @@ def main(argv: list[str] | None = None) -> int:
             continue
         print(f"[bench] {name} ...", file=sys.stderr, flush=True)
         t0 = time.perf_counter()
+        # each group against references timed just before it: the machine's load moves over
+        # a run of minutes, and a group's figures move with the load of their own minute
+        j.refs = references()
         figures[name] = fn()
         print(f"[bench] {name}: {time.perf_counter() - t0:.0f} s", file=sys.stderr, flush=True)
     figures["references_us_after"] = references()

@@ -23,7 +23,8 @@ def test_bench_prints_figures_as_ratios_to_its_own_references():
                            "plant_step_rotors_servo", "plant_step_ideal_prescribed"}
     for name, f in judged.items():
         assert f["min"] <= f["median"] <= f["max"] and f["repeats"] >= 5, name
-        assert f["ratio"] == pytest.approx(f["median"] / refs[f["reference"]]["median"], abs=0.01), name
+        assert f["ratio"] == pytest.approx(f["median"] / f["reference_us"], abs=0.01), name
+        assert f["reference_us"] > 0 and 0.2 < f["reference_us"] / refs[f["reference"]]["median"] < 5, name
         if "target_max_us" in f:
             tr = f["target_max_us"] / B.BASELINE_REF_US[f["reference"]]
             assert f["target_ratio_max"] == pytest.approx(tr, abs=0.01)
