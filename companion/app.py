@@ -822,7 +822,7 @@ class OffboardApp:
             st = self.link_stats
             self.summary.counters["mavlink"] = {"received": st.received, "bad_data": st.bad_data,
                                                 "foreign": st.foreign, "signing_rejects": st.signing_rejects,
-                                                "sent": st.sent, "retries": st.retries}
+                                                "lost": st.lost, "sent": st.sent, "retries": st.retries}
         if self.assembler is not None:
             self.summary.counters["state_rejected"] = dict(self.assembler.rejected)
         meta = self.summary.as_dict()

@@ -71,6 +71,7 @@ class LinkStats:
     bad_data: int = 0
     foreign: int = 0  # well-formed, but from another system or component: not listened to
     signing_rejects: int = 0  # unsigned, wrongly signed or replayed (with a key configured)
+    lost: int = 0  # messages the autopilot sent that never arrived (gaps in its sequence numbers)
     sent: int = 0
     retries: int = 0
     #: TIMESYNC round trips (s) and offsets (autopilot clock - ours, s), newest last
@@ -104,6 +105,7 @@ class MavLink:
         self._tasks: list[asyncio.Task] = []
         self._ts_sent: dict[int, float] = {}
         self.new_message = asyncio.Event()
+        self._last_seq: int | None = None  # the autopilot's last sequence number seen
 
     async def __aenter__(self) -> MavLink:
         url, kw = self.url, {}
@@ -178,7 +180,15 @@ class MavLink:
                 loop.remove_reader(fd)
 
     def _drain(self) -> bool:
-        """File every message the link has ready; True if there was any."""
+        """File every message the link has ready; True if there was any.
+
+        UDP (the SITL and companion-computer case): each datagram parsed whole with
+        ``parse_buffer``, past mavutil's per-message bookkeeping (its message tables, a copy of
+        every instanced message, loss counts the companion keeps itself): that bookkeeping
+        was a third of the receive path's cost. Other links go through ``recv_msg``."""
+        conn = self.conn
+        if isinstance(conn, mavutil.mavudp):
+            return self._drain_datagrams(conn)
         got = False
         while True:
             try:
@@ -190,6 +200,22 @@ class MavLink:
                 return got
             got = True
             self._file(m)
+
+    def _drain_datagrams(self, conn) -> bool:
+        got = False
+        while True:
+            try:
+                data = conn.recv()  # one datagram; also what mavutil needs to reply on udpin
+            except (OSError, ConnectionError) as exc:
+                log.warning("mavlink read: %s", exc)
+                return got
+            if not data:
+                return got
+            if conn.first_byte:
+                conn.auto_mavlink_version(data)
+            for m in conn.mav.parse_buffer(data) or ():
+                got = True
+                self._file(m)
 
     def _file(self, m) -> None:
         kind = m.get_type()
@@ -203,6 +229,10 @@ class MavLink:
             return  # only the autopilot we fly speaks to us here
         now = self.clock()
         self.stats.received += 1
+        seq = m.get_seq()
+        if self._last_seq is not None:
+            self.stats.lost += (seq - self._last_seq - 1) % 256  # the autopilot's sequence gaps
+        self._last_seq = seq
         self.latest[kind] = (now, m)
         if kind == "STATUSTEXT":
             self.statustexts.append((now, m.text))
