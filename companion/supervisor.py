@@ -71,7 +71,7 @@ def _finite_output(out: ControlOutput) -> str | None:
     if not math.isfinite(out.thrust_n):
         return "thrust"
     for name in ("torque_frd_nm", "rpy_desired_rad", "rates_desired_frd_rad_s", "nn_output"):
-        if not math.isfinite(float(np.sum(getattr(out, name)))):
+        if not math.isfinite(sum(getattr(out, name).tolist())):  # a few floats: no numpy reduction
             return name
     return None
 
@@ -80,11 +80,11 @@ def _finite_memory(mem: Memory) -> str | None:
     if isinstance(mem, AnnbMemory):
         if not math.isfinite(float(mem.W.sum())):
             return "NN weights"
-        if not math.isfinite(float(mem.att_c.sum() + mem.datt_c.sum())):
+        if not math.isfinite(sum(mem.att_c.tolist()) + sum(mem.datt_c.tolist())):
             return "command filter"
         return None
     for name in ("i_vel", "i_rate", "dvel_f", "drate_f"):
-        if not math.isfinite(float(np.sum(getattr(mem, name)))):
+        if not math.isfinite(sum(np.ravel(getattr(mem, name)).tolist())):
             return f"PID {name}"
     return None
 

@@ -152,6 +152,13 @@ class MavLink:
         loop = asyncio.get_running_loop()
         readable = asyncio.Event()
         fd = None
+
+        def recheck() -> None:  # now and then, the descriptor is checked again (one timer, re-armed)
+            nonlocal timer
+            readable.set()
+            timer = loop.call_later(0.1, recheck)
+
+        timer = loop.call_later(0.1, recheck)
         try:
             while True:
                 cur = getattr(self.conn, "fd", None)
@@ -167,15 +174,13 @@ class MavLink:
                 if fd is None:
                     await asyncio.sleep(0.0005)
                     continue
-                # a timer re-checks the descriptor now and then. Not asyncio.wait_for: before
-                # Python 3.12 it can swallow a cancellation that meets the timeout, and the
-                # link's close then waits on this task for ever (seen: a hang after landing)
-                recheck = loop.call_later(0.1, readable.set)
-                try:
-                    await readable.wait()
-                finally:
-                    recheck.cancel()
+                # woken by the descriptor or by the recheck timer. Not asyncio.wait_for with a
+                # timeout: before Python 3.12 it can swallow a cancellation that meets the
+                # timeout, and the link's close then waits on this task for ever (seen: a hang
+                # after landing); nor a timer per wait, which cost 4 % of the process
+                await readable.wait()
         finally:
+            timer.cancel()
             if fd is not None:
                 loop.remove_reader(fd)
 

@@ -5,12 +5,13 @@ receive time and the autopilot's own timestamp; :meth:`StateAssembler.measuremen
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 
 from companion.estimation.types import VehicleMeasurement
-from companion.model.frames import R_from_quat_wxyz, rpy_from_R
+from companion.model.frames import rpy_from_quat_wxyz
 
 
 class StaleState(RuntimeError):
@@ -42,22 +43,30 @@ class StateAssembler:
 
     def on_message(self, m, t_rx: float) -> None:
         kind = m.get_type()
-        if kind not in self.parts:
+        part = self.parts.get(kind)
+        if part is None:
             return
+        # checked on the message's floats, arrays built once it passes (a few hundred a second)
         if kind == "HIGHRES_IMU":
-            t_ap, vals = m.time_usec / 1e6, (np.array([m.xacc, m.yacc, m.zacc]),)
+            t_ap, v = m.time_usec / 1e6, (m.xacc, m.yacc, m.zacc)
         elif kind == "ATTITUDE_QUATERNION":
-            t_ap = m.time_boot_ms / 1e3
-            vals = (np.array([m.q1, m.q2, m.q3, m.q4]), np.array([m.rollspeed, m.pitchspeed, m.yawspeed]))
+            t_ap, v = m.time_boot_ms / 1e3, (m.q1, m.q2, m.q3, m.q4, m.rollspeed, m.pitchspeed, m.yawspeed)
         else:
-            t_ap = m.time_boot_ms / 1e3
-            vals = (np.array([m.x, m.y, m.z]), np.array([m.vx, m.vy, m.vz]))
-        if not all(np.isfinite(v).all() for v in vals):
+            t_ap, v = m.time_boot_ms / 1e3, (m.x, m.y, m.z, m.vx, m.vy, m.vz)
+        if not all(map(math.isfinite, v)):
             return self._reject(kind, "non-finite value")
-        if kind == "ATTITUDE_QUATERNION" and abs(float(np.linalg.norm(vals[0])) - 1.0) > 0.01:
-            return self._reject(kind, f"quaternion norm {float(np.linalg.norm(vals[0])):.3f}")
-        if t_ap < self.parts[kind].t_ap_s:
-            return self._reject(kind, f"time went back ({t_ap:.3f} < {self.parts[kind].t_ap_s:.3f} s)")
+        if kind == "ATTITUDE_QUATERNION":
+            norm = math.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2] + v[3] * v[3])
+            if abs(norm - 1.0) > 0.01:
+                return self._reject(kind, f"quaternion norm {norm:.3f}")
+        if t_ap < part.t_ap_s:
+            return self._reject(kind, f"time went back ({t_ap:.3f} < {part.t_ap_s:.3f} s)")
+        if kind == "HIGHRES_IMU":
+            vals = (np.array(v),)
+        elif kind == "ATTITUDE_QUATERNION":
+            vals = (np.array(v[:4]), np.array(v[4:]))
+        else:
+            vals = (np.array(v[:3]), np.array(v[3:]))
         self.parts[kind] = _Part(t_rx, t_ap, vals)
         if kind == "ATTITUDE_QUATERNION":
             self.updates += 1
@@ -75,5 +84,5 @@ class StateAssembler:
         q, rates = self.parts["ATTITUDE_QUATERNION"].data
         pos, vel = self.parts["LOCAL_POSITION_NED"].data
         (f,) = self.parts["HIGHRES_IMU"].data
-        rpy = rpy_from_R(R_from_quat_wxyz(q / np.linalg.norm(q)))
+        rpy = rpy_from_quat_wxyz(q)
         return VehicleMeasurement(self.autopilot_time_s(), pos, vel, rpy, rates, f)

@@ -93,6 +93,21 @@ def rpy_from_R(R: np.ndarray) -> np.ndarray:
     return np.array([phi, theta, psi])
 
 
+def rpy_from_quat_wxyz(q_wxyz) -> np.ndarray:
+    """Quaternion (w, x, y, z) body -> NED, normalised here -> Z-Y-X Euler (phi, theta, psi) rad:
+    the entries of :func:`R_from_quat_wxyz` that :func:`rpy_from_R` reads, on floats (the
+    state assembler does this for every attitude message)."""
+    w, x, y, z = (float(v) for v in q_wxyz)
+    n = math.sqrt(w * w + x * x + y * y + z * z)
+    if not n > 0.0:
+        raise ValueError("quaternion has zero norm")
+    w, x, y, z = w / n, x / n, y / n, z / n
+    theta = -math.asin(max(-1.0, min(1.0, 2 * (x * z - w * y))))
+    phi = math.atan2(2 * (y * z + w * x), 1 - 2 * (x * x + y * y))
+    psi = math.atan2(2 * (x * y + w * z), 1 - 2 * (y * y + z * z))
+    return np.array([phi, theta, psi])
+
+
 def tilt_rad(rpy_rad: np.ndarray) -> float:
     """Angle (rad) between body down (FRD z) and NED down for Z-Y-X Euler ``rpy_rad`` (3,):
     acos(cos(roll) cos(pitch)), heading-independent."""

@@ -110,6 +110,25 @@ def reseeded(sensors: SensorConfig | None, seed: int | None) -> SensorConfig | N
     return replace(sensors, seed=seed)
 
 
+class _Normals:
+    """Standard normal draws from one generator, taken in chunks: the same numbers in the same
+    order as one ``rng.normal(0, 1, n)`` per use (numpy's Generator draws them one by one from
+    its bit generator, and ``normal(0, s)`` is ``s`` times the standard draw), at one call per
+    few thousand draws instead of one per channel and sample."""
+
+    def __init__(self, rng: np.random.Generator, chunk: int = 4096):
+        self.rng, self.chunk = rng, chunk
+        self.buf, self.i = np.empty(0), 0
+
+    def take(self, n: int) -> np.ndarray:
+        if self.i + n > self.buf.size:
+            self.buf = np.concatenate((self.buf[self.i:], self.rng.standard_normal(self.chunk)))
+            self.i = 0
+        out = self.buf[self.i:self.i + n]
+        self.i += n
+        return out
+
+
 @dataclass
 class _Line:
     """Delay line + sample-and-hold of one channel."""
@@ -122,7 +141,7 @@ class _Line:
     _drift_sd: np.ndarray | None = None  # drift_std and drift_tau_s broadcast to the value's shape
     _drift_tau: np.ndarray | None = None
 
-    def sample(self, t: float, truth: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    def sample(self, t: float, truth: np.ndarray, normals: _Normals) -> np.ndarray:
         ch = self.ch
         if ch.ideal:
             return truth
@@ -143,16 +162,16 @@ class _Line:
             if self.drift is None:  # from the stationary distribution; the per-axis arrays once
                 self._drift_sd = np.broadcast_to(np.asarray(ch.drift_std, dtype=float), np.shape(value))
                 self._drift_tau = np.broadcast_to(np.asarray(ch.drift_tau_s, dtype=float), np.shape(value))
-                self.drift = rng.normal(0.0, 1.0, size=np.shape(value)) * self._drift_sd
+                self.drift = normals.take(np.size(value)).reshape(np.shape(value)) * self._drift_sd
             else:
                 # an axis that does not drift has tau 0: a = 0 there, and sd 0 keeps it at zero
                 with np.errstate(divide="ignore"):
                     a = np.exp(-(t - self.t_last) / self._drift_tau)
-                self.drift = a * self.drift + np.sqrt(np.maximum(0.0, 1.0 - a * a)) * self._drift_sd * rng.normal(
-                    0.0, 1.0, size=np.shape(value))
+                self.drift = a * self.drift + np.sqrt(np.maximum(0.0, 1.0 - a * a)) * self._drift_sd * \
+                    normals.take(np.size(value)).reshape(np.shape(value))
             out = out + self.drift
         if ch.noise_std:
-            out = out + rng.normal(0.0, ch.noise_std, size=np.shape(value))
+            out = out + ch.noise_std * normals.take(np.size(value)).reshape(np.shape(value))
         if ch.quantum:
             out = np.round(out / ch.quantum) * ch.quantum
         self.held, self.t_last = out, t
@@ -171,6 +190,7 @@ class SensorSuite:
         self.cfg = cfg
         self.g = gravity_m_s2
         self.rng = np.random.default_rng(cfg.seed)
+        self._normals = _Normals(self.rng)
         self.lines = {c: _Line(getattr(cfg, c)) for c in CHANNELS}
 
     def sample(self, st: PlantState) -> tuple[VehicleMeasurement, JointMeasurement]:
@@ -185,14 +205,14 @@ class SensorSuite:
         acc = last.acc_frd_m_s2 if last is not None else np.zeros(3)
         f_true = acc - self.g * gravity_dir_frd(s.quat_wxyz)
         L = self.lines
-        rng = self.rng
+        normals = self._normals
         return VehicleMeasurement(
             t_s=t,
-            pos_ned_m=L["position"].sample(t, s.pos_ned_m, rng),
-            vel_ned_m_s=L["velocity"].sample(t, R @ s.vel_frd_m_s, rng),
-            rpy_rad=L["attitude"].sample(t, rpy_from_R(R), rng),
-            rates_frd_rad_s=L["gyro"].sample(t, s.rates_frd_rad_s, rng),
-            specific_force_frd_m_s2=L["accel"].sample(t, f_true, rng),
+            pos_ned_m=L["position"].sample(t, s.pos_ned_m, normals),
+            vel_ned_m_s=L["velocity"].sample(t, R @ s.vel_frd_m_s, normals),
+            rpy_rad=L["attitude"].sample(t, rpy_from_R(R), normals),
+            rates_frd_rad_s=L["gyro"].sample(t, s.rates_frd_rad_s, normals),
+            specific_force_frd_m_s2=L["accel"].sample(t, f_true, normals),
             ang_acc_frd_rad_s2=(last.ang_acc_frd_rad_s2 if last is not None else np.zeros(3))
             if self.cfg.gyro.ideal else None,
         )
@@ -202,11 +222,11 @@ class SensorSuite:
         :meth:`sample` calls them: a run that samples both keeps one random sequence."""
         t, s, last = st.t_s, st.rigid, st.last
         L = self.lines
-        rng = self.rng
+        normals = self._normals
         return JointMeasurement(
             t_s=t,
-            q_rad=L["joint_position"].sample(t, s.q_rad, rng),
-            dq_rad_s=L["joint_velocity"].sample(t, s.dq_rad_s, rng),
+            q_rad=L["joint_position"].sample(t, s.q_rad, normals),
+            dq_rad_s=L["joint_velocity"].sample(t, s.dq_rad_s, normals),
             ddq_rad_s2=(last.ddq_rad_s2 if last is not None else np.zeros_like(s.q_rad))
             if (self.cfg.joint_position.ideal and self.cfg.joint_velocity.ideal) else None,
         )

@@ -10,6 +10,7 @@ from companion.model.frames import (
     R_frd2ned,
     R_from_quat_wxyz,
     quat_wxyz_from_rpy,
+    rpy_from_quat_wxyz,
     rpy_from_R,
     skew,
     tilt_rad,
@@ -36,6 +37,11 @@ def test_rotation_matches_scipy_zyx(phi, theta, psi):
     assert_allclose(R_from_quat_wxyz(q), expected, atol=1e-12)
     # roll and yaw of +-pi are the same angle: compare on the circle (hypothesis draws the ends)
     d = (rpy_from_R(expected) - np.array([phi, theta, psi]) + math.pi) % (2 * math.pi) - math.pi
+    assert_allclose(d, 0.0, atol=1e-9)
+    # from scipy's own quaternion (x, y, z, w), scaled: normalised by rpy_from_quat_wxyz
+    x, y, z, w = Rotation.from_euler("ZYX", [psi, theta, phi]).as_quat()
+    d = (rpy_from_quat_wxyz(3.0 * np.array([w, x, y, z])) - np.array([phi, theta, psi]) + math.pi) % (2 * math.pi) \
+        - math.pi
     assert_allclose(d, 0.0, atol=1e-9)
 
 

@@ -8,12 +8,12 @@ import pytest
 from numpy.testing import assert_allclose
 
 from companion.config.yamlio import ConfigError
-from sim_bridge.plant.sensors import Channel, _Line
+from sim_bridge.plant.sensors import Channel, _Line, _Normals
 from sim_bridge.scenario.config import load_sensors
 
 
 def _series(ch: Channel, rate_hz: float, duration_s: float, seed: int = 3) -> np.ndarray:
-    line, rng = _Line(ch), np.random.default_rng(seed)
+    line, rng = _Line(ch), _Normals(np.random.default_rng(seed))
     n = int(duration_s * rate_hz)
     return np.array([line.sample(k / rate_hz, np.zeros(3), rng) for k in range(n)])
 
