@@ -108,9 +108,15 @@ class SerialTransport:
     async def read_some(self, timeout_s: float) -> bytes:
         if not self._buf:
             self._event.clear()
+            # the timeout sets the event too: woken with nothing received is the timeout. Not
+            # asyncio.wait_for, which makes a task per read (two or more a bus cycle) and before
+            # Python 3.12 can swallow a cancellation
+            h = asyncio.get_running_loop().call_later(max(0.0, timeout_s), self._event.set)
             try:
-                await asyncio.wait_for(self._event.wait(), timeout_s)
-            except TimeoutError:
+                await self._event.wait()
+            finally:
+                h.cancel()
+            if not self._buf:
                 return b""
         data = bytes(self._buf)
         self._buf.clear()

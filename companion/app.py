@@ -106,6 +106,17 @@ class FlightAborted(RuntimeError):
     pass
 
 
+async def _wait_event(ev: asyncio.Event, timeout_s: float) -> None:
+    """``ev.wait()`` for at most ``timeout_s``; the timeout sets the event (the waiter re-checks
+    what it waits for). Not ``asyncio.wait_for``: that makes a task per call (a few a cycle,
+    1-2 % of the process) and before Python 3.12 can swallow a cancellation."""
+    h = asyncio.get_running_loop().call_later(timeout_s, ev.set)
+    try:
+        await ev.wait()
+    finally:
+        h.cancel()
+
+
 def _send_idle(link: MavLink, t_ap_s: float, thrust_norm: float = 0.0) -> None:
     """Zero rates and a fixed thrust (0 unless told): what the companion streams before it
     flies (PX4 wants the stream before OFFBOARD; a lockstep bridge advances one period per
@@ -374,8 +385,7 @@ class OffboardApp:
             # wake at the next deadline (stale, lost) or in 50 ms, whichever is first
             due = [last + stale_s - now] if not stale_said else []
             due.append(max(last, t_wait) + sf.link_lost_s - now)
-            with contextlib.suppress(TimeoutError):
-                await asyncio.wait_for(link.new_message.wait(), max(0.0005, min([0.05, *due])))
+            await _wait_event(link.new_message, max(0.0005, min([0.05, *due])))
         return "fresh"
 
     async def _after_link_loss(self) -> None:
