@@ -166,7 +166,11 @@ def test_px4_closed_loop_conformance_on_an_excited_flight(tmp_path):
 
 @pytest.mark.parametrize("controller", ["annb", "pid"])
 def test_arducopter_hexa_real_firmware_short_flight(tmp_path, controller):
-    out, flight = _fly(tmp_path, "arducopter", "paper_hexa.yaml", controller, instance=3)
+    # half real time (ArduCopter's --speedup 0.5), as PX4 above: ArduCopter does not wait for the
+    # companion, and beside two CPU hogs at real time its period p99 reached 25 ms and the
+    # torque fit of the firmware's log R2 0.72 (session-9 code as well: gain 1.27, 328 stale
+    # cycles); the demo flies 1x
+    out, flight = _fly(tmp_path, "arducopter", "paper_hexa.yaml", controller, instance=3, speed=0.5)
     _check_flight(out, flight, controller, "arducopter")
     fw = flight["firmware"]
     assert fw["mixer"] == "ArduPilot matrix, FRAME_CLASS 2 FRAME_TYPE 1" and fw["cautions"] == []
