@@ -166,7 +166,9 @@ def test_the_arm_bus_before_take_off_retries_a_missed_reply_and_aborts_on_a_dead
         res, flight, _ = _fly(tmp_path, "px4", "annb", ("--faults", str(faults)))
         assert flight["outcome"] == "landed and disarmed", flight["outcome"]
         retried = [e for e in flight["events"] if e.startswith("arm bus on the way to the start pose")]
-        assert len(retried) == 1 and "(retrying)" in retried[0], flight["events"]
+        # the withheld replies fail exactly one cycle; beside two CPU hogs the virtual servos'
+        # own late replies failed one more (fresh-clone run): fewer than arm_fault_cycles (3)
+        assert 1 <= len(retried) < 3 and all("(retrying)" in e for e in retried), flight["events"]
         assert any(e.startswith("arm at start pose") for e in flight["events"])
         return
     with pytest.raises(AssertionError) as err:  # _fly asserts a zero exit status
