@@ -26,7 +26,7 @@ import numpy as np
 from companion.control.annb import AnnbMemory
 from companion.control.controller import Controller, Memory
 from companion.control.types import ControllerFault, ControlOutput, Reference, VehicleState
-from companion.model.frames import R_from_quat_wxyz, quat_wxyz_from_rpy, rpy_from_R, tilt_rad
+from companion.model.frames import quat_wxyz_from_rpy, rpy_from_quat_wxyz, tilt_rad
 
 ON_ARM_FAULT = ("continue", "land")
 LEVELLING_GAIN_1_S = 4.0  # rad/s of roll / pitch rate per rad of angle: a 0.25 s levelling
@@ -201,7 +201,7 @@ def saturate_attitude(q_sp_wxyz: np.ndarray, thrust_norm: float, s: SafetyConfig
                       ) -> tuple[np.ndarray, float, Saturation]:
     """Attitude + normalised thrust within the limits: a tilt beyond ``max_tilt_rad`` is scaled
     back to about the limit (roll and pitch scaled alike, heading kept)."""
-    rpy = rpy_from_R(R_from_quat_wxyz(q_sp_wxyz))
+    rpy = rpy_from_quat_wxyz(q_sp_wxyz)
     tilt = tilt_rad(rpy)
     sat = Saturation.NONE
     q = np.asarray(q_sp_wxyz, dtype=float)
