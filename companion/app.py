@@ -7,7 +7,10 @@ Phases: connect -> configure (message rates, the autopilot's rate-loop parameter
 profiles and start pose) -> stream -> mode -> arm -> spool -> mission -> land -> disarmed. Every
 command waits for its COMMAND_ACK with timeout and bounded retries; a refusal stops the flight
 with its reason. An operator switching the mode away during the mission ends the companion's
-control at once (no more setpoints, no land command: the operator has the vehicle).
+control at once (no more setpoints, no land command: the operator has the vehicle). A vehicle
+already armed when the companion starts (a pilot flying it, a companion restarted in the air)
+is never taken: the companion sends nothing and watches until it is disarmed
+(:data:`HELD_OFF`).
 
 This module is the thin owner that sits the pieces together, one per module:
 :mod:`companion.phases` (the phases before the mission and the disarm rule after LAND, pure),
@@ -21,6 +24,7 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import copy
 import dataclasses
 import json
 import logging
@@ -76,7 +80,16 @@ AIRBORNE_HEIGHT_M = 0.05
 #: the hover-thrust estimate learns from this long after the take-off step ends (s)
 HOVER_LEARN_AFTER_TAKEOFF_S = 2.0
 
-__all__ = ["AUTOPILOT_BASELINE", "DRILLS", "FlightAborted", "OffboardApp"]
+#: the outcome's first words when the vehicle was armed before the companion started
+HELD_OFF = "held off"
+#: flight.json's outcome while the flight goes on (what a killed companion leaves)
+IN_FLIGHT = "in flight (the companion has not ended this flight)"
+#: how often the hands-off watch reports the vehicle's state (s)
+HANDS_OFF_REPORT_S = 5.0
+#: no heartbeat for this long during the hands-off watch: the link is gone, stop watching (s)
+HANDS_OFF_LINK_LOST_S = 5.0
+
+__all__ = ["AUTOPILOT_BASELINE", "DRILLS", "HELD_OFF", "FlightAborted", "OffboardApp"]
 
 
 @dataclass(frozen=True)
@@ -209,14 +222,26 @@ class OffboardApp:
             if self.log is not None:
                 self.summary.log_rows = self.log.rows_written
                 self.summary.counters["log_rows_dropped"] = self.log.rows_dropped
-            meta = flight_json(self.summary, self.link_stats, rejected, timesync=self.timesync,
-                               firmware=self.firmware_facts, config=self.cfg.path, mission=self.mission.path,
-                               coupling_model=self.controller.coupling_model, mission_name=self.mission.name,
-                               metrics_windows={k: list(w) for k, w in self.mission.windows.items()})
-            (self.out / "flight.json").write_text(json.dumps(meta, indent=2) + "\n")
+            self._write_flight_json(self._flight_meta(rejected))
         return self.summary
 
+    def _flight_meta(self, rejected: dict | None = None) -> dict:
+        return flight_json(self.summary, self.link_stats, rejected, timesync=self.timesync,
+                           firmware=self.firmware_facts, config=self.cfg.path, mission=self.mission.path,
+                           coupling_model=self.controller.coupling_model, mission_name=self.mission.name,
+                           metrics_windows={k: list(w) for k, w in self.mission.windows.items()})
+
+    def _write_flight_json(self, meta: dict) -> None:
+        """``flight.json`` whole or not at all (written beside, then renamed over)."""
+        tmp = self.out / "flight.json.tmp"
+        tmp.write_text(json.dumps(meta, indent=2) + "\n")
+        tmp.replace(self.out / "flight.json")
+
     async def _fly(self, vl: VehicleLink) -> None:
+        hb = await vl.link.wait_heartbeat()
+        if hb.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED:
+            await self._hands_off(vl)
+            return
         await vl.configure()
         tp = await self._torque_path(vl.link)
         if self.cfg.dialect == "ardupilot" and self.cfg.set_guided_options:
@@ -228,6 +253,30 @@ class OffboardApp:
             await arm.open(stack)
             await self._control(vl, tp, arm)
             self.summary.counters.update(arm.counters())
+
+    async def _hands_off(self, vl: VehicleLink) -> None:
+        """The vehicle was armed before the companion started: someone else flies it (a pilot,
+        or the firmware's failsafe after this companion died). Nothing is sent to it - no stream
+        requests, no parameters, no setpoints - and the state is reported until it is disarmed
+        (or its heartbeat stops). The next flight needs an explicit start by the operator."""
+        link = vl.link
+        self.summary.outcome = (f"{HELD_OFF}: the vehicle was armed ({vl.mode_name()}) before the companion "
+                                "started; control not taken")
+        self._safety(vl.autopilot_time_s(), self.summary.outcome)
+        t0 = t_said = self.clock()
+        while vl.armed:
+            now = self.clock()
+            if now - vl.hb_t > HANDS_OFF_LINK_LOST_S:
+                self._event(f"{HELD_OFF}: no heartbeat for {HANDS_OFF_LINK_LOST_S:.0f} s; stopped watching")
+                return
+            if now - t_said >= HANDS_OFF_REPORT_S:
+                t_said = now
+                pos = link.latest.get("LOCAL_POSITION_NED")
+                where = (f", at NED ({pos[1].x:.2f}, {pos[1].y:.2f}, {pos[1].z:.2f}) m" if pos is not None else "")
+                self._event(f"{HELD_OFF}: still armed in {vl.mode_name()}{where}, {now - t0:.0f} s")
+            await asyncio.sleep(0.1)
+        self.summary.outcome += "; the vehicle was disarmed by its pilot"
+        self._event(self.summary.outcome)
 
     async def _take_over(self, vl: VehicleLink) -> None:
         """Mode and arming (raises CommandRefused while the firmware refuses). The companion's
@@ -294,6 +343,11 @@ class OffboardApp:
         fr = MissionFrame(meas.pos_ned_m.copy(), float(meas.rpy_rad[2]), meas.t_s, self.cpu_clock(), self.clock())
         self.summary.mission_start_ap_s = meas.t_s
         self._event(f"mission start at autopilot t = {meas.t_s:.3f} s, heading {fr.yaw_start_rad:.3f} rad")
+        # what a companion killed in the air leaves: the flight so far, its outcome "in flight".
+        # Built here (a copy), written off the loop's thread
+        meta = copy.deepcopy(self._flight_meta())
+        meta["outcome"] = IN_FLIGHT
+        asyncio.get_running_loop().run_in_executor(None, self._write_flight_json, meta)
         return fr
 
     def _end_mission(self, t_ap_s: float) -> None:
@@ -315,7 +369,8 @@ class OffboardApp:
         pm = PhaseMemory()
         n_seen = -1
         t_prev_cycle = None
-        t_prev_wall = self.clock()
+        t_prev_wall = t_fresh_wall = self.clock()  # the last mission cycle's, the last fresh state's
+        t_fresh_ap = math.inf  # the autopilot time of the last fresh state
         rs = RunnerState()
         payload = 0.0
         t_learn_hover = (ms.takeoff.t1_s if ms.takeoff is not None else 0.0) + HOVER_LEARN_AFTER_TAKEOFF_S
@@ -336,7 +391,7 @@ class OffboardApp:
             if await vl.wait_state(n_seen, pm.phase) == "lost":
                 self._safety(vl.autopilot_time_s(),
                              f"link lost: no state for {sf.link_lost_s} s; control given up for this flight")
-                self.summary.outcome = await vl.after_link_loss()
+                await self._after_loss(vl)
                 return
             n_seen = assembler.updates
             now = self.clock()
@@ -358,6 +413,10 @@ class OffboardApp:
                     self._event(f"stale state, no setpoint sent: {exc}")
                 continue
             t0 = self.clock()
+            if pm.phase == Phase.MISSION and self._stalled(now - t_fresh_wall, meas.t_s - t_fresh_ap):
+                await self._after_loss(vl)
+                return
+            t_fresh_wall, t_fresh_ap = now, meas.t_s
             if t_stream0 is None:
                 t_stream0 = meas.t_s
             # ---- the phases before the mission
@@ -458,6 +517,28 @@ class OffboardApp:
         if land_now:
             self._safety(meas.t_s, f"landing: {land_now}")
         await self._land(vl, land_now)
+
+    def _stalled(self, wall_gap_s: float, autopilot_gap_s: float) -> bool:
+        """Whether the companion itself stood still (hung, stopped, descheduled) for longer than
+        a lost link, on both clocks: a lockstep simulator's clock stops with a starved
+        companion, a flying vehicle's does not. Whatever the firmware did meanwhile is its own,
+        so control is given up, never resumed."""
+        lost_s = self.cfg.safety.link_lost_s
+        if min(wall_gap_s, autopilot_gap_s) <= lost_s:
+            return False
+        self._safety(self.vlink.autopilot_time_s(), f"companion stalled: no cycle for {wall_gap_s:.1f} s "
+                                                    f"({autopilot_gap_s:.1f} s of the autopilot's); control given up")
+        return True
+
+    async def _after_loss(self, vl: VehicleLink) -> None:
+        """After control was given up in the mission: yield to the firmware's failsafe; if the
+        firmware still flies the companion's mode with nobody sending, land it."""
+        self.summary.outcome, still_ours = await vl.after_link_loss()
+        if still_ours and vl.armed:
+            self._safety(vl.autopilot_time_s(), f"no failsafe took the vehicle ({vl.mode_name()}): landing it")
+            outcome = self.summary.outcome
+            await self._land(vl, "control given up")
+            self.summary.outcome = f"{outcome}; {self.summary.outcome}"
 
     def _tracemalloc_report(self) -> None:
         import tracemalloc

@@ -3,6 +3,13 @@
 A 30-minute flight at 250 Hz is 450 000 cycles: kept in lists, its rows and timings would grow
 the companion by hundreds of MB. Rows go to disk as they are produced (a Parquet row group per
 1000 cycles, so a crash loses at most 4 s); timings go into fixed-bin histograms.
+
+A Parquet file is readable only once its footer is written, at close: a companion killed in
+the air (SIGKILL, a power cut, the out-of-memory killer) would leave a file nothing opens. So
+each batch also goes to a journal beside it (``flight_log.parquet.journal``, an Arrow IPC
+stream: every batch a self-delimited message, readable up to the last complete one), and the
+journal is removed once the Parquet file is closed. :func:`read_flight_log` reads the journal
+where the Parquet file has no footer.
 """
 
 from __future__ import annotations
@@ -73,7 +80,9 @@ class ParquetFlightLog:
     in a fresh process: 80 control periods at 250 Hz) are paid in ``__enter__``, before the
     flight, by writing one dummy row group to memory. The hand-over queue is bounded
     (``max_pending_batches``): if the disk cannot keep up, a batch is dropped and counted in
-    ``rows_dropped`` rather than the loop blocking or memory growing.
+    ``rows_dropped`` rather than the loop blocking or memory growing. Every batch is also
+    appended to the journal (:func:`journal_path`), flushed to the OS at once, and the journal
+    is removed after a clean close.
 
     Why Parquet and not MCAP: the log is a table of numbers at one rate, read back as columns
     (pandas ``read_parquet``, polars, DuckDB, PlotJuggler's Parquet loader); Parquet stores
@@ -107,6 +116,8 @@ class ParquetFlightLog:
         self._thread = None
         self._error: BaseException | None = None
         self._writer = None
+        self._journal = None
+        self._journal_sink = None
         self._schema = None
 
     def __enter__(self) -> ParquetFlightLog:
@@ -128,6 +139,13 @@ class ParquetFlightLog:
         # per 300k cycles measured), and nothing here needs predicate push-down
         self._writer = pq.ParquetWriter(self.path, self._schema, compression="zstd", compression_level=1,
                                         write_statistics=False)
+        self._journal_sink = pa.OSFile(str(journal_path(self.path)), "wb")
+        self._journal = pa.ipc.new_stream(self._journal_sink, self._schema,
+                                          options=pa.ipc.IpcWriteOptions(compression="zstd"))
+        # the schema on disk now (Arrow writes it with the first batch): a journal killed before
+        # its first full batch reads as an empty log with its columns
+        self._journal.write_batch(pa.RecordBatch.from_pylist([], schema=self._schema))
+        self._journal_sink.flush()
         self._num = np.empty((self.batch_rows, self._n_num))
         self._text = [[] for _ in self.text_idx]
         self._k = 0
@@ -187,7 +205,10 @@ class ParquetFlightLog:
                 return
             num, text = batch
             try:
-                self._writer.write_table(self._table(np.ascontiguousarray(num.T), text))
+                table = self._table(np.ascontiguousarray(num.T), text)
+                self._journal.write_table(table)  # first: what a kill leaves readable
+                self._journal_sink.flush()
+                self._writer.write_table(table)
                 self.rows_written += len(num)
             except Exception as exc:  # kept and raised on the caller's thread at the next write
                 self._error = exc
@@ -206,8 +227,36 @@ class ParquetFlightLog:
         self._thread.join()
         self._writer.close()
         self._writer = None
+        self._journal.close()
+        self._journal_sink.close()
+        if self._error is None:  # the Parquet file is whole: the journal has done its work
+            journal_path(self.path).unlink(missing_ok=True)
         if self._error is not None and exc[0] is None:
             raise LogWriterError(f"{self.path}: the log writer failed: {self._error!r}") from self._error
+
+
+def journal_path(path: str | Path) -> Path:
+    """The journal beside a flight log (``flight_log.parquet`` -> ``flight_log.parquet.journal``)."""
+    p = Path(path)
+    return p.with_name(p.name + ".journal")
+
+
+def _read_journal(path: Path):
+    """The complete batches of a journal (a truncated last message, where the writer was
+    killed, is left out) as one pyarrow.Table with the log's schema and metadata."""
+    import pyarrow as pa
+
+    batches = []
+    with pa.OSFile(str(path), "rb") as f:
+        reader = pa.ipc.open_stream(f)
+        while True:
+            try:
+                batches.append(reader.read_next_batch())
+            except StopIteration:
+                break
+            except (pa.ArrowInvalid, OSError):  # the batch being written when the process died
+                break
+        return pa.Table.from_batches(batches, schema=reader.schema)
 
 
 def columns_of_table(t) -> dict[str, np.ndarray]:
@@ -222,18 +271,38 @@ def columns_of_table(t) -> dict[str, np.ndarray]:
 def read_flight_log(path: str | Path, columns: tuple[str, ...] | None = None
                     ) -> tuple[dict[str, np.ndarray], dict]:
     """(columns, metadata) of a Parquet flight log, all columns or only ``columns`` (a
-    30-minute log is 450 000 rows: read what is needed); metadata values decoded from JSON."""
+    30-minute log is 450 000 rows: read what is needed); metadata values decoded from JSON.
+    A log whose writer never closed it (the companion killed) is read from its journal, up to
+    the last complete batch; ``meta["recovered_from_journal"]`` then says so. Raises
+    ``ValueError`` naming the file for a log neither file can give."""
     import json
 
+    import pyarrow as pa
     import pyarrow.parquet as pq
 
-    pf = pq.ParquetFile(path)  # the footer is parsed once, for the check and the read
+    path = Path(path)
+    recovered = False
+    try:
+        pf = pq.ParquetFile(path)  # the footer is parsed once, for the check and the read
+        names = pf.schema_arrow.names
+    except (pa.ArrowInvalid, OSError) as exc:
+        jp = journal_path(path)
+        if not jp.is_file():
+            raise ValueError(f"{path}: not a readable flight log ({exc}) and no journal {jp.name} beside it") from exc
+        try:
+            jt = _read_journal(jp)
+        except (pa.ArrowInvalid, OSError) as jexc:
+            raise ValueError(f"{path}: no footer, and its journal {jp} cannot be read ({jexc})") from jexc
+        pf, names, recovered = None, jt.column_names, True
     if columns is not None:
-        missing = [c for c in columns if c not in pf.schema_arrow.names]
+        missing = [c for c in columns if c not in names]
         if missing:
             raise ValueError(f"{path}: no column {', '.join(missing)} in the flight log")
-    t = pf.read(columns=list(columns) if columns is not None else None, use_threads=False)
-    meta = {}
+    if pf is not None:
+        t = pf.read(columns=list(columns) if columns is not None else None, use_threads=False)
+    else:
+        t = jt.select(list(columns)) if columns is not None else jt
+    meta = {"recovered_from_journal": True} if recovered else {}
     for k, v in (t.schema.metadata or {}).items():
         k, v = k.decode(), v.decode()
         if k.startswith("companion."):

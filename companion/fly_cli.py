@@ -10,7 +10,21 @@ import dataclasses
 import json
 import logging
 import sys
+import traceback
+from enum import IntEnum
 from pathlib import Path
+
+
+class FlyExit(IntEnum):
+    """``companion fly``'s exit status, for scripts and for the systemd unit's restart rule
+    (``deploy/companion.service`` restarts only on ``INTERNAL_ERROR`` or a signal: a flight that
+    ended, a bad command line and a vehicle the companion would not take are not retried)."""
+
+    FLOWN = 0  # the mission flown and landed (or left in the air by its own land: false)
+    NOT_COMPLETED = 1  # the flight ended short of the mission: aborted and landed, handed over, link lost
+    USAGE = 2  # a bad command line, config, mission or output folder: nothing was flown
+    HELD_OFF = 4  # the vehicle was armed before the companion started: control not taken
+    INTERNAL_ERROR = 70  # an error the companion did not expect (EX_SOFTWARE), traceback on stderr
 
 
 def add_fly_parser(sub) -> None:
@@ -29,7 +43,10 @@ def add_fly_parser(sub) -> None:
                    help="the autopilot's MAVLink system id (default: the config's target_system, else 1; "
                         "PX4 SITL instance N has N + 1)")
     p.add_argument("--no-arm", action="store_true", help="fly without the arm bus")
-    p.add_argument("--out", required=True, help="output directory")
+    where = p.add_mutually_exclusive_group(required=True)
+    where.add_argument("--out", help="output folder; refused if it already holds a flight")
+    where.add_argument("--flights-dir", help="a new folder per flight under this one, FLIGHTS_DIR/YYYYmmdd-HHMMSS (UTC); "
+                                             "what the onboard unit uses")
     p.add_argument("--drill", action="append", default=[], metavar="KIND:T",
                    help="fault drill at mission time T s: nn_nan (poison the network's weights: the "
                         "supervisor must fall back to PID) or arm_silent (the arm bus stops: the arm "
@@ -86,17 +103,41 @@ def _fly(args: argparse.Namespace) -> int:
     if name not in cfg.controllers and name != "autopilot":
         print(f"error: {args.config}: no controller {name!r} (has {sorted(cfg.controllers)})", file=sys.stderr)
         return 2
-    out = Path(args.out)
     try:
-        app = OffboardApp(cfg, mission, name, out, drills=tuple(drills))
-    except ValueError as exc:
+        app = OffboardApp(cfg, mission, name, Path("."), drills=tuple(drills))
+        app.out = _flight_folder(args)
+    except ValueError as exc:  # FlightDirError is one
         print(f"error: {exc}", file=sys.stderr)
-        return 2
-    summary = asyncio.run(app.run())
+        return FlyExit.USAGE
+    print(f"flight folder: {app.out}", flush=True)
+    try:
+        summary = asyncio.run(app.run())
+    except Exception:  # noqa: BLE001 - any error: said, and a status the unit restarts on
+        traceback.print_exc()
+        return FlyExit.INTERNAL_ERROR
     print(f"flight: {summary.outcome}; {summary.cycles} cycles, {summary.stale_cycles} stale")
-    # 0: the mission flown and landed (or left in the air by its own land: false); an aborted
-    # mission that landed safely is still 1, so a script sees that the work was not done
-    return 0 if summary.outcome.startswith(("landed", "mission done")) else 1
+    return _exit_status(summary.outcome)
+
+
+def _flight_folder(args: argparse.Namespace) -> Path:
+    from companion.flight_dir import check_fresh, new_flight_dir
+
+    if args.flights_dir:
+        return new_flight_dir(Path(args.flights_dir))
+    out = Path(args.out)
+    check_fresh(out)
+    return out
+
+
+def _exit_status(outcome: str) -> FlyExit:
+    from companion.app import HELD_OFF
+
+    if outcome.startswith(("landed", "mission done")):
+        return FlyExit.FLOWN
+    if outcome.startswith(HELD_OFF):
+        return FlyExit.HELD_OFF
+    # an aborted mission that landed safely is still 1, so a script sees that the work was not done
+    return FlyExit.NOT_COMPLETED
 
 
 def _table(args: argparse.Namespace) -> int:

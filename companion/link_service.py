@@ -42,6 +42,10 @@ LAND_STATE_RATE_HZ = 20.0
 HEARTBEAT_RATE_HZ = 10.0
 #: s without any state before the flight: the autopilot is not streaming
 NO_STATE_BEFORE_FLIGHT_S = 5.0
+#: how long the companion watches for the firmware's failsafe after giving up control (s)
+LOSS_WATCH_S = 10.0
+#: a heartbeat younger than this says the link is up (s; heartbeats are asked at 10 Hz)
+HEARTBEAT_FRESH_S = 0.5
 #: s between two idle setpoints while waiting for state before the flight (a lockstep bridge
 #: waits for one before it produces the next state)
 NUDGE_EVERY_S = 0.1
@@ -229,21 +233,30 @@ class VehicleLink:
             await wait_event(link.new_message, max(0.0005, min([0.05, *due])))
         return "fresh"
 
-    async def after_link_loss(self) -> str:
-        """Control is given up for this flight. Watch (send nothing) until the autopilot's
-        failsafe shows in a heartbeat or 10 s pass; returns what took over."""
+    async def after_link_loss(self) -> tuple[str, bool]:
+        """Control is given up for this flight. Watch (send nothing) until a heartbeat says who
+        has the vehicle, at most ``LOSS_WATCH_S``; returns (what took over, whether the firmware
+        still flies the companion's mode). The second is true when the link is up again but no
+        failsafe of the firmware's changed the mode: the companion itself stalled (hung,
+        descheduled), or ArduCopter, whose guided timeout levels the vehicle in GUIDED_NOGPS and
+        holds its altitude but keeps the mode; the caller then lands it."""
         t0 = self.clock()
         hb0 = self.hb_t
-        while self.clock() - t0 < 10.0:
-            if self.hb_t > hb0 and not self.in_control_mode():
-                outcome = f"link lost; autopilot failsafe ({self.mode_name()})"
-                self._event(outcome)
-                await asyncio.sleep(3.0)  # keep the link up a while: the failsafe's flight is logged
-                return outcome
+        while self.clock() - t0 < LOSS_WATCH_S:
+            if self.hb_t > hb0:
+                if not self.in_control_mode():
+                    outcome = f"link lost; autopilot failsafe ({self.mode_name()})"
+                    self._event(outcome)
+                    await asyncio.sleep(3.0)  # keep the link up a while: the failsafe's flight is logged
+                    return outcome, False
+                if self.clock() - self.hb_t < HEARTBEAT_FRESH_S:
+                    outcome = f"link lost; heartbeat back with the vehicle still in {self.mode_name()}"
+                    self._event(outcome)
+                    return outcome, True
             await asyncio.sleep(0.05)
         outcome = "link lost; no heartbeat since (the autopilot's failsafe has the vehicle)"
         self._event(outcome)
-        return outcome
+        return outcome, False
 
     # ------------------------------------------------------------------ setpoints out
     def send_idle(self, t_ap_s: float, thrust_norm: float = 0.0) -> None:

@@ -32,6 +32,11 @@ def add_firmware_parser(sub) -> None:
     p.add_argument("--plant-vehicle", default=None,
                    help="the vehicle the plant flies if not VEHICLE (e.g. weaker motors than the file says); the "
                         "firmware's parameters and the companion's model stay VEHICLE's")
+    p.add_argument("--fault", default=None, metavar="KIND[:T[:D]]",
+                   help="a fault of a real flight, with a pilot on the firmware's ground-station link: kill (SIGKILL "
+                        "to the companion at mission T s), hang (SIGSTOP at T for D s), pilot (the pilot takes over "
+                        "in a position mode at T), airborne (the companion started on a vehicle the pilot flies); "
+                        "the pilot lands what is left flying; OUT/fault.json says what happened")
     p.set_defaults(func=_run)
     c = sub.add_parser("conformance", help="replay a real PX4 or ArduCopter flight through the emulator's loops",
                        description="Open-loop replay of a firmware-flight folder's setpoints through the emulator's "
@@ -103,12 +108,20 @@ def _run(args: argparse.Namespace) -> int:
         if getattr(args, name) is not None and not Path(getattr(args, name)).is_file():
             print(f"error: {name} file {getattr(args, name)} not found", file=sys.stderr)
             return 2
+    from sim_bridge.firmware.fault_flight import FirmwareFault
+
+    try:
+        fault = FirmwareFault.parse(args.fault) if args.fault else None
+    except ValueError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
     try:
         spec = FlightSpec(args.firmware, Path(args.vehicle), args.controller, Path(args.mission), Path(args.out),
                           find_firmware_dir(args.firmware_dir), args.instance, args.speed, args.sensors,
                           Path(args.config) if args.config else None, tuple(Path(p) for p in args.params),
                           args.timeout, plant_vehicle=Path(args.plant_vehicle) if args.plant_vehicle else None,
-                          physics_args=() if args.sensor_seed is None else ("--sensor-seed", str(args.sensor_seed)))
+                          physics_args=() if args.sensor_seed is None else ("--sensor-seed", str(args.sensor_seed)),
+                          fault=fault)
         return asyncio.run(fly(spec))
     except FirmwareError as exc:
         print(f"error: {exc}", file=sys.stderr)

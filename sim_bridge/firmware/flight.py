@@ -21,6 +21,8 @@ import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
+from sim_bridge.firmware.fault_flight import FaultRun, FirmwareFault
+from sim_bridge.firmware.pilot import Pilot, companion_url_beside_pilot, pilot_url
 from sim_bridge.firmware.sitl import FIRMWARES, FirmwareError, FirmwareProcess, binary
 from sim_bridge.scenario.flight_score import score_flight
 
@@ -50,6 +52,9 @@ class FlightSpec:
     #: the vehicle the plant flies, if not ``vehicle`` (a real aircraft unlike its file: weaker
     #: motors, another payload); the firmware's parameters and the companion keep ``vehicle``
     plant_vehicle: Path | None = None
+    #: a fault of a real flight (:mod:`sim_bridge.firmware.fault_flight`), with the pilot on the
+    #: firmware's ground-station link; None: none, and no pilot
+    fault: FirmwareFault | None = None
 
 
 @dataclass
@@ -60,6 +65,7 @@ class FlightRecord:
     firmware_logs: list = field(default_factory=list)
     wall_s: float = 0.0
     error: str | None = None
+    fault: dict | None = None  # fault.json, for a flight with a fault
 
 
 def default_param_files(firmware: str, vehicle: Path) -> tuple[Path, ...]:
@@ -108,13 +114,16 @@ async def _stop(proc: asyncio.subprocess.Process | None, grace_s: float = 10.0) 
         await proc.wait()
 
 
-async def _pump(stream: asyncio.StreamReader, path: Path, prefix: str) -> None:
-    """The companion's output to its file, and its event lines to our console (progress)."""
+async def _pump(stream: asyncio.StreamReader, path: Path, prefix: str, on_line=None) -> None:
+    """The companion's output to its file, and its event lines to our console (progress) and to
+    ``on_line`` (a fault's clock)."""
     with open(path, "wb") as f:
         while line := await stream.readline():
             f.write(line)
             f.flush()
             text = line.decode(errors="replace").rstrip()
+            if on_line is not None:
+                on_line(text)
             if " companion.app: " in text:
                 text = text.split(" companion.app: ", 1)[1]
             print(f"{prefix}{text}", flush=True)
@@ -133,6 +142,13 @@ def _score(out: Path, rec: FlightRecord, rc: int) -> int:
         print(f"error: no results: {exc}", file=sys.stderr)
         return rc or 1
     return rc
+
+
+def _fault_rc(fault: dict) -> int:
+    """A fault flight's status: 0 when the fault was done and the vehicle ended disarmed, 1
+    when not (the companion's own exit status is in the record: by design it is not 0 when
+    killed, handed over or held off)."""
+    return 0 if fault["error"] is None and fault["disarmed"] else 1
 
 
 async def fly(spec: FlightSpec) -> int:
@@ -159,8 +175,10 @@ async def fly(spec: FlightSpec) -> int:
                  "--log", str(out / "truth.csv"), "--sensors", spec.sensors, *spec.physics_args]
     if backend == "px4-hil":
         phys_argv += ["--speed", f"{spec.speed:g}"]
+    mav_url = fw.ports.mavlink if spec.fault is None else companion_url_beside_pilot(spec.firmware, spec.instance,
+                                                                                     fw.ports.mavlink)
     fly_argv = [str(bridge / "companion"), "fly", "--config", str(cfg), "--vehicle", str(spec.vehicle),
-                "--mission", str(spec.mission), "--controller", spec.controller, "--mavlink", fw.ports.mavlink,
+                "--mission", str(spec.mission), "--controller", spec.controller, "--mavlink", mav_url,
                 "--arm-port", str(out / "omx"), "--out", str(out / "flight"),
                 # PX4 SITL sets MAV_SYS_ID to instance + 1 (rcS); ArduCopter keeps SYSID_THISMAV 1
                 "--sysid", str(spec.instance + 1 if spec.firmware == "px4" else 1), *spec.fly_args]
@@ -168,6 +186,11 @@ async def fly(spec: FlightSpec) -> int:
     t0 = time.monotonic()
     physics = companion = None
     rc = 3
+    fault = None
+    if spec.fault is not None:
+        sysid = spec.instance + 1 if spec.firmware == "px4" else 1
+        fault = FaultRun(spec.fault, spec.firmware, Pilot(spec.firmware, pilot_url(spec.firmware, spec.instance), sysid),
+                         spec.speed, _say)
     env = {**os.environ, "PYTHONUNBUFFERED": "1"}
     try:
         _say(f"{spec.firmware} {spec.vehicle.stem} {spec.controller} {spec.mission.stem} -> {out}")
@@ -185,18 +208,30 @@ async def fly(spec: FlightSpec) -> int:
             ready = b"SERIAL0 on TCP" if spec.firmware == "arducopter" else b"Startup script returned successfully"
             await _wait_for(lambda: ready in (out / "firmware.txt").read_bytes(), 120.0,
                             f"{spec.firmware} start-up ({ready.decode()!r} in firmware.txt)", {spec.firmware: fw.proc})
+            if fault is not None:
+                fault.pilot.__enter__()
+                if spec.firmware == "arducopter":  # the pilot on SERIAL0 lets it open SERIAL1, the companion's
+                    await _wait_for(lambda: b"SERIAL1 on TCP" in (out / "firmware.txt").read_bytes(), 60.0,
+                                    "ArduCopter's SERIAL1", {spec.firmware: fw.proc})
+                await fault.before_companion()
             companion = await asyncio.create_subprocess_exec(*fly_argv, stdout=asyncio.subprocess.PIPE,
                                                              stderr=asyncio.subprocess.STDOUT,
                                                              stdin=asyncio.subprocess.DEVNULL, env=env)
-            pump = asyncio.create_task(_pump(companion.stdout, out / "fly.txt", "  companion: "))
+            pump = asyncio.create_task(_pump(companion.stdout, out / "fly.txt", "  companion: ",
+                                             fault.on_line if fault is not None else None))
+            faulting = asyncio.create_task(fault.run(companion)) if fault is not None else None
             try:
                 left = spec.timeout_s - (time.monotonic() - t0)
                 rc = await asyncio.wait_for(companion.wait(), max(left, 1.0))
+                if faulting is not None:  # the pilot lands what the companion left flying
+                    await asyncio.wait_for(faulting, max(spec.timeout_s - (time.monotonic() - t0), 1.0))
             except TimeoutError:
                 rec.error = f"companion still running after {spec.timeout_s:.0f} s"
                 await _stop(companion)
                 rc = 3
             finally:
+                if faulting is not None and not faulting.done():
+                    faulting.cancel()
                 await pump
             rec.exit_codes["companion"] = companion.returncode
             rec.exit_codes["firmware_before_stop"] = fw.proc.returncode
@@ -206,11 +241,18 @@ async def fly(spec: FlightSpec) -> int:
         print(f"error: {exc}", file=sys.stderr)
         rc = 3
     finally:
-        await _stop(companion)
-        await _stop(physics)
+        try:
+            if fault is not None and hasattr(fault.pilot, "_thread"):
+                fault.pilot.__exit__(None, None, None)
+        finally:
+            await _stop(companion)
+            await _stop(physics)
         if physics is not None:
             rec.exit_codes["physics"] = physics.returncode
         rc = _score(out, rec, rc)
+        if fault is not None:  # judged by what the fault did, not by the companion's status
+            rec.fault = fault.finish(out, companion.returncode if companion is not None else None)
+            rc = _fault_rc(rec.fault)
         logs = fw.logs() if fw.run_dir.exists() else []
         if logs:
             (out / "firmware_log").mkdir(exist_ok=True)

@@ -117,3 +117,66 @@ def test_a_slow_disk_drops_and_counts_batches_instead_of_blocking(tmp_path):
     assert dropped >= 10  # at least 5 of the 10 batches could not be queued
     assert lg.rows_written + lg.rows_dropped == 20
     assert pq.read_table(tmp_path / "a.parquet").num_rows == lg.rows_written
+
+
+KILLED = textwrap.dedent("""
+    import os, signal, sys, time
+    from companion.flight_log import ParquetFlightLog
+
+    cols = ("t_s", "phase", "controller", "x_m")
+    lg = ParquetFlightLog(sys.argv[1], cols, ("phase", "controller"), {"vehicle": "quad"}, batch_rows=100)
+    lg.__enter__()
+    for k in range(1050):
+        lg.write([0.004 * k, "mission", "annb", float(k)])
+    while lg.rows_written < 1000:  # the writer thread has the ten full batches on disk
+        time.sleep(0.01)
+    os.kill(os.getpid(), signal.SIGKILL)  # no close, no footer: what a kill in the air leaves
+""")
+
+
+def test_a_killed_writer_leaves_a_log_readable_up_to_its_last_batch(tmp_path):
+    from companion.flight_log import journal_path, read_flight_log
+
+    path = tmp_path / "flight_log.parquet"
+    r = subprocess.run([sys.executable, "-c", KILLED, str(path)], capture_output=True, text=True, timeout=120)
+    assert r.returncode == -9, r.stderr
+    with pytest.raises(Exception):  # the Parquet file itself has no footer
+        pq.read_table(path)
+    cols, meta = read_flight_log(path, ("t_s", "x_m", "phase"))
+    assert meta["recovered_from_journal"] is True and meta["vehicle"] == "quad", meta
+    np.testing.assert_array_equal(cols["x_m"], np.arange(1000.0))  # the 50 unflushed rows are the loss
+    assert set(cols["phase"].tolist()) == {"mission"}
+    # a journal cut inside its last message (killed mid-write) still gives every whole batch
+    jp = journal_path(path)
+    data = jp.read_bytes()
+    jp.write_bytes(data[: len(data) - 40])
+    cols, _ = read_flight_log(path, ("x_m",))
+    np.testing.assert_array_equal(cols["x_m"], np.arange(900.0))
+
+
+def test_a_closed_log_removes_its_journal_and_a_log_with_neither_is_named(tmp_path):
+    from companion.flight_log import journal_path, read_flight_log
+
+    path = tmp_path / "flight_log.parquet"
+    with ParquetFlightLog(path, ("t_s", "x_m"), batch_rows=10) as lg:
+        for k in range(25):
+            lg.write([0.004 * k, float(k)])
+        assert journal_path(path).exists()
+    assert not journal_path(path).exists()
+    cols, meta = read_flight_log(path)
+    assert "recovered_from_journal" not in meta and len(cols["x_m"]) == 25
+    bad = tmp_path / "broken.parquet"
+    bad.write_bytes(b"PAR1 not a log")
+    with pytest.raises(ValueError, match="broken.parquet.*no journal broken.parquet.journal"):
+        read_flight_log(bad)
+
+
+def test_a_writer_killed_before_its_first_batch_leaves_an_empty_log_with_its_columns(tmp_path):
+    from companion.flight_log import read_flight_log
+
+    path = tmp_path / "flight_log.parquet"
+    code = KILLED.replace("range(1050)", "range(50)").replace("lg.rows_written < 1000", "False")
+    r = subprocess.run([sys.executable, "-c", code, str(path)], capture_output=True, text=True, timeout=120)
+    assert r.returncode == -9, r.stderr
+    cols, meta = read_flight_log(path, ("t_s", "x_m"))
+    assert meta["recovered_from_journal"] is True and len(cols["x_m"]) == 0
