@@ -414,7 +414,7 @@ class OffboardApp:
                 continue
             t0 = self.clock()
             if pm.phase == Phase.MISSION and self._stalled(now - t_fresh_wall, meas.t_s - t_fresh_ap):
-                await self._after_loss(vl)
+                await self._after_loss(vl, "companion stalled")
                 return
             t_fresh_wall, t_fresh_ap = now, meas.t_s
             if t_stream0 is None:
@@ -530,10 +530,10 @@ class OffboardApp:
                                                     f"({autopilot_gap_s:.1f} s of the autopilot's); control given up")
         return True
 
-    async def _after_loss(self, vl: VehicleLink) -> None:
-        """After control was given up in the mission: yield to the firmware's failsafe; if the
-        firmware still flies the companion's mode with nobody sending, land it."""
-        self.summary.outcome, still_ours = await vl.after_link_loss()
+    async def _after_loss(self, vl: VehicleLink, why: str = "link lost") -> None:
+        """After control was given up in the mission (``why``): yield to the firmware's
+        failsafe; if the firmware still flies the companion's mode with nobody sending, land it."""
+        self.summary.outcome, still_ours = await vl.after_link_loss(why)
         if still_ours and vl.armed:
             self._safety(vl.autopilot_time_s(), f"no failsafe took the vehicle ({vl.mode_name()}): landing it")
             outcome = self.summary.outcome

@@ -233,7 +233,7 @@ class VehicleLink:
             await wait_event(link.new_message, max(0.0005, min([0.05, *due])))
         return "fresh"
 
-    async def after_link_loss(self) -> tuple[str, bool]:
+    async def after_link_loss(self, why: str = "link lost") -> tuple[str, bool]:
         """Control is given up for this flight. Watch (send nothing) until a heartbeat says who
         has the vehicle, at most ``LOSS_WATCH_S``; returns (what took over, whether the firmware
         still flies the companion's mode). The second is true when the link is up again but no
@@ -245,16 +245,16 @@ class VehicleLink:
         while self.clock() - t0 < LOSS_WATCH_S:
             if self.hb_t > hb0:
                 if not self.in_control_mode():
-                    outcome = f"link lost; autopilot failsafe ({self.mode_name()})"
+                    outcome = f"{why}; autopilot failsafe ({self.mode_name()})"
                     self._event(outcome)
                     await asyncio.sleep(3.0)  # keep the link up a while: the failsafe's flight is logged
                     return outcome, False
                 if self.clock() - self.hb_t < HEARTBEAT_FRESH_S:
-                    outcome = f"link lost; heartbeat back with the vehicle still in {self.mode_name()}"
+                    outcome = f"{why}; heartbeat back with the vehicle still in {self.mode_name()}"
                     self._event(outcome)
                     return outcome, True
             await asyncio.sleep(0.05)
-        outcome = "link lost; no heartbeat since (the autopilot's failsafe has the vehicle)"
+        outcome = f"{why}; no heartbeat since (the autopilot's failsafe has the vehicle)"
         self._event(outcome)
         return outcome, False
 

@@ -89,6 +89,16 @@ class FaultRun:
         self.mission_started = asyncio.Event()
         self.held_off = asyncio.Event()
 
+    def open_pilot(self) -> None:
+        self.pilot.__enter__()
+        self._pilot_open = True
+
+    def close_pilot(self) -> None:
+        """Idempotent: the harness closes it once the fault is done, and again on its way out."""
+        if getattr(self, "_pilot_open", False):
+            self._pilot_open = False
+            self.pilot.__exit__(None, None, None)
+
     def on_line(self, text: str) -> None:
         if "mission start at autopilot t" in text:
             self.mission_started.set()

@@ -209,7 +209,7 @@ async def fly(spec: FlightSpec) -> int:
             await _wait_for(lambda: ready in (out / "firmware.txt").read_bytes(), 120.0,
                             f"{spec.firmware} start-up ({ready.decode()!r} in firmware.txt)", {spec.firmware: fw.proc})
             if fault is not None:
-                fault.pilot.__enter__()
+                fault.open_pilot()
                 if spec.firmware == "arducopter":  # the pilot on SERIAL0 lets it open SERIAL1, the companion's
                     await _wait_for(lambda: b"SERIAL1 on TCP" in (out / "firmware.txt").read_bytes(), 60.0,
                                     "ArduCopter's SERIAL1", {spec.firmware: fw.proc})
@@ -225,6 +225,7 @@ async def fly(spec: FlightSpec) -> int:
                 rc = await asyncio.wait_for(companion.wait(), max(left, 1.0))
                 if faulting is not None:  # the pilot lands what the companion left flying
                     await asyncio.wait_for(faulting, max(spec.timeout_s - (time.monotonic() - t0), 1.0))
+                    fault.close_pilot()  # before the firmware stops: its link closes cleanly
             except TimeoutError:
                 rec.error = f"companion still running after {spec.timeout_s:.0f} s"
                 await _stop(companion)
@@ -242,14 +243,15 @@ async def fly(spec: FlightSpec) -> int:
         rc = 3
     finally:
         try:
-            if fault is not None and hasattr(fault.pilot, "_thread"):
-                fault.pilot.__exit__(None, None, None)
+            if fault is not None:
+                fault.close_pilot()
         finally:
             await _stop(companion)
             await _stop(physics)
         if physics is not None:
             rec.exit_codes["physics"] = physics.returncode
-        rc = _score(out, rec, rc)
+        if fault is None or fault.fault.kind != "airborne":  # a held-off companion flew no mission to score
+            rc = _score(out, rec, rc)
         if fault is not None:  # judged by what the fault did, not by the companion's status
             rec.fault = fault.finish(out, companion.returncode if companion is not None else None)
             rc = _fault_rc(rec.fault)

@@ -140,7 +140,9 @@ def test_a_killed_writer_leaves_a_log_readable_up_to_its_last_batch(tmp_path):
     path = tmp_path / "flight_log.parquet"
     r = subprocess.run([sys.executable, "-c", KILLED, str(path)], capture_output=True, text=True, timeout=120)
     assert r.returncode == -9, r.stderr
-    with pytest.raises(Exception):  # the Parquet file itself has no footer
+    import pyarrow as pa
+
+    with pytest.raises(pa.ArrowInvalid):  # the Parquet file itself has no footer
         pq.read_table(path)
     cols, meta = read_flight_log(path, ("t_s", "x_m", "phase"))
     assert meta["recovered_from_journal"] is True and meta["vehicle"] == "quad", meta

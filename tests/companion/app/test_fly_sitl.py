@@ -1,7 +1,9 @@
 """End to end, two processes: `sim-bridge run --lockstep` and `companion fly`, through UDP
 MAVLink and the arm's pty, the shortened paper mission; checked from the bridge's truth log."""
 
+import ast
 import json
+import math
 import random
 import re
 import subprocess
@@ -246,3 +248,59 @@ def test_the_arm_bus_before_take_off_retries_a_missed_reply_and_aborts_on_a_dead
     assert flight["outcome"].startswith("aborted: arm bus on the way to the start pose, 3 cycles in a row"), \
         flight["outcome"]
     assert flight["cycles"] == 0 and flight["airborne_mission_s"] is None, str(err.value)[-500:]
+
+
+def test_a_vehicle_armed_before_the_companion_started_is_never_taken(tmp_path):
+    """A companion restarted in the air (systemd) or started beside a pilot who flies: the
+    vehicle is armed in the firmware's own hold when it starts. It sends no command and no
+    setpoint (the emulated autopilot counts what arrived), says so, watches until the pilot has
+    landed and disarmed, and exits with status 4, which the unit does not restart on."""
+    import os
+
+    os.environ.setdefault("MAVLINK20", "1")
+    from pymavlink import mavutil
+
+    from companion.fly_cli import FlyExit
+
+    port, gcs_port = random.randint(20000, 30000), random.randint(30001, 40000)
+    pty = tmp_path / "omx"
+    gcs = mavutil.mavlink_connection(f"udpin:127.0.0.1:{gcs_port}", source_system=255)
+    # real time, not lockstep: the pilot's hold flies with no companion setpoints at all
+    bridge = subprocess.Popen(
+        [str(BIN / "sim-bridge"), "run", "--vehicle", str(ROOT / "configs/vehicles/paper_hexa.yaml"),
+         "--mavlink", f"udpout:127.0.0.1:{port}", "--mavlink", f"udpout:127.0.0.1:{gcs_port}",
+         "--arm-pty", str(pty)], cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    comp = None
+    try:
+        assert gcs.wait_heartbeat(timeout=60) is not None
+        gcs.mav.param_set_send(1, 1, b"MIS_TAKEOFF_ALT", 1.0, mavutil.mavlink.MAV_PARAM_TYPE_REAL32)
+        gcs.mav.command_long_send(1, 1, mavutil.mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0, 1, 0, 0, 0, 0, 0, 0)
+        gcs.mav.command_long_send(1, 1, mavutil.mavlink.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, *[math.nan] * 4)
+        t0 = time.monotonic()
+        while True:  # up at its 1 m take-off height
+            assert time.monotonic() - t0 < 60, "the pilot's take-off did not climb"
+            m = gcs.recv_match(type="LOCAL_POSITION_NED", blocking=True, timeout=1.0)
+            if m is not None and m.z < -0.8:
+                break
+        comp = subprocess.Popen(
+            [str(BIN / "companion"), "fly", "--config", str(ROOT / "configs/companion/sitl_px4.yaml"),
+             "--mission", str(ROOT / "configs/missions/paper_sim_short.yaml"), "--mavlink",
+             f"udpin:127.0.0.1:{port}", "--arm-port", str(pty), "--out", str(tmp_path / "f")],
+            cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+        time.sleep(5.0)
+        assert comp.poll() is None, "the companion must watch while the vehicle flies"
+        gcs.mav.command_long_send(1, 1, mavutil.mavlink.MAV_CMD_DO_SET_MODE, 0, 1, 4, 6, 0, 0, 0, 0)  # AUTO.LAND
+        out, _ = comp.communicate(timeout=120)
+    finally:
+        if comp is not None and comp.poll() is None:
+            comp.kill()
+        bridge.terminate()
+        bridge_out, _ = bridge.communicate(timeout=10)
+        gcs.close()
+    assert comp.returncode == FlyExit.HELD_OFF, out[-2000:]
+    flight = json.loads((tmp_path / "f" / "flight.json").read_text())
+    assert flight["outcome"].startswith("held off: the vehicle was armed (PX4 AUTO.LOITER)"), flight["outcome"]
+    assert flight["outcome"].endswith("disarmed by its pilot") and flight["cycles"] == 0
+    counters = ast.literal_eval(re.search(r"counters (\{.*\})", bridge_out).group(1))  # the bridge's own dict
+    assert counters["setpoints"] == 0, counters
+    assert counters["commands"] == 3, counters  # the pilot's arm, take-off and land: none of the companion's
