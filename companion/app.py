@@ -82,6 +82,10 @@ HOVER_LEARN_AFTER_TAKEOFF_S = 2.0
 
 #: the outcome's first words when the vehicle was armed before the companion started
 HELD_OFF = "held off"
+#: the outcome's first words when the mode was switched away from the companion's
+HANDED_OVER = "handed over"
+#: the firmware's messages of the last this many seconds go with a hand-over (why it switched)
+HANDOVER_TEXT_S = 3.0
 #: flight.json's outcome while the flight goes on (what a killed companion leaves)
 IN_FLIGHT = "in flight (the companion has not ended this flight)"
 #: how often the hands-off watch reports the vehicle's state (s)
@@ -447,10 +451,11 @@ class OffboardApp:
                 failed = await arm.gripper(closed)
                 if failed is not None:
                     self._safety(meas.t_s, failed)
-            # operator / GCS switched the mode away: hands off at once. Judged only on a
-            # heartbeat newer than our own mode change (heartbeats come at 1 Hz).
+            # the pilot, a ground station or the firmware's own failsafe (battery, fence)
+            # switched the mode away: hands off at once. Judged only on a heartbeat newer than
+            # our own mode change (PX4 sends them at 1 Hz, ArduCopter at the 10 Hz asked)
             if not self.baseline and vl.hb_t > self._t_took_over and not vl.in_control_mode():
-                self.summary.outcome = f"operator took control ({vl.mode_name()})"
+                self.summary.outcome = f"{HANDED_OVER} ({vl.mode_name()}){vl.firmware_said(HANDOVER_TEXT_S)}"
                 self._safety(meas.t_s, self.summary.outcome)
                 return
             # ---- arm: this cycle's goal out, the completed bus cycles in

@@ -102,6 +102,13 @@ class VehicleLink:
             return f"PX4 {px4_mode_name(m)}"
         return f"ArduCopter {copter_mode_name(m)}"
 
+    def firmware_said(self, within_s: float) -> str:
+        """The firmware's STATUSTEXTs of the last ``within_s`` s, as "; the firmware said: ..."
+        ("" if none): a failsafe names its reason there ("Low battery level!")."""
+        now = self.clock()
+        said = [t.strip() for ts, t in self.link.statustexts if now - ts <= within_s]
+        return f"; the firmware said: {' / '.join(said[-3:])}" if said else ""
+
     def autopilot_time_s(self) -> float:
         return self.assembler.autopilot_time_s()
 

@@ -4,6 +4,8 @@ fault, outcome, max position error after the fault, time to detect, records lost
 
     python -m scripts.fault_matrix [--out DIR] [--only NAME ...] [--jobs N]
     python -m scripts.fault_matrix --soak MINUTES     # one long flight with random recoverable faults
+    python -m scripts.fault_matrix --firmware px4 arducopter [--docs]   # the real firmware's rows
+                                                  # (scripts/fault_matrix_firmware.py)
 
 Outcome: ``recovered`` (flew the mission on and landed), ``failsafe`` (the companion gave up
 control and the autopilot's failsafe took over), ``operator`` (a mode switch ended the
@@ -54,7 +56,7 @@ MATRIX = [
     ("wind_gust", "wind_gust", "", None),
     ("payload_heavy", "payload_heavy", "", None),
     ("rotor_loss", "rotor_loss", "", None),
-    ("mode_switch", "mode_switch_px4", "", "operator"),
+    ("mode_switch", "mode_switch_px4", "", "handed over"),
     ("nn_nan (drill)", None, "--drill nn_nan:8", "controller fault"),
 ]
 DRILL_START_MISSION_S = 8.0
@@ -94,7 +96,7 @@ def analyse(name: str, out: Path, t_fault: float | None, detect: str | None) -> 
         kind += " (arm frozen)" if arm_frozen else " (PID fallback)" if fell_back else ""
     elif outcome.startswith("link lost"):
         kind = "failsafe"
-    elif outcome.startswith("operator"):
+    elif outcome.startswith("handed over"):
         kind = "operator"
     else:
         kind = outcome
@@ -305,8 +307,15 @@ def main() -> int:
     ap.add_argument("--only", nargs="*", default=None, help="names from the matrix")
     ap.add_argument("--jobs", type=int, default=2, help="flights at once (each is two processes)")
     ap.add_argument("--soak", type=float, default=None, metavar="MINUTES", help="run the soak flight instead")
+    ap.add_argument("--firmware", nargs="+", choices=("px4", "arducopter"), default=None,
+                    help="fly the real firmware's rows instead (FIRMWARE_DIR names the binaries)")
+    ap.add_argument("--docs", action="store_true", help="with --firmware: write the table into docs/faults.md")
     args = ap.parse_args()
     out = Path(args.out)
+    if args.firmware:
+        from scripts.fault_matrix_firmware import run
+
+        return run(args.firmware, args.only, args.jobs, out / "firmware", args.docs)
     if args.soak is not None:
         res = soak(args.soak, out / f"soak_{args.soak:g}min")
         print(json.dumps(res, indent=2))

@@ -36,7 +36,11 @@ def add_firmware_parser(sub) -> None:
                    help="a fault of a real flight, with a pilot on the firmware's ground-station link: kill (SIGKILL "
                         "to the companion at mission T s), hang (SIGSTOP at T for D s), pilot (the pilot takes over "
                         "in a position mode at T), airborne (the companion started on a vehicle the pilot flies); "
-                        "the pilot lands what is left flying; OUT/fault.json says what happened")
+                        "the pilot lands what is left flying; OUT/fault.json says what happened. Also "
+                        "param:T:NAME=VALUE: the ground station sets a firmware parameter at T (a battery "
+                        "draining, a fence)")
+    p.add_argument("--hold", type=float, default=8.0,
+                   help="simulated s the pilot watches after the fault before landing what still flies (default 8)")
     p.set_defaults(func=_run)
     c = sub.add_parser("conformance", help="replay a real PX4 or ArduCopter flight through the emulator's loops",
                        description="Open-loop replay of a firmware-flight folder's setpoints through the emulator's "
@@ -111,7 +115,7 @@ def _run(args: argparse.Namespace) -> int:
     from sim_bridge.firmware.fault_flight import FirmwareFault
 
     try:
-        fault = FirmwareFault.parse(args.fault) if args.fault else None
+        fault = FirmwareFault.parse(args.fault, args.hold) if args.fault else None
     except ValueError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

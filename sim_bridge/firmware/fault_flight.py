@@ -4,15 +4,18 @@ harness (:func:`sim_bridge.firmware.flight.fly`) runs the flight; this module do
 at its time, has the pilot (:class:`sim_bridge.firmware.pilot.Pilot`) land the vehicle where
 nobody else will, and measures what happened from the physics' truth log.
 
-Kinds, ``--fault KIND:T[:D]`` (T mission seconds, D seconds):
+Kinds, ``--fault KIND:T[:D]`` (T mission seconds, D seconds), or ``param:T:NAME=VALUE``:
 - ``kill``: SIGKILL to the companion at T;
 - ``hang``: SIGSTOP at T, SIGCONT D s later (default 2);
 - ``pilot``: at T the pilot switches to a position mode (PX4 POSCTL, ArduCopter LOITER) with the
   sticks centred;
 - ``airborne``: before the companion starts, the pilot takes off with the firmware's own
-  take-off and hold; the companion is started on the flying vehicle (T unused).
-After the fault the pilot waits ``HOLD_S`` of simulated time, then lands the vehicle if it is
-still armed and not landing, and waits for the disarm.
+  take-off and hold; the companion is started on the flying vehicle (T unused);
+- ``param``: at T the ground station sets a firmware parameter, which is how both SITLs are
+  told of a failing battery (PX4 ``SIM_BAT_MIN_PCT``, ArduCopter ``SIM_BATT_VOLTAGE``) or given
+  a fence the vehicle is outside of (PX4 ``GF_MAX_VER_DIST``).
+After the fault the pilot waits ``hold_s`` (default ``HOLD_S``) of simulated time, then lands
+the vehicle if it is still armed and not landing, and waits for the disarm.
 """
 
 from __future__ import annotations
@@ -28,7 +31,7 @@ import numpy as np
 
 from sim_bridge.firmware.pilot import Pilot, PilotError
 
-KINDS = ("kill", "hang", "pilot", "airborne")
+KINDS = ("kill", "hang", "pilot", "airborne", "param")
 #: simulated s the pilot watches after the fault before landing what still flies
 HOLD_S = 8.0
 #: the pilot's mode for taking over, per firmware
@@ -42,20 +45,34 @@ class FirmwareFault:
     kind: str
     at_mission_s: float = 8.0
     duration_s: float = 2.0
+    param: tuple[str, float] | None = None  # kind "param": (NAME, VALUE)
+    hold_s: float = HOLD_S
 
     @staticmethod
-    def parse(text: str) -> FirmwareFault:
-        """``KIND[:T[:D]]``; raises ValueError naming what is wrong."""
+    def parse(text: str, hold_s: float = HOLD_S) -> FirmwareFault:
+        """``KIND[:T[:D]]`` or ``param:T:NAME=VALUE``; raises ValueError naming what is wrong."""
         parts = text.split(":")
         if parts[0] not in KINDS:
             raise ValueError(f"--fault {text!r}: kind must be one of {KINDS}")
+        param = None
+        if parts[0] == "param":
+            name, eq, value = (parts[2] if len(parts) == 3 else "").partition("=")
+            try:
+                param = (name, float(value))
+            except ValueError:
+                raise ValueError(f"--fault {text!r}: expected param:T:NAME=VALUE") from None
+            if not (eq and name.replace("_", "").isalnum()):
+                raise ValueError(f"--fault {text!r}: expected param:T:NAME=VALUE")
+            parts = parts[:2]
         try:
             nums = [float(x) for x in parts[1:]]
         except ValueError:
             raise ValueError(f"--fault {text!r}: expected KIND[:T[:D]] with T and D in seconds") from None
         if len(nums) > 2 or any(not v > 0 for v in nums):
             raise ValueError(f"--fault {text!r}: expected KIND[:T[:D]], T and D > 0")
-        return FirmwareFault(parts[0], *nums)
+        if not hold_s > 0:
+            raise ValueError(f"--hold {hold_s}: must be > 0 s")
+        return FirmwareFault(parts[0], *nums, param=param, hold_s=hold_s)
 
 
 @dataclass
@@ -138,10 +155,12 @@ class FaultRun:
                     companion.send_signal(signal.SIGSTOP)
                     await self._sim_sleep(f.duration_s)
                     companion.send_signal(signal.SIGCONT)
+                elif f.kind == "param":
+                    await asyncio.to_thread(pilot.set_param, *f.param)
                 else:
                     pilot.sticks = True
                     await asyncio.to_thread(pilot.set_mode, TAKE_OVER_MODE[self.firmware])
-            await self._sim_sleep(HOLD_S)
+            await self._sim_sleep(f.hold_s)
             if pilot.armed and "LAND" not in pilot.mode_name():
                 self._say(f"pilot: landing the vehicle ({pilot.mode_name()})")
                 self.rec.pilot_landed_it = True

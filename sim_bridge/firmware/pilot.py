@@ -86,6 +86,7 @@ class Pilot:
         self._lock = threading.Lock()
         self._acks: dict[int, int] = {}
         self._texts: list[str] = []
+        self._param_echo: dict[str, float] = {}
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, name="pilot", daemon=True)
         self._thread.start()
@@ -148,6 +149,8 @@ class Pilot:
             self._acks[m.command] = m.result
         elif kind == "STATUSTEXT":
             self._texts.append(m.text)
+        elif kind == "PARAM_VALUE":
+            self._param_echo[m.param_id] = float(m.param_value)
         elif kind == "GLOBAL_POSITION_INT":
             self.relative_alt_m = m.relative_alt * 1e-3
 
@@ -181,6 +184,22 @@ class Pilot:
                     return self._acks[cmd]
                 time.sleep(0.01)
         raise PilotError(f"pilot: no COMMAND_ACK for command {cmd} within {timeout_s:.0f} s")
+
+    def set_param(self, name: str, value: float, timeout_s: float = 5.0) -> None:
+        """PARAM_SET (as REAL32, how both SITLs take these floats), resent until PARAM_VALUE
+        echoes the value."""
+        self._param_echo.pop(name, None)
+        t0 = time.monotonic()
+        while time.monotonic() - t0 < timeout_s:
+            self._send(self._conn.mav.param_set_encode(self.target_system, 1, name.encode(), value,
+                                                       mavlink.MAV_PARAM_TYPE_REAL32))
+            t1 = time.monotonic()
+            while time.monotonic() - t1 < 1.0:
+                got = self._param_echo.get(name)
+                if got is not None and abs(got - value) <= 1e-4 * max(1.0, abs(value)):
+                    return
+                time.sleep(0.01)
+        raise PilotError(f"pilot: {name} = {value:g} not taken within {timeout_s:.0f} s (echo {self._param_echo.get(name)})")
 
     def set_mode(self, mode: str) -> None:
         """A mode by name: PX4 'POSCTL', 'LOITER' (AUTO.LOITER), 'LAND' (AUTO.LAND); ArduCopter

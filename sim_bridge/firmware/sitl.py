@@ -123,6 +123,9 @@ class FirmwareProcess:
             raise FirmwareError(f"firmware must be one of {FIRMWARES}, got {self.firmware!r}")
         if not 0 <= self.instance < 50:
             raise FirmwareError(f"instance must be 0-49, got {self.instance}")
+        if self.firmware == "px4" and self.instance > 9:
+            # px4-rc.mavlink sends every instance above 9 to one offboard port (14549)
+            raise FirmwareError(f"PX4 instance must be 0-9 (from 10 on all share offboard port 14549), got {self.instance}")
         self.ports = FirmwarePorts.of(self.firmware, self.instance)
 
     def command(self) -> tuple[list[str], dict[str, str]]:

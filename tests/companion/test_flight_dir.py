@@ -51,7 +51,7 @@ def test_fly_refuses_an_earlier_flights_folder_before_it_connects(tmp_path):
     ("landed and disarmed", FlyExit.FLOWN),
     ("mission done, left in the air (land: false)", FlyExit.FLOWN),
     ("mission aborted (arm fault); landed and disarmed", FlyExit.NOT_COMPLETED),
-    ("operator took control (PX4 POSCTL)", FlyExit.NOT_COMPLETED),
+    ("handed over (PX4 POSCTL)", FlyExit.NOT_COMPLETED),
     ("companion stalled; autopilot failsafe (PX4 AUTO.LAND)", FlyExit.NOT_COMPLETED),
     ("held off: the vehicle was armed (PX4 AUTO.LOITER) before the companion started; control not taken",
      FlyExit.HELD_OFF),

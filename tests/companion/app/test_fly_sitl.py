@@ -203,7 +203,7 @@ def test_operator_mode_switch_is_respected_at_once(tmp_path):
         bridge.wait(timeout=10)
         gcs.close()
     flight = json.loads((tmp_path / "f" / "flight.json").read_text())
-    assert flight["outcome"].startswith("operator took control"), out[-2000:]
+    assert flight["outcome"].startswith("handed over (PX4 POSCTL)"), out[-2000:]
     assert comp.returncode == 1
 
 

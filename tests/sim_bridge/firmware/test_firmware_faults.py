@@ -66,7 +66,7 @@ def test_a_companion_killed_in_the_air_leaves_px4_to_land_and_its_log_readable(t
 def test_the_pilot_taking_over_ends_the_companions_control(tmp_path):
     out, rec = _fault_flight(tmp_path, "pilot:8", instance=9)
     flight = json.loads((out / "flight" / "flight.json").read_text())
-    assert flight["outcome"] == "operator took control (PX4 POSCTL)", flight["outcome"]
+    assert flight["outcome"].startswith("handed over (PX4 POSCTL)"), flight["outcome"]
     assert rec["companion_exit"] == 1
     after = _modes_after(rec)
     assert after[0][1] == "POSCTL" and "OFFBOARD" not in [m for _, m, armed in after if armed], after
@@ -80,7 +80,7 @@ def test_the_pilot_taking_over_ends_the_companions_control(tmp_path):
 def test_a_companion_started_on_a_flying_vehicle_takes_no_control(tmp_path):
     from companion.fly_cli import FlyExit
 
-    out, rec = _fault_flight(tmp_path, "airborne", instance=10)
+    out, rec = _fault_flight(tmp_path, "airborne", instance=7)
     assert rec["companion_exit"] == FlyExit.HELD_OFF, rec
     # (PX4 reports its user-intended mode after a disarm, which can read OFFBOARD: armed only)
     assert "OFFBOARD" not in [m for _, m, armed in rec["modes"] if armed], rec["modes"]
