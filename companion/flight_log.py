@@ -1,8 +1,8 @@
 """Flight log written as the flight goes, and loop statistics in bounded memory.
 
 A 30-minute flight at 250 Hz is 450 000 cycles: kept in lists, its rows and timings would grow
-the companion by hundreds of MB. Rows go to disk as they are produced (a Parquet row group per
-1000 cycles, so a crash loses at most 4 s); timings go into fixed-bin histograms.
+the companion by hundreds of MB. Rows go to disk as they are produced (a batch per 250 cycles,
+so a crash loses at most 1 s; Parquet row groups of 1000); timings go into fixed-bin histograms.
 
 A Parquet file is readable only once its footer is written, at close: a companion killed in
 the air (SIGKILL, a power cut, the out-of-memory killer) would leave a file nothing opens. So
@@ -68,7 +68,8 @@ class LogWriterError(RuntimeError):
 
 class ParquetFlightLog:
     """The flight log as one Parquet file: a column per logged quantity, a row per control
-    cycle, row groups of ``batch_rows`` written as the flight goes (a crash loses at most one
+    cycle, batches of ``batch_rows`` handed to a writer thread as the flight goes and gathered
+    into row groups of at least ``row_group_rows`` (a crash loses at most one
     batch), and the flight's metadata (config hash, git revision, vehicle, controller,
     mission, ...) in the file's key-value metadata under ``companion.*``.
 
@@ -92,7 +93,8 @@ class ParquetFlightLog:
     """
 
     def __init__(self, path: str | Path, columns: tuple[str, ...], text_columns: tuple[str, ...] = (),
-                 metadata: dict | None = None, batch_rows: int = 1000, max_pending_batches: int = 16):
+                 metadata: dict | None = None, batch_rows: int = 250, max_pending_batches: int = 64,
+                 row_group_rows: int = 1000):
         self.path = Path(path)
         self.columns = columns
         self.text_idx = {columns.index(c) for c in text_columns}
@@ -104,9 +106,10 @@ class ParquetFlightLog:
         self._t1 = self._t0 + len(self.text_idx)
         self.metadata = dict(metadata or {})
         self.batch_rows = batch_rows
+        self.row_group_rows = row_group_rows
         self.max_pending_batches = max_pending_batches
         self.rows = 0  # rows given to write()
-        self.rows_written = 0  # rows in row groups on disk (writer thread)
+        self.rows_written = 0  # rows on disk, in the journal (writer thread); all in the Parquet file once closed
         self.rows_dropped = 0  # rows of batches dropped because the queue was full
         self._n_num = len(columns) - len(self.text_idx)
         self._num = None
@@ -198,18 +201,27 @@ class ParquetFlightLog:
         return pa.Table.from_arrays(arrays, schema=self._schema)
 
     def _drain(self) -> None:
-        """Writer thread: batches -> row groups, until the None sentinel."""
+        """Writer thread: each batch to the journal at once, and to the Parquet file in row
+        groups of at least ``row_group_rows``, until the None sentinel."""
+        pending: list = []
+        n_pending = 0
         while True:
             batch = self._queue.get()
-            if batch is None:
-                return
-            num, text = batch
             try:
+                if batch is None:
+                    if pending:
+                        self._writer.write_table(pa_concat(pending))
+                    return
+                num, text = batch
                 table = self._table(np.ascontiguousarray(num.T), text)
                 self._journal.write_table(table)  # first: what a kill leaves readable
                 self._journal_sink.flush()
-                self._writer.write_table(table)
                 self.rows_written += len(num)
+                pending.append(table)
+                n_pending += len(num)
+                if n_pending >= self.row_group_rows:
+                    self._writer.write_table(pa_concat(pending))
+                    pending, n_pending = [], 0
             except Exception as exc:  # kept and raised on the caller's thread at the next write
                 self._error = exc
                 return
@@ -233,6 +245,13 @@ class ParquetFlightLog:
             journal_path(self.path).unlink(missing_ok=True)
         if self._error is not None and exc[0] is None:
             raise LogWriterError(f"{self.path}: the log writer failed: {self._error!r}") from self._error
+
+
+def pa_concat(tables: list):
+    """One table of ``tables`` (one row group), without a copy for a single table."""
+    import pyarrow as pa
+
+    return tables[0] if len(tables) == 1 else pa.concat_tables(tables)
 
 
 def journal_path(path: str | Path) -> Path:

@@ -43,6 +43,9 @@ def add_fly_parser(sub) -> None:
                    help="the autopilot's MAVLink system id (default: the config's target_system, else 1; "
                         "PX4 SITL instance N has N + 1)")
     p.add_argument("--no-arm", action="store_true", help="fly without the arm bus")
+    p.add_argument("--signing-key", default=None, metavar="FILE",
+                   help="MAVLink 2 signing key file (mode 0600; 32 raw bytes or 64 hex characters), in place of "
+                        "the config's safety.signing_key_file")
     where = p.add_mutually_exclusive_group(required=True)
     where.add_argument("--out", help="output folder; refused if it already holds a flight")
     where.add_argument("--flights-dir", help="a new folder per flight under this one, FLIGHTS_DIR/YYYYmmdd-HHMMSS (UTC); "
@@ -99,6 +102,8 @@ def _fly(args: argparse.Namespace) -> int:
     if args.no_arm:
         changes["arm_port"] = None
     cfg = dataclasses.replace(cfg, **changes)
+    if args.signing_key:
+        cfg = dataclasses.replace(cfg, safety=dataclasses.replace(cfg.safety, signing_key_file=args.signing_key))
     name = args.controller or cfg.controller
     if name not in cfg.controllers and name != "autopilot":
         print(f"error: {args.config}: no controller {name!r} (has {sorted(cfg.controllers)})", file=sys.stderr)

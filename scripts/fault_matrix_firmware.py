@@ -68,11 +68,11 @@ def as_designed(row: Row, fw: str, rec: dict, outcome: str) -> bool:
 
 ROWS = [
     Row("companion killed (SIGKILL)", {"px4": "kill:8", "arducopter": "kill:8"},
-        {"px4": "offboard lost after COM_OF_LOSS_T (1 s), COM_OBL_RC_ACT 4: AUTO.LAND, lands by itself",
+        {"px4": "offboard lost after COM_OF_LOSS_T (0.5 s), COM_OBL_RC_ACT 4: AUTO.LAND, lands by itself",
          "arducopter": "GUID_TIMEOUT (0.5 s): level, heading and altitude held in GUIDED_NOGPS, no horizontal "
                        "hold, no mode change: the pilot must land it"}),
     Row("companion hung 2 s (SIGSTOP)", {"px4": "hang:8:2", "arducopter": "hang:8:2"},
-        {"px4": "AUTO.LAND after 1 s; the resumed companion sees the new mode and sends nothing more",
+        {"px4": "AUTO.LAND after 0.5 s; the resumed companion sees the new mode and sends nothing more",
          "arducopter": "levelled after 0.5 s; the resumed companion finds GUIDED_NOGPS still on, gives up "
                        "control and lands it"}),
     Row("pilot takes over", {"px4": "pilot:8", "arducopter": "pilot:8"},
@@ -82,9 +82,10 @@ ROWS = [
     Row("companion started in the air", {"px4": "airborne", "arducopter": "airborne"},
         {"px4": "the pilot's AUTO.TAKEOFF hold: no command or setpoint from the companion, status 4",
          "arducopter": "the pilot's GUIDED take-off hold: no command or setpoint from the companion, status 4"}),
-    Row("battery failsafe", {"px4": "param:2:SIM_BAT_MIN_PCT=0", "arducopter": "param:1:SIM_BATT_VOLTAGE=10.0"},
-        {"px4": "the simulated battery drains to BAT_CRIT_THR (7 %): COM_LOW_BAT_ACT 2, AUTO.LAND; the "
-                "companion hands over",
+    Row("battery failsafe", {"px4": "param:2:SIM_BAT_DRAIN=10,SIM_BAT_MIN_PCT=0",
+                             "arducopter": "param:1:SIM_BATT_VOLTAGE=10.0"},
+        {"px4": "the simulated battery drains (10 %/s from here) to BAT_CRIT_THR (7 %): COM_LOW_BAT_ACT 2, "
+                "AUTO.LAND; the companion hands over",
          "arducopter": "10.0 V < BATT_LOW_VOLT (10.5 V) for BATT_LOW_TIMER (10 s): BATT_FS_LOW_ACT 1, LAND; "
                        "the companion hands over"}, hold_s=20.0),
     Row("geofence breach", {"px4": "param:8:GF_MAX_VER_DIST=0.5"},

@@ -39,6 +39,14 @@ def add_firmware_parser(sub) -> None:
                         "the pilot lands what is left flying; OUT/fault.json says what happened. Also "
                         "param:T:NAME=VALUE: the ground station sets a firmware parameter at T (a battery "
                         "draining, a fence)")
+    p.add_argument("--link", choices=("udp", "serial"), default="udp",
+                   help="the companion's MAVLink: udp (PX4's offboard port, ArduCopter's TCP SERIAL0; default) or "
+                        "serial (a pty pair with a UART's timing at --baud: ArduCopter --serial0 uart:, PX4's "
+                        "mavlink module on the device)")
+    p.add_argument("--baud", type=int, default=921600, help="the serial link's baud rate (default 921600)")
+    p.add_argument("--signing-key", default=None, metavar="FILE",
+                   help="with --link serial on ArduCopter: MAVLink 2 signing, the key given to the firmware by the "
+                        "ground station on SERIAL0 and to the companion (`companion fly --signing-key`)")
     p.add_argument("--hold", type=float, default=8.0,
                    help="simulated s the pilot watches after the fault before landing what still flies (default 8)")
     p.set_defaults(func=_run)
@@ -125,7 +133,8 @@ def _run(args: argparse.Namespace) -> int:
                           Path(args.config) if args.config else None, tuple(Path(p) for p in args.params),
                           args.timeout, plant_vehicle=Path(args.plant_vehicle) if args.plant_vehicle else None,
                           physics_args=() if args.sensor_seed is None else ("--sensor-seed", str(args.sensor_seed)),
-                          fault=fault)
+                          fault=fault, link=args.link, serial_baud=args.baud,
+                          signing_key=Path(args.signing_key) if args.signing_key else None)
         return asyncio.run(fly(spec))
     except FirmwareError as exc:
         print(f"error: {exc}", file=sys.stderr)

@@ -45,24 +45,26 @@ class FirmwareFault:
     kind: str
     at_mission_s: float = 8.0
     duration_s: float = 2.0
-    param: tuple[str, float] | None = None  # kind "param": (NAME, VALUE)
+    params: tuple[tuple[str, float], ...] = ()  # kind "param": (NAME, VALUE) each, set in order
     hold_s: float = HOLD_S
 
     @staticmethod
     def parse(text: str, hold_s: float = HOLD_S) -> FirmwareFault:
-        """``KIND[:T[:D]]`` or ``param:T:NAME=VALUE``; raises ValueError naming what is wrong."""
+        """``KIND[:T[:D]]`` or ``param:T:NAME=VALUE[,NAME=VALUE...]``; raises ValueError naming
+        what is wrong."""
         parts = text.split(":")
         if parts[0] not in KINDS:
             raise ValueError(f"--fault {text!r}: kind must be one of {KINDS}")
-        param = None
+        params: tuple[tuple[str, float], ...] = ()
         if parts[0] == "param":
-            name, eq, value = (parts[2] if len(parts) == 3 else "").partition("=")
-            try:
-                param = (name, float(value))
-            except ValueError:
-                raise ValueError(f"--fault {text!r}: expected param:T:NAME=VALUE") from None
-            if not (eq and name.replace("_", "").isalnum()):
-                raise ValueError(f"--fault {text!r}: expected param:T:NAME=VALUE")
+            for item in (parts[2] if len(parts) == 3 else "").split(","):
+                name, eq, value = item.partition("=")
+                try:
+                    params += ((name, float(value)),)
+                except ValueError:
+                    raise ValueError(f"--fault {text!r}: expected param:T:NAME=VALUE[,NAME=VALUE]") from None
+                if not (eq and name.replace("_", "").isalnum()):
+                    raise ValueError(f"--fault {text!r}: expected param:T:NAME=VALUE[,NAME=VALUE]")
             parts = parts[:2]
         try:
             nums = [float(x) for x in parts[1:]]
@@ -72,7 +74,7 @@ class FirmwareFault:
             raise ValueError(f"--fault {text!r}: expected KIND[:T[:D]], T and D > 0")
         if not hold_s > 0:
             raise ValueError(f"--hold {hold_s}: must be > 0 s")
-        return FirmwareFault(parts[0], *nums, param=param, hold_s=hold_s)
+        return FirmwareFault(parts[0], *nums, params=params, hold_s=hold_s)
 
 
 @dataclass
@@ -156,7 +158,8 @@ class FaultRun:
                     await self._sim_sleep(f.duration_s)
                     companion.send_signal(signal.SIGCONT)
                 elif f.kind == "param":
-                    await asyncio.to_thread(pilot.set_param, *f.param)
+                    for name, value in f.params:
+                        await asyncio.to_thread(pilot.set_param, name, value)
                 else:
                     pilot.sticks = True
                     await asyncio.to_thread(pilot.set_mode, TAKE_OVER_MODE[self.firmware])

@@ -23,6 +23,7 @@ from pathlib import Path
 
 from sim_bridge.firmware.fault_flight import FaultRun, FirmwareFault
 from sim_bridge.firmware.pilot import Pilot, companion_url_beside_pilot, pilot_url
+from sim_bridge.firmware.serial_link import SerialLink
 from sim_bridge.firmware.sitl import FIRMWARES, FirmwareError, FirmwareProcess, binary
 from sim_bridge.scenario.flight_score import score_flight
 
@@ -55,6 +56,13 @@ class FlightSpec:
     #: a fault of a real flight (:mod:`sim_bridge.firmware.fault_flight`), with the pilot on the
     #: firmware's ground-station link; None: none, and no pilot
     fault: FirmwareFault | None = None
+    #: the companion's link: "udp" (PX4's offboard port, ArduCopter's TCP SERIAL0) or "serial"
+    #: (a pty pair at ``serial_baud``, :mod:`sim_bridge.firmware.serial_link`)
+    link: str = "udp"
+    serial_baud: int = 921600
+    #: MAVLink 2 signing key file: the ground station provisions the firmware (ArduCopter, serial
+    #: link), the companion signs with it
+    signing_key: Path | None = None
 
 
 @dataclass
@@ -66,6 +74,7 @@ class FlightRecord:
     wall_s: float = 0.0
     error: str | None = None
     fault: dict | None = None  # fault.json, for a flight with a fault
+    serial_link: dict | None = None  # bytes each way over the serial line, for a serial flight
 
 
 def default_param_files(firmware: str, vehicle: Path) -> tuple[Path, ...]:
@@ -151,6 +160,79 @@ def _fault_rc(fault: dict) -> int:
     return 0 if fault["error"] is None and fault["disarmed"] else 1
 
 
+@dataclass
+class _Run:
+    """What the flight's steps hand back to its clean-up: the companion's process and status,
+    and the ground station of a serial flight."""
+
+    companion: asyncio.subprocess.Process | None = None
+    rc: int = 3
+    ground_station: Pilot | None = None
+
+
+async def _ground_station(spec: FlightSpec, serial: SerialLink, run: _Run) -> None:
+    """ArduCopter's SERIAL0 client (its loop waits for one), which gives the firmware the
+    signing key when there is one; watches only."""
+    from aerial_common.signing import load_signing_key
+
+    gs = Pilot(spec.firmware, pilot_url(spec.firmware, spec.instance), 1)
+    gs.__enter__()
+    run.ground_station = gs
+    if spec.signing_key is not None:
+        await asyncio.to_thread(gs.wait, lambda: gs.custom_mode is not None, 60.0, "ArduCopter's heartbeat")
+        serial.provision_signing(gs, load_signing_key(spec.signing_key))
+        _say(f"ground station: signing key given to ArduCopter ({spec.signing_key})")
+
+
+async def _fly_firmware(spec: FlightSpec, fw: FirmwareProcess, serial: SerialLink | None, fault: FaultRun | None,
+                        fly_argv: list[str], env: dict, out: Path, rec: FlightRecord, t0: float, run: _Run) -> None:
+    """The firmware up, the pilot (if any) on, the companion flown to its end."""
+    async with fw:
+        rec.argv["firmware"] = fw.command()[0]
+        _say(f"{spec.firmware} started in {fw.run_dir} (physics port {fw.ports.physics}, MAVLink {fw.ports.mavlink})")
+        # start the companion once the firmware's MAVLink is up (a loaded machine boots PX4 in
+        # 5-20 s; ArduCopter listens on SERIAL0 at once and waits there for its one client)
+        ready = b"SERIAL0 on TCP" if spec.firmware == "arducopter" else b"Startup script returned successfully"
+        await _wait_for(lambda: ready in (out / "firmware.txt").read_bytes(), 120.0,
+                        f"{spec.firmware} start-up ({ready.decode()!r} in firmware.txt)", {spec.firmware: fw.proc})
+        if serial is not None:  # PX4 opens the serial line once booted; ArduCopter did at start
+            await serial.start_on_px4(fw.run_dir, spec.instance)
+            if spec.firmware == "arducopter":  # its ground station on SERIAL0, as on the aircraft
+                await _ground_station(spec, serial, run)
+        if fault is not None:
+            fault.open_pilot()
+            if spec.firmware == "arducopter":  # the pilot on SERIAL0 lets it open SERIAL1, the companion's
+                await _wait_for(lambda: b"SERIAL1 on TCP" in (out / "firmware.txt").read_bytes(), 60.0,
+                                "ArduCopter's SERIAL1", {spec.firmware: fw.proc})
+            await fault.before_companion()
+        run.companion = companion = await asyncio.create_subprocess_exec(*fly_argv, stdout=asyncio.subprocess.PIPE,
+                                                         stderr=asyncio.subprocess.STDOUT,
+                                                         stdin=asyncio.subprocess.DEVNULL, env=env)
+        pump = asyncio.create_task(_pump(companion.stdout, out / "fly.txt", "  companion: ",
+                                         fault.on_line if fault is not None else None))
+        faulting = asyncio.create_task(fault.run(companion)) if fault is not None else None
+        try:
+            left = spec.timeout_s - (time.monotonic() - t0)
+            run.rc = await asyncio.wait_for(companion.wait(), max(left, 1.0))
+            if faulting is not None:  # the pilot lands what the companion left flying
+                await asyncio.wait_for(faulting, max(spec.timeout_s - (time.monotonic() - t0), 1.0))
+                fault.close_pilot()  # before the firmware stops: its link closes cleanly
+        except TimeoutError:
+            rec.error = f"companion still running after {spec.timeout_s:.0f} s"
+            await _stop(companion)
+            run.rc = 3
+        finally:
+            if faulting is not None and not faulting.done():
+                faulting.cancel()
+            await pump
+        rec.exit_codes["companion"] = companion.returncode
+        rec.exit_codes["firmware_before_stop"] = fw.proc.returncode
+        if run.ground_station is not None:  # before the firmware stops: its link closes cleanly
+            run.ground_station.__exit__(None, None, None)
+            run.ground_station = None
+    rec.exit_codes["firmware"] = fw.proc.returncode
+
+
 async def fly(spec: FlightSpec) -> int:
     """Run the flight; returns the companion's exit code (0 = landed and disarmed), 3 when the
     set-up failed (named in the record and on stderr)."""
@@ -161,12 +243,20 @@ async def fly(spec: FlightSpec) -> int:
     if out.exists():
         shutil.rmtree(out)
     out.mkdir(parents=True)
+    if spec.link not in ("udp", "serial") or (spec.link == "serial" and spec.fault is not None):
+        raise FirmwareError(f"link must be udp or serial (serial without --fault), got {spec.link!r}")
+    if spec.signing_key is not None and (spec.link != "serial" or spec.firmware != "arducopter"):
+        raise FirmwareError("--signing-key: the bench signs ArduCopter's serial link only (this PX4 build has no "
+                            "MAVLink signing)")
+    serial = SerialLink(spec.firmware, out, spec.serial_baud) if spec.link == "serial" else None
     params = spec.param_files or default_param_files(spec.firmware, spec.vehicle)
+    params = (*params, *(serial.param_file(out) if serial is not None else ()))
     cfg = spec.companion_config or ROOT / "configs/companion" / COMPANION_CONFIGS[spec.firmware]
     rec = FlightRecord(spec={k: str(v) for k, v in asdict(spec).items()})
     rec.spec["param_files"] = [str(p) for p in params]
     fw = FirmwareProcess(spec.firmware, spec.fw_dir, out / "firmware_run", params, spec.instance,
-                         speedup=spec.speed, log_path=out / "firmware.txt")
+                         speedup=spec.speed, log_path=out / "firmware.txt",
+                         extra_args=serial.firmware_args() if serial is not None else ())
     backend = "ardupilot-json" if spec.firmware == "arducopter" else "px4-hil"
     bridge = Path(sys.executable).parent
     phys_argv = [str(bridge / "sim-bridge"), "physics", "--vehicle", str(spec.plant_vehicle or spec.vehicle),
@@ -177,15 +267,18 @@ async def fly(spec: FlightSpec) -> int:
         phys_argv += ["--speed", f"{spec.speed:g}"]
     mav_url = fw.ports.mavlink if spec.fault is None else companion_url_beside_pilot(spec.firmware, spec.instance,
                                                                                      fw.ports.mavlink)
+    mav_url = serial.companion_url() if serial is not None else mav_url
     fly_argv = [str(bridge / "companion"), "fly", "--config", str(cfg), "--vehicle", str(spec.vehicle),
                 "--mission", str(spec.mission), "--controller", spec.controller, "--mavlink", mav_url,
                 "--arm-port", str(out / "omx"), "--out", str(out / "flight"),
                 # PX4 SITL sets MAV_SYS_ID to instance + 1 (rcS); ArduCopter keeps SYSID_THISMAV 1
-                "--sysid", str(spec.instance + 1 if spec.firmware == "px4" else 1), *spec.fly_args]
+                "--sysid", str(spec.instance + 1 if spec.firmware == "px4" else 1),
+                *(("--signing-key", str(spec.signing_key)) if spec.signing_key is not None else ()),
+                *spec.fly_args]  # last: they win (a test gives the companion another key)
     rec.argv = {"physics": phys_argv, "firmware": None, "companion": fly_argv}  # firmware: once laid out
     t0 = time.monotonic()
-    physics = companion = None
-    rc = 3
+    physics = None
+    run = _Run()
     fault = None
     if spec.fault is not None:
         sysid = spec.instance + 1 if spec.firmware == "px4" else 1
@@ -200,61 +293,33 @@ async def fly(spec: FlightSpec) -> int:
                                                            stdin=asyncio.subprocess.DEVNULL, env=env)
         await _wait_for(lambda: (out / "omx").exists() and b"sim-bridge physics:" in (out / "physics.txt").read_bytes(),
                         60.0, "physics backend banner", {"sim-bridge physics": physics})
-        async with fw:
-            rec.argv["firmware"] = fw.command()[0]
-            _say(f"{spec.firmware} started in {fw.run_dir} (physics port {fw.ports.physics}, MAVLink {fw.ports.mavlink})")
-            # start the companion once the firmware's MAVLink is up (a loaded machine boots PX4 in
-            # 5-20 s; ArduCopter listens on SERIAL0 at once and waits there for its one client)
-            ready = b"SERIAL0 on TCP" if spec.firmware == "arducopter" else b"Startup script returned successfully"
-            await _wait_for(lambda: ready in (out / "firmware.txt").read_bytes(), 120.0,
-                            f"{spec.firmware} start-up ({ready.decode()!r} in firmware.txt)", {spec.firmware: fw.proc})
-            if fault is not None:
-                fault.open_pilot()
-                if spec.firmware == "arducopter":  # the pilot on SERIAL0 lets it open SERIAL1, the companion's
-                    await _wait_for(lambda: b"SERIAL1 on TCP" in (out / "firmware.txt").read_bytes(), 60.0,
-                                    "ArduCopter's SERIAL1", {spec.firmware: fw.proc})
-                await fault.before_companion()
-            companion = await asyncio.create_subprocess_exec(*fly_argv, stdout=asyncio.subprocess.PIPE,
-                                                             stderr=asyncio.subprocess.STDOUT,
-                                                             stdin=asyncio.subprocess.DEVNULL, env=env)
-            pump = asyncio.create_task(_pump(companion.stdout, out / "fly.txt", "  companion: ",
-                                             fault.on_line if fault is not None else None))
-            faulting = asyncio.create_task(fault.run(companion)) if fault is not None else None
-            try:
-                left = spec.timeout_s - (time.monotonic() - t0)
-                rc = await asyncio.wait_for(companion.wait(), max(left, 1.0))
-                if faulting is not None:  # the pilot lands what the companion left flying
-                    await asyncio.wait_for(faulting, max(spec.timeout_s - (time.monotonic() - t0), 1.0))
-                    fault.close_pilot()  # before the firmware stops: its link closes cleanly
-            except TimeoutError:
-                rec.error = f"companion still running after {spec.timeout_s:.0f} s"
-                await _stop(companion)
-                rc = 3
-            finally:
-                if faulting is not None and not faulting.done():
-                    faulting.cancel()
-                await pump
-            rec.exit_codes["companion"] = companion.returncode
-            rec.exit_codes["firmware_before_stop"] = fw.proc.returncode
-        rec.exit_codes["firmware"] = fw.proc.returncode
+        async with contextlib.AsyncExitStack() as wires:
+            if serial is not None:
+                await wires.enter_async_context(serial)
+            await _fly_firmware(spec, fw, serial, fault, fly_argv, env, out, rec, t0, run)
     except FirmwareError as exc:
         rec.error = str(exc)
         print(f"error: {exc}", file=sys.stderr)
-        rc = 3
+        run.rc = 3
     finally:
         try:
             if fault is not None:
                 fault.close_pilot()
+            if run.ground_station is not None:
+                run.ground_station.__exit__(None, None, None)
         finally:
-            await _stop(companion)
+            await _stop(run.companion)
             await _stop(physics)
         if physics is not None:
             rec.exit_codes["physics"] = physics.returncode
+        rc = run.rc
         if fault is None or fault.fault.kind != "airborne":  # a held-off companion flew no mission to score
             rc = _score(out, rec, rc)
         if fault is not None:  # judged by what the fault did, not by the companion's status
-            rec.fault = fault.finish(out, companion.returncode if companion is not None else None)
+            rec.fault = fault.finish(out, run.companion.returncode if run.companion is not None else None)
             rc = _fault_rc(rec.fault)
+        if serial is not None:
+            rec.serial_link = serial.stats()
         logs = fw.logs() if fw.run_dir.exists() else []
         if logs:
             (out / "firmware_log").mkdir(exist_ok=True)

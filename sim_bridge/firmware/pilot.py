@@ -185,6 +185,13 @@ class Pilot:
                 time.sleep(0.01)
         raise PilotError(f"pilot: no COMMAND_ACK for command {cmd} within {timeout_s:.0f} s")
 
+    def send_setup_signing(self, key: bytes, initial_timestamp: int) -> None:
+        """SETUP_SIGNING to the firmware (a ground station's, on its own link); sent three
+        times, as there is no acknowledgement."""
+        for _ in range(3):
+            self._send(self._conn.mav.setup_signing_encode(self.target_system, 1, key, initial_timestamp))
+            time.sleep(0.1)
+
     def set_param(self, name: str, value: float, timeout_s: float = 5.0) -> None:
         """PARAM_SET (as REAL32, how both SITLs take these floats), resent until PARAM_VALUE
         echoes the value."""

@@ -116,6 +116,7 @@ class FirmwareProcess:
     instance: int = 0
     speedup: float = 1.0
     log_path: Path | None = None
+    extra_args: tuple[str, ...] = ()  # more of the binary's options (ArduCopter --serialN ...)
     proc: asyncio.subprocess.Process | None = field(default=None, init=False)
 
     def __post_init__(self):
@@ -137,7 +138,7 @@ class FirmwareProcess:
         if self.firmware == "arducopter":
             defaults = [str(self.fw_dir / "arducopter/copter.parm"), *(str(Path(f).resolve()) for f in self.param_files)]
             return ([str(exe), "--model", "JSON:127.0.0.1", "--speedup", f"{self.speedup:g}",
-                     "-I", str(self.instance), "--defaults", ",".join(defaults)], {})
+                     "-I", str(self.instance), "--defaults", ",".join(defaults), *self.extra_args], {})
         env = {"PX4_SYS_AUTOSTART": str(PX4_AUTOSTART), "PATH": f"{self.run_dir / 'bin'}:{os.environ.get('PATH', '')}"}
         for k, v in params.items():
             env[f"PX4_PARAM_{k}"] = f"{int(v)}" if float(v).is_integer() and abs(v) < 2**31 else f"{v:.9g}"

@@ -1,7 +1,7 @@
 """Faults of a real flight on real PX4 SITL (``sim-bridge firmware-flight --fault``), with a
 pilot on the firmware's ground-station link: the companion killed in the air, the pilot taking
 over, the companion started on a vehicle the pilot already flies. What each must do comes from
-PX4's parameters as shipped (configs/firmware/px4_quad_x.params: COM_OF_LOSS_T 1 s, then
+PX4's parameters as shipped (configs/firmware/px4_quad_x.params: COM_OF_LOSS_T 0.5 s, then
 COM_OBL_RC_ACT 4 = Land) and from the rule that the companion never takes a vehicle it did not
 arm nor fights for one it was taken from. The ArduCopter rows, and the hung companion, are
 flown by ``scripts/faults --firmware`` (docs/faults.md)."""
@@ -49,9 +49,9 @@ def test_a_companion_killed_in_the_air_leaves_px4_to_land_and_its_log_readable(t
     out, rec = _fault_flight(tmp_path, "kill:8", instance=8)
     assert rec["companion_exit"] == -9
     after = _modes_after(rec)
-    # COM_OF_LOSS_T 1 s, then COM_OBL_RC_ACT 4: AUTO.LAND; seen within the GCS link's 1 Hz heartbeat
+    # COM_OF_LOSS_T 0.5 s, then COM_OBL_RC_ACT 4: AUTO.LAND; seen within the GCS link's 1 Hz heartbeat
     land = [t for t, m, _ in after if m == "AUTO.LAND"]
-    assert land and 0.9 <= land[0] <= 3.0, after
+    assert land and 0.4 <= land[0] <= 2.5, after
     assert not rec["pilot_landed_it"], rec  # the firmware landed it by itself
     assert rec["drift_max_m"] < KILL_DRIFT_M, rec
     flight = json.loads((out / "flight" / "flight.json").read_text())
