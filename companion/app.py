@@ -457,6 +457,8 @@ class OffboardApp:
             if not self.baseline and vl.hb_t > self._t_took_over and not vl.in_control_mode():
                 self.summary.outcome = f"{HANDED_OVER} ({vl.mode_name()}){vl.firmware_said(HANDOVER_TEXT_S)}"
                 self._safety(meas.t_s, self.summary.outcome)
+                if sf.on_hand_over == "stow" and arm.present:
+                    self._event(await arm.stow(np.array(ms.arm_start_q_rad), tm, vl.autopilot_time_s))
                 return
             # ---- arm: this cycle's goal out, the completed bus cycles in
             goal_q, goal_dq = plan_s.q_rad, plan_s.dq_rad_s

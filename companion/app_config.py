@@ -13,7 +13,7 @@ from companion.control.config import load_controller_params
 from companion.control.pid import PidParams
 from companion.control.torque_id import TorqueIdConfigError, TorqueIdParams
 from companion.estimation.estimator import EstimatorParams
-from companion.supervisor import ON_ARM_FAULT, SafetyConfig
+from companion.supervisor import ON_ARM_FAULT, ON_HAND_OVER, SafetyConfig
 
 DIALECTS = ("px4", "ardupilot")
 
@@ -126,7 +126,7 @@ def _read_torque_id(r: Reader) -> TorqueIdParams:
 
 _SAFETY_KEYS = ("link_stale_periods", "link_lost_s", "arm_fault_cycles", "arm_tracking_limit_rad",
                 "arm_timeout_s", "on_arm_fault", "arm_fault_controllers", "fallback_controller",
-                "max_tilt_rad", "max_rates_rad_s", "thrust_norm_range", "signing_key_file")
+                "max_tilt_rad", "max_rates_rad_s", "thrust_norm_range", "signing_key_file", "on_hand_over")
 
 
 def _read_safety(r: Reader, base: Path, controllers: tuple[str, ...]) -> SafetyConfig:
@@ -157,4 +157,5 @@ def _read_safety(r: Reader, base: Path, controllers: tuple[str, ...]) -> SafetyC
         max_rates_frd_rad_s=tuple(float(v) for v in rates),
         thrust_norm_min=float(thr[0]), thrust_norm_max=float(thr[1]),
         signing_key_file=str((base / key_file).resolve()) if key_file else None,
+        on_hand_over=r.string(k + ("on_hand_over",), choices=ON_HAND_OVER),
     )

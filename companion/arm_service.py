@@ -11,6 +11,7 @@ the arm at its last goal (nothing more is sent) and the app drops the coupling f
 
 from __future__ import annotations
 
+import asyncio
 import contextlib
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, replace
@@ -33,6 +34,12 @@ START_POSE_TOL_RAD = 0.03
 START_POSE_TIMEOUT_S = 15.0
 #: the servos' hardware-error status is polled at this rate (Hz)
 STATUS_POLL_HZ = 5.0
+#: joint speed of the stow after a hand-over (rad/s): a slow fold, a small disturbance to the
+#: pilot (the mission's own sines peak at 0.3-0.4 rad/s)
+STOW_SPEED_RAD_S = 0.5
+#: how long past the fold's own time the stow may take to settle (s), and its cycle (s)
+STOW_SETTLE_S = 2.0
+STOW_STEP_S = 0.02
 
 
 @dataclass(frozen=True)
@@ -182,6 +189,30 @@ class ArmService:
             results = [ArmResult(goal_q_rad, reading, why)]
         self.health, why = account(self.health, results, self.cfg.safety.arm_fault_cycles)
         return why
+
+    async def stow(self, q_rad: np.ndarray, mission_t_s: float, autopilot_time: Callable[[], float]) -> str:
+        """Fold the arm to ``q_rad`` (the vehicle was handed over: its pilot should fly a vehicle
+        whose arm is still and near its centre): a straight line in joint space at
+        ``STOW_SPEED_RAD_S``, posted cycle by cycle as in flight, so the tracking rule holds.
+        Returns what happened, for the event log."""
+        if self.arm is None or self.health.frozen or self.health.last_reading is None:
+            return "arm not stowed: " + ("no arm" if self.arm is None else "frozen" if self.health.frozen
+                                         else "no reading yet")
+        q_from = np.asarray(self.health.last_reading.q_rad, dtype=float)
+        span = float(np.max(np.abs(q_rad - q_from)))
+        t_move = span / STOW_SPEED_RAD_S
+        t0 = self.clock()
+        while True:
+            s = min(1.0, (self.clock() - t0) / t_move) if t_move > 0 else 1.0
+            why = await self.step(q_from + s * (q_rad - q_from), mission_t_s, autopilot_time())
+            if why is not None:
+                return f"arm not stowed: {why}"
+            r = self.health.last_reading
+            if s >= 1.0 and r is not None and np.all(np.abs(r.q_rad - q_rad) < START_POSE_TOL_RAD):
+                return f"arm stowed at {np.round(r.q_rad, 3).tolist()} in {self.clock() - t0:.1f} s"
+            if self.clock() - t0 > t_move + STOW_SETTLE_S:
+                return f"arm not stowed in {t_move + STOW_SETTLE_S:.1f} s: at {np.round(r.q_rad, 3).tolist()}"
+            await asyncio.sleep(STOW_STEP_S)
 
     async def gripper(self, closed: bool) -> str | None:
         """Close or open the gripper (a frozen arm: nothing). Returns the failure, or None."""

@@ -29,6 +29,9 @@ from companion.control.controller import Controller, Memory
 from companion.control.types import ControllerFault, ControlOutput, Reference, VehicleState
 
 ON_ARM_FAULT = ("continue", "land")
+#: what the arm does once the vehicle is handed over (the pilot, a failsafe): hold its last goal,
+#: or fold back to the mission's start pose (stow) at its profile's speed
+ON_HAND_OVER = ("hold", "stow")
 LEVELLING_GAIN_1_S = 4.0  # rad/s of roll / pitch rate per rad of angle: a 0.25 s levelling
 
 
@@ -51,8 +54,11 @@ class SafetyConfig:
     thrust_norm_min: float
     thrust_norm_max: float
     signing_key_file: str | None  # MAVLink 2 signing key (0600 file); None: unsigned link
+    on_hand_over: str = "hold"  # ON_HAND_OVER: the arm once the vehicle is no longer the companion's
 
     def __post_init__(self):
+        if self.on_hand_over not in ON_HAND_OVER:
+            raise ValueError(f"on_hand_over must be one of {ON_HAND_OVER}, got {self.on_hand_over!r}")
         if self.on_arm_fault not in ON_ARM_FAULT:
             raise ValueError(f"on_arm_fault must be one of {ON_ARM_FAULT}, got {self.on_arm_fault!r}")
         if not 0.0 <= self.thrust_norm_min < self.thrust_norm_max <= 1.0:

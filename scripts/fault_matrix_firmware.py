@@ -42,9 +42,9 @@ def _after(rec: dict) -> list[str]:
     return [m for t, m, armed in rec["modes"] or [] if t >= 0.0 and armed]
 
 
-def as_designed(row: Row, fw: str, rec: dict, outcome: str) -> bool:
-    """The row's rule, on the fault record and the companion's outcome."""
-    after, name = _after(rec), row.name
+def as_designed(row: Row, fw: str, rec: dict, flight: dict) -> bool:
+    """The row's rule, on the fault record and the companion's flight.json."""
+    after, name, outcome = _after(rec), row.name, flight.get("outcome", "-")
     ok = rec["error"] is None and rec["disarmed"]
     if name == "companion killed (SIGKILL)":
         first = after[0] if after else None
@@ -63,6 +63,11 @@ def as_designed(row: Row, fw: str, rec: dict, outcome: str) -> bool:
         return ok and outcome.startswith(f"handed over ({'PX4 AUTO.LAND' if fw == 'px4' else 'ArduCopter LAND'})")
     if name == "geofence breach":
         return ok and outcome.startswith("handed over (PX4 AUTO.LOITER)")
+    if name == "arm bus lost":
+        froze = any("arm frozen" in e for _, e in flight.get("safety_events", []))
+        return ok and froze and outcome == "landed and disarmed"
+    if name == "a rotor at 70 %":  # flown on, or the mission's own abort bound and a landing
+        return ok and outcome.endswith("landed and disarmed") and not rec["pilot_landed_it"]
     raise KeyError(name)
 
 
@@ -88,6 +93,12 @@ ROWS = [
                 "AUTO.LAND; the companion hands over",
          "arducopter": "10.0 V < BATT_LOW_VOLT (10.5 V) for BATT_LOW_TIMER (10 s): BATT_FS_LOW_ACT 1, LAND; "
                        "the companion hands over"}, hold_s=20.0),
+    Row("arm bus lost", {"px4": "plant:dxl_silent", "arducopter": "plant:dxl_silent"},
+        {fw: "servo 13 silent from mission t = 10 s (a cut cable): arm fault after arm_fault_cycles, the arm "
+             "frozen, ANNB's frozen-arm twin; the mission flown on and landed" for fw in ("px4", "arducopter")}),
+    Row("a rotor at 70 %", {"px4": "plant:rotor_loss", "arducopter": "plant:rotor_loss"},
+        {fw: "rotor 1 at 70 % of its thrust from mission t = 10 s: the firmware's rate loop takes the torque; the "
+             "companion flies on, or ends the mission at its 0.5 m abort bound, and lands" for fw in ("px4", "arducopter")}),
     Row("geofence breach", {"px4": "param:8:GF_MAX_VER_DIST=0.5"},
         {"px4": "1 m up, a 0.5 m height fence: GF_ACTION 2 (default), AUTO.LOITER; the companion hands over",
          "arducopter": "not flown: ArduCopter's fences are 10 m high and 30 m wide at the least "
@@ -115,7 +126,7 @@ def analyse(row: Row, fw: str, d: Path, rc: int) -> dict:
     outcome = fl.get("outcome", "-")
     res.update(modes=_after(rec), outcome=outcome, drift_max_m=rec["drift_max_m"], landed=rec["disarmed"],
                pilot_landed_it=rec["pilot_landed_it"], error=rec["error"], companion_exit=rec["companion_exit"],
-               as_designed=as_designed(row, fw, rec, outcome), records=records(d, fl))
+               as_designed=as_designed(row, fw, rec, fl), records=records(d, fl))
     return res
 
 

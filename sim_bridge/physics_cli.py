@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 import asyncio
 import contextlib
+import math
+import signal
 import sys
 import time
 
@@ -12,6 +14,9 @@ from sim_bridge.stop_event import stop_on_signals
 
 BACKENDS = ("ardupilot-json", "px4-hil")
 DEFAULT_PORTS = {"ardupilot-json": 9002, "px4-hil": 4560}
+#: fault kinds the plant itself times from its construction (its disturbances), which a
+#: schedule started later cannot move
+TIMED_BY_PLANT = frozenset({"wind_gust", "payload_mismatch"})
 
 
 def add_physics_parser(sub) -> None:
@@ -44,6 +49,10 @@ def add_physics_parser(sub) -> None:
     p.add_argument("--pwm-min", type=float, default=1000.0, help="ardupilot-json: PWM of zero throttle, us")
     p.add_argument("--pwm-max", type=float, default=2000.0, help="ardupilot-json: PWM of full throttle, us")
     p.add_argument("--duration", type=float, default=None, help="stop after this simulated time (s)")
+    p.add_argument("--faults-start", choices=("0", "signal"), default="0",
+                   help="when the fault schedule's clock starts: at physics time 0 (default), or on SIGUSR1 "
+                        "(`firmware-flight --fault plant:NAME` sends it at the mission's start, which a real "
+                        "firmware reaches after a boot of unknown length)")
     p.set_defaults(func=_run)
 
 
@@ -70,6 +79,11 @@ def _run(args: argparse.Namespace) -> int:
             if args.sensors in ("firmware", "ideal") else load_sensors(args.sensors)
         sensors = reseeded(sensors, args.sensor_seed)
         faults = load_faults(args.faults) if args.faults else None
+        if args.faults_start == "signal":
+            timed = sorted({f.kind for f in (faults.faults if faults else ())} & TIMED_BY_PLANT)
+            if faults is None or timed:
+                raise ValueError("--faults-start signal: needs --faults, and moves Dynamixel, IMU and rotor faults "
+                                 f"only (the plant times {timed or 'gusts and payloads'} itself)")
         firmware = "ardupilot" if args.backend == "ardupilot-json" else "px4"
         core = PhysicsCore(PhysicsConfig(load_vehicle(args.vehicle), firmware, sensors=sensors, faults=faults))
     except (ValueError, ConfigError, AirframeError) as exc:
@@ -96,6 +110,14 @@ def _run(args: argparse.Namespace) -> int:
                   f"{core.plant.rotors.count} motors ({core.plant.rotors.params.frame}, {firmware} order "
                   f"{[int(i) for i in core.motors.plant_index]} -> plant rotors)"
                   + (f", arm on {args.arm_pty}" if args.arm_pty else ""), flush=True)
+            if args.faults_start == "signal":
+                core.faults_t0_s = math.inf
+
+                def start_faults() -> None:
+                    core.faults_t0_s = core.t_s
+                    print(f"sim-bridge physics: fault schedule started at t={core.t_s:.3f} s", flush=True)
+
+                asyncio.get_running_loop().add_signal_handler(signal.SIGUSR1, start_faults)
             wall0 = last = time.monotonic()
             while not stop.is_set() and (args.duration is None or core.t_s < args.duration):
                 with contextlib.suppress(TimeoutError):

@@ -43,6 +43,7 @@ safety:                               # companion/supervisor.py; every key requi
   arm_tracking_limit_rad: 0.3         # rad; |q - q_goal| past this is a failed cycle (a limp or blocked joint)
   arm_timeout_s: 0.01                 # s per Dynamixel transaction (a 4-servo sync read takes ~1 ms at 1 Mbps)
   on_arm_fault: continue               # continue: hover on with the arm frozen | land
+  on_hand_over: stow                 # the vehicle handed over (pilot, failsafe): hold the arm's last goal | stow: fold it to the start pose
   arm_fault_controllers: {annb: annb_frozen, annb_exact: annb_frozen, pid_ff: pid}   # twins trusting no joint motion
   fallback_controller: pid            # after a NaN / Inf anywhere in the controller
   max_tilt_rad: 0.6                   # rad (34 deg); past it roll / pitch rates level the vehicle

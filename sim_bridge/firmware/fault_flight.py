@@ -11,6 +11,9 @@ Kinds, ``--fault KIND:T[:D]`` (T mission seconds, D seconds), or ``param:T:NAME=
   sticks centred;
 - ``airborne``: before the companion starts, the pilot takes off with the firmware's own
   take-off and hold; the companion is started on the flying vehicle (T unused);
+- ``plant:NAME``: a plant fault file (``configs/faults/NAME.yaml`` or a path: the arm bus lost,
+  a rotor weakened) whose clock starts at the mission's start: ``sim-bridge physics
+  --faults-start signal`` gets SIGUSR1 then, so its ``start_s`` are mission seconds;
 - ``param``: at T the ground station sets a firmware parameter, which is how both SITLs are
   told of a failing battery (PX4 ``SIM_BAT_MIN_PCT``, ArduCopter ``SIM_BATT_VOLTAGE``) or given
   a fence the vehicle is outside of (PX4 ``GF_MAX_VER_DIST``).
@@ -31,7 +34,8 @@ import numpy as np
 
 from sim_bridge.firmware.pilot import Pilot, PilotError
 
-KINDS = ("kill", "hang", "pilot", "airborne", "param")
+ROOT = Path(__file__).resolve().parents[2]
+KINDS = ("kill", "hang", "pilot", "airborne", "param", "plant")
 #: simulated s the pilot watches after the fault before landing what still flies
 HOLD_S = 8.0
 #: the pilot's mode for taking over, per firmware
@@ -46,6 +50,7 @@ class FirmwareFault:
     at_mission_s: float = 8.0
     duration_s: float = 2.0
     params: tuple[tuple[str, float], ...] = ()  # kind "param": (NAME, VALUE) each, set in order
+    plant_faults: Path | None = None  # kind "plant": the fault file
     hold_s: float = HOLD_S
 
     @staticmethod
@@ -55,6 +60,8 @@ class FirmwareFault:
         parts = text.split(":")
         if parts[0] not in KINDS:
             raise ValueError(f"--fault {text!r}: kind must be one of {KINDS}")
+        if parts[0] == "plant":
+            return FirmwareFault._plant(text, ":".join(parts[1:]), hold_s)
         params: tuple[tuple[str, float], ...] = ()
         if parts[0] == "param":
             for item in (parts[2] if len(parts) == 3 else "").split(","):
@@ -75,6 +82,17 @@ class FirmwareFault:
         if not hold_s > 0:
             raise ValueError(f"--hold {hold_s}: must be > 0 s")
         return FirmwareFault(parts[0], *nums, params=params, hold_s=hold_s)
+
+
+    @staticmethod
+    def _plant(text: str, name: str, hold_s: float) -> FirmwareFault:
+        from sim_bridge.faults.schedule import load_faults
+
+        path = Path(name) if name.endswith((".yaml", ".yml")) else ROOT / "configs/faults" / f"{name}.yaml"
+        if not path.is_file():
+            raise ValueError(f"--fault {text!r}: no fault file {path}")
+        first = load_faults(path).first_start_s  # a bad file is named here, before anything starts
+        return FirmwareFault("plant", first, plant_faults=path, hold_s=hold_s)
 
 
 @dataclass
@@ -138,8 +156,9 @@ class FaultRun:
     async def _sim_sleep(self, s: float) -> None:
         await asyncio.sleep(s / self.speed)
 
-    async def run(self, companion: asyncio.subprocess.Process) -> None:
-        """The fault, then the landing; errors are kept in the record, not raised."""
+    async def run(self, companion: asyncio.subprocess.Process, physics: asyncio.subprocess.Process | None = None) -> None:
+        """The fault, then the landing; errors are kept in the record, not raised. ``physics``:
+        the physics backend, told when the mission starts (kind plant)."""
         f, pilot = self.fault, self.pilot
         try:
             if f.kind == "airborne":
@@ -148,6 +167,8 @@ class FaultRun:
                 await _first(self.mission_started.wait(), companion.wait())
                 if companion.returncode is not None:
                     raise PilotError("the companion ended before its mission started")
+                if f.kind == "plant":  # the schedule's clock starts now: its start_s are mission seconds
+                    physics.send_signal(signal.SIGUSR1)
                 await self._sim_sleep(f.at_mission_s)
                 self.rec.t_fault_mono_s = time.monotonic()
                 self._say(f"fault: {f.kind} at mission t = {f.at_mission_s:g} s")
@@ -157,6 +178,8 @@ class FaultRun:
                     companion.send_signal(signal.SIGSTOP)
                     await self._sim_sleep(f.duration_s)
                     companion.send_signal(signal.SIGCONT)
+                elif f.kind == "plant":
+                    pass  # the physics does it, on its own clock
                 elif f.kind == "param":
                     for name, value in f.params:
                         await asyncio.to_thread(pilot.set_param, name, value)

@@ -168,6 +168,7 @@ class _Run:
     companion: asyncio.subprocess.Process | None = None
     rc: int = 3
     ground_station: Pilot | None = None
+    physics: asyncio.subprocess.Process | None = None
 
 
 async def _ground_station(spec: FlightSpec, serial: SerialLink, run: _Run) -> None:
@@ -210,7 +211,7 @@ async def _fly_firmware(spec: FlightSpec, fw: FirmwareProcess, serial: SerialLin
                                                          stdin=asyncio.subprocess.DEVNULL, env=env)
         pump = asyncio.create_task(_pump(companion.stdout, out / "fly.txt", "  companion: ",
                                          fault.on_line if fault is not None else None))
-        faulting = asyncio.create_task(fault.run(companion)) if fault is not None else None
+        faulting = asyncio.create_task(fault.run(companion, run.physics)) if fault is not None else None
         try:
             left = spec.timeout_s - (time.monotonic() - t0)
             run.rc = await asyncio.wait_for(companion.wait(), max(left, 1.0))
@@ -263,6 +264,8 @@ async def fly(spec: FlightSpec) -> int:
                  "--backend", backend,
                  "--host", "127.0.0.1", "--port", str(fw.ports.physics), "--arm-pty", str(out / "omx"),
                  "--log", str(out / "truth.csv"), "--sensors", spec.sensors, *spec.physics_args]
+    if spec.fault is not None and spec.fault.plant_faults is not None:
+        phys_argv += ["--faults", str(spec.fault.plant_faults), "--faults-start", "signal"]
     if backend == "px4-hil":
         phys_argv += ["--speed", f"{spec.speed:g}"]
     mav_url = fw.ports.mavlink if spec.fault is None else companion_url_beside_pilot(spec.firmware, spec.instance,
@@ -289,8 +292,8 @@ async def fly(spec: FlightSpec) -> int:
         _say(f"{spec.firmware} {spec.vehicle.stem} {spec.controller} {spec.mission.stem} -> {out}")
         fw.check_ports()
         with open(out / "physics.txt", "wb") as plog:
-            physics = await asyncio.create_subprocess_exec(*phys_argv, stdout=plog, stderr=asyncio.subprocess.STDOUT,
-                                                           stdin=asyncio.subprocess.DEVNULL, env=env)
+            run.physics = physics = await asyncio.create_subprocess_exec(
+                *phys_argv, stdout=plog, stderr=asyncio.subprocess.STDOUT, stdin=asyncio.subprocess.DEVNULL, env=env)
         await _wait_for(lambda: (out / "omx").exists() and b"sim-bridge physics:" in (out / "physics.txt").read_bytes(),
                         60.0, "physics backend banner", {"sim-bridge physics": physics})
         async with contextlib.AsyncExitStack() as wires:

@@ -97,6 +97,9 @@ class PhysicsCore:
         self.cfg = cfg
         k = cfg.vehicle.rotors.count
         self.faults = FaultInjector(cfg.faults, cfg.max_substep_s, k) if cfg.faults is not None else None
+        #: physics time the fault schedule's clock starts at (s): 0, or inf until told
+        #: (``sim-bridge physics --faults-start signal``: a real flight's mission start)
+        self.faults_t0_s = 0.0
         self.plant = PlantParams(cfg.vehicle, actuator_mode="rotors", joint_mode="servo",
                                  ground_z_ned_m=0.0 if cfg.ground else None,
                                  **({"disturbances": self.faults.disturbances()} if self.faults else {}))
@@ -136,15 +139,16 @@ class PhysicsCore:
         self.throttle_plant = self.motors.to_plant(np.where(th >= 0.0, np.minimum(th, 1.0), 0.0))
         speeds = self.throttle_plant * self.cfg.vehicle.rotors.max_speed_rad_s
         fi = self.faults
+        tf = self.t_s - self.faults_t0_s  # the fault schedule's clock
         if fi is not None:
-            fi.tick(self.t_s)
-            fi.apply_bus(self.t_s, self.bus)
-            speeds = speeds * fi.rotor_speed_scale(self.t_s)
+            fi.tick(tf)
+            fi.apply_bus(tf, self.bus)
+            speeds = speeds * fi.rotor_speed_scale(tf)
         n = max(1, math.ceil(dt_s / self.cfg.max_substep_s - 1e-9))
         self.state = step_with_arm(self.state, self.plant, self.bus, speeds, dt_s / n, n)
         self.measurement = self._suite.sample_vehicle(self.state)
         if fi is not None:
-            self.measurement = fi.imu(self.t_s, self.measurement)
+            self.measurement = fi.imu(tf, self.measurement)
         self.stats.frames += 1
         return self.measurement
 

@@ -175,3 +175,21 @@ def test_physics_backend_refuses_faults_that_belong_to_the_firmware():
     for _ in range(12):
         core.step(np.zeros(6), 1.0)  # 12 s: both IMU faults are on
     assert abs(core.measurement.rates_frd_rad_s[0]) > 0.0  # noise + bias on the gyro
+
+
+def test_a_schedule_started_late_counts_from_its_start(tmp_path):
+    """``sim-bridge physics --faults-start signal``: nothing is active before the start; after,
+    ``start_s`` counts from the physics time it came at (a real flight's mission start)."""
+    s = load_faults(ROOT / "configs/faults/rotor_loss.yaml")  # rotor 1 at 70 % from 10 s
+    core = PhysicsCore(PhysicsConfig(load_vehicle(HEXA), "ardupilot", ground=False, start_pos_ned_m=(0, 0, -10),
+                                     faults=s))
+    core.faults_t0_s = math.inf
+    for _ in range(30):
+        core.step(np.full(6, 0.5), 0.5)  # 15 s, past the file's 10 s: not started, nothing on
+    assert core.faults.rotor_speed_scale(core.t_s - core.faults_t0_s).min() == 1.0 and core.faults.events == []
+    core.faults_t0_s = t0 = core.t_s
+    while core.t_s < t0 + 10.5:
+        core.step(np.full(6, 0.5), 0.5)
+    start = [t for t, what, kind in core.faults.events if what == "start" and kind == "rotor_loss"]
+    assert start and start[0] == pytest.approx(10.0, abs=0.5 + 1e-9), core.faults.events
+    assert core.faults.rotor_speed_scale(core.t_s - t0).min() < 1.0

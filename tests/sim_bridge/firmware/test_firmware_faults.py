@@ -19,9 +19,9 @@ from tests.sim_bridge.firmware.test_real_firmware import FW, MISSION, ROOT, _nee
 
 pytestmark = [pytest.mark.sitl, pytest.mark.firmware]
 #: m; the horizontal drift from the fault to the disarm, measured on these flights (quiet
-#: machine): killed 0.23 m (PX4 flies the last rate setpoint until its 1 s offboard timeout),
-#: pilot 0.16 m, airborne 0.04 m. Bounds at twice those
-KILL_DRIFT_M, PILOT_DRIFT_M, AIRBORNE_DRIFT_M = 0.5, 0.35, 0.1
+#: machine): killed 0.23-0.47 m (PX4 flies the last rate setpoint until its offboard timeout),
+#: pilot 0.12-0.26 m (the arm folding meanwhile), airborne 0.03-0.04 m. Bounds at about twice
+KILL_DRIFT_M, PILOT_DRIFT_M, AIRBORNE_DRIFT_M = 0.9, 0.5, 0.1
 
 
 def _fault_flight(tmp_path: Path, fault: str, instance: int) -> tuple[Path, dict]:
@@ -75,6 +75,8 @@ def test_the_pilot_taking_over_ends_the_companions_control(tmp_path):
     # outside OFFBOARD meanwhile)
     assert rec["last_setpoint_after_take_over_s"] <= 1.5, rec
     assert rec["drift_max_m"] < PILOT_DRIFT_M, rec
+    # safety.on_hand_over: stow - the arm folded to its start pose for the pilot
+    assert any(e.startswith("arm stowed at") for e in flight["events"]), flight["events"][-4:]
 
 
 def test_a_companion_started_on_a_flying_vehicle_takes_no_control(tmp_path):
