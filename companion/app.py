@@ -86,6 +86,9 @@ HELD_OFF = "held off"
 HANDED_OVER = "handed over"
 #: the firmware's messages of the last this many seconds go with a hand-over (why it switched)
 HANDOVER_TEXT_S = 3.0
+#: after a mission abort, at most this long (s) for a heartbeat that says whether the vehicle
+#: is still the companion's before it commands LAND (PX4 sends them at 1 Hz)
+ABORT_CONFIRM_S = 1.5
 #: flight.json's outcome while the flight goes on (what a killed companion leaves)
 IN_FLIGHT = "in flight (the companion has not ended this flight)"
 #: how often the hands-off watch reports the vehicle's state (s)
@@ -107,6 +110,11 @@ class MissionFrame:
     t_start_ap_s: float
     cpu_start_s: float
     wall_start_s: float
+
+
+def _held(plan_s):
+    """The plan's state frozen where it is: no velocity, the arm still."""
+    return dataclasses.replace(plan_s, vel_ned_m_s=np.zeros(3), dq_rad_s=np.zeros_like(plan_s.dq_rad_s))
 
 
 class OffboardApp:
@@ -379,6 +387,7 @@ class OffboardApp:
         payload = 0.0
         t_learn_hover = (ms.takeoff.t1_s if ms.takeoff is not None else 0.0) + HOVER_LEARN_AFTER_TAKEOFF_S
         land_now = None  # reason to end the mission early and land
+        held = None  # after land_now: (the plan held, heartbeat time then, wall time then)
         airborne = False
         # every state the control cycle carries (companion/control_cycle.py): the estimator's, the
         # supervised controller's, the hover thrust's, the torque path's gain and lag identified in
@@ -433,14 +442,27 @@ class OffboardApp:
             fr = self._frame
             start = fr.start_pos_ned_m
             tm = meas.t_s - fr.t_start_ap_s
-            plan_s, rs, pev = runner_step(ms, rs, tm, meas.pos_ned_m - start, meas.vel_ned_m_s, tilt_rad(meas.rpy_rad))
-            for e in pev:
-                (self._safety(meas.t_s, e) if e.startswith("mission aborted") else self._event(e))
+            if held is None:
+                plan_s, rs, pev = runner_step(ms, rs, tm, meas.pos_ned_m - start, meas.vel_ned_m_s,
+                                              tilt_rad(meas.rpy_rad))
+                for e in pev:
+                    (self._safety(meas.t_s, e) if e.startswith("mission aborted") else self._event(e))
             if rs.aborted and not land_now:
                 land_now = rs.aborted
-            if rs.done or land_now:
+            if rs.done:
                 self._end_mission(meas.t_s)
                 break
+            if land_now and held is None:
+                # before LAND, a heartbeat newer than the decision: the error that ended the
+                # mission may be the firmware's own doing (a fence's hold descends, a failsafe
+                # took over; PX4 says so at 1 Hz), and a vehicle that is no longer the
+                # companion's is handed over, not landed. Meanwhile: hold where the plan was
+                held = (_held(plan_s), vl.hb_t, self.clock())
+            if held is not None:
+                plan_s = held[0]
+                if (vl.hb_t > held[1] and vl.in_control_mode()) or self.clock() - held[2] > ABORT_CONFIRM_S:
+                    self._end_mission(meas.t_s)
+                    break
             if plan_s.payload_kg != payload:  # a grasp or a release step began
                 closed = plan_s.payload_kg > payload
                 payload = plan_s.payload_kg

@@ -44,6 +44,8 @@ HEARTBEAT_RATE_HZ = 10.0
 NO_STATE_BEFORE_FLIGHT_S = 5.0
 #: how long the companion watches for the firmware's failsafe after giving up control (s)
 LOSS_WATCH_S = 10.0
+#: after a loss, heartbeats read within this of its start are taken for the backlog (s)
+BACKLOG_SETTLE_S = 0.1
 #: a heartbeat younger than this says the link is up (s; heartbeats are asked at 10 Hz)
 HEARTBEAT_FRESH_S = 0.5
 #: s between two idle setpoints while waiting for state before the flight (a lockstep bridge
@@ -248,7 +250,10 @@ class VehicleLink:
         descheduled), or ArduCopter, whose guided timeout levels the vehicle in GUIDED_NOGPS and
         holds its altitude but keeps the mode; the caller then lands it."""
         t0 = self.clock()
-        hb0 = self.hb_t
+        # a companion that stood still reads the messages queued meanwhile in one go, each
+        # stamped as it is read: a heartbeat from before the firmware's failsafe would read
+        # as new. Only one that comes after that backlog says what the firmware does now
+        hb0 = max(self.hb_t, t0 + BACKLOG_SETTLE_S)
         while self.clock() - t0 < LOSS_WATCH_S:
             if self.hb_t > hb0:
                 if not self.in_control_mode():

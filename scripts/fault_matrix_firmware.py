@@ -52,7 +52,8 @@ def as_designed(row: Row, fw: str, rec: dict, flight: dict) -> bool:
                        else first == "LAND" and rec["pilot_landed_it"])  # ArduCopter: nothing until the pilot
     if name == "companion hung 2 s (SIGSTOP)":
         if fw == "px4":
-            return ok and outcome.startswith("companion stalled; autopilot failsafe (PX4 AUTO.LAND)")
+            # "companion stalled" or "link lost": which deadline saw the gap first is a race
+            return ok and "; autopilot failsafe (PX4 AUTO.LAND)" in outcome
         return ok and "still in ArduCopter GUIDED_NOGPS" in outcome and "landed" in outcome \
             and not rec["pilot_landed_it"]
     if name == "pilot takes over":
@@ -60,7 +61,10 @@ def as_designed(row: Row, fw: str, rec: dict, flight: dict) -> bool:
     if name == "companion started in the air":
         return ok and rec["companion_exit"] == 4 and outcome.startswith("held off")
     if name == "battery failsafe":
-        return ok and outcome.startswith(f"handed over ({'PX4 AUTO.LAND' if fw == 'px4' else 'ArduCopter LAND'})")
+        if fw == "px4":  # Hold for COM_FAIL_ACT_T, then Land
+            return ok and outcome.startswith(("handed over (PX4 AUTO.LOITER)", "handed over (PX4 AUTO.LAND)")) \
+                and "AUTO.LAND" in after
+        return ok and outcome.startswith("handed over (ArduCopter LAND)")
     if name == "geofence breach":
         return ok and outcome.startswith("handed over (PX4 AUTO.LOITER)")
     if name == "arm bus lost":
@@ -90,7 +94,7 @@ ROWS = [
     Row("battery failsafe", {"px4": "param:2:SIM_BAT_DRAIN=10,SIM_BAT_MIN_PCT=0",
                              "arducopter": "param:1:SIM_BATT_VOLTAGE=10.0"},
         {"px4": "the simulated battery drains (10 %/s from here) to BAT_CRIT_THR (7 %): COM_LOW_BAT_ACT 2, "
-                "AUTO.LAND; the companion hands over",
+                "AUTO.LOITER for COM_FAIL_ACT_T (5 s), then AUTO.LAND; the companion hands over",
          "arducopter": "10.0 V < BATT_LOW_VOLT (10.5 V) for BATT_LOW_TIMER (10 s): BATT_FS_LOW_ACT 1, LAND; "
                        "the companion hands over"}, hold_s=20.0),
     Row("arm bus lost", {"px4": "plant:dxl_silent", "arducopter": "plant:dxl_silent"},
@@ -100,7 +104,8 @@ ROWS = [
         {fw: "rotor 1 at 70 % of its thrust from mission t = 10 s: the firmware's rate loop takes the torque; the "
              "companion flies on, or ends the mission at its 0.5 m abort bound, and lands" for fw in ("px4", "arducopter")}),
     Row("geofence breach", {"px4": "param:8:GF_MAX_VER_DIST=0.5"},
-        {"px4": "1 m up, a 0.5 m height fence: GF_ACTION 2 (default), AUTO.LOITER; the companion hands over",
+        {"px4": "1 m up, a 0.5 m height fence: GF_ACTION 2 (default), AUTO.LOITER (which descends inside the "
+                "fence); the companion hands over, and lands nothing it no longer flies",
          "arducopter": "not flown: ArduCopter's fences are 10 m high and 30 m wide at the least "
                        "(FENCE_ALT_MAX, FENCE_RADIUS), beyond a lab mission"}),
 ]

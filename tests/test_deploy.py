@@ -81,17 +81,29 @@ def _bridge(tmp: Path, port: int) -> subprocess.Popen:
     return p
 
 
+#: a short flight: up, a second of hover, down (the unit's mission is the operator's)
+HOP = """name: hop
+arm_start_q_rad: [0.0, 0.0, -1.5707963267948966, 0.0]
+steps:
+  - {step: takeoff, alt_m: 0.5, at_s: 0.5}
+  - {step: hover, duration_s: 1.0}
+  - {step: land}
+"""
+
+
 @pytest.mark.sitl
 def test_two_flights_through_the_units_command_line_leave_two_logs(tmp_path):
     from companion.flight_log import read_flight_log
 
     flights = tmp_path / "flights"
+    mission = tmp_path / "hop.yaml"
+    mission.write_text(HOP)
     for k in range(2):
         port = random.randint(20000, 40000)
         run = tmp_path / f"run{k}"
         run.mkdir()
         env = {"COMPANION_CONFIG": str(ROOT / "configs/companion/sitl_px4.yaml"),
-               "COMPANION_MISSION": str(ROOT / "configs/missions/paper_sim_short.yaml"),
+               "COMPANION_MISSION": str(mission),
                "COMPANION_CONTROLLER": "pid",
                "COMPANION_FLY_ARGS": f"--mavlink udpin:127.0.0.1:{port} --arm-port {run / 'omx'}"}
         argv = expand_exec(_service_key("ExecStart"), env)
@@ -112,5 +124,5 @@ def test_two_flights_through_the_units_command_line_leave_two_logs(tmp_path):
         fl = json.loads((d / "flight.json").read_text())
         assert fl["outcome"] == "landed and disarmed", fl["outcome"]
         cols, meta = read_flight_log(d / "flight_log.parquet", ("t_mission_s",))
-        assert len(cols["t_mission_s"]) == fl["log_rows"] == fl["cycles"] > 2000
+        assert len(cols["t_mission_s"]) == fl["log_rows"] == fl["cycles"] > 250  # > one batch: a whole log
         assert "recovered_from_journal" not in meta and not (d / "flight_log.parquet.journal").exists()

@@ -17,8 +17,9 @@ Kinds, ``--fault KIND:T[:D]`` (T mission seconds, D seconds), or ``param:T:NAME=
 - ``param``: at T the ground station sets a firmware parameter, which is how both SITLs are
   told of a failing battery (PX4 ``SIM_BAT_MIN_PCT``, ArduCopter ``SIM_BATT_VOLTAGE``) or given
   a fence the vehicle is outside of (PX4 ``GF_MAX_VER_DIST``).
-After the fault the pilot waits ``hold_s`` (default ``HOLD_S``) of simulated time, then lands
-the vehicle if it is still armed and not landing, and waits for the disarm.
+After the fault the pilot waits for the companion to end (it lands, yields, or is dead), then
+``hold_s`` (default ``HOLD_S``) of simulated time, then lands the vehicle if it is still armed
+and not landing, and waits for the disarm.
 """
 
 from __future__ import annotations
@@ -186,6 +187,9 @@ class FaultRun:
                 else:
                     pilot.sticks = True
                     await asyncio.to_thread(pilot.set_mode, TAKE_OVER_MODE[self.firmware])
+            if f.kind != "airborne":  # the companion first lands, yields or is dead (an airborne
+                # start's companion ends only once the pilot has disarmed)
+                await companion.wait()
             await self._sim_sleep(f.hold_s)
             if pilot.armed and "LAND" not in pilot.mode_name():
                 self._say(f"pilot: landing the vehicle ({pilot.mode_name()})")
