@@ -10,7 +10,7 @@ import signal
 import sys
 import time
 
-from sim_bridge.stop_event import stop_on_signals
+from sim_bridge.stop_event import call_on_signal, stop_on_signals
 
 BACKENDS = ("ardupilot-json", "px4-hil")
 DEFAULT_PORTS = {"ardupilot-json": 9002, "px4-hil": 4560}
@@ -117,7 +117,7 @@ def _run(args: argparse.Namespace) -> int:
                     core.faults_t0_s = core.t_s
                     print(f"sim-bridge physics: fault schedule started at t={core.t_s:.3f} s", flush=True)
 
-                asyncio.get_running_loop().add_signal_handler(signal.SIGUSR1, start_faults)
+                call_on_signal(signal.SIGUSR1, start_faults)
             wall0 = last = time.monotonic()
             while not stop.is_set() and (args.duration is None or core.t_s < args.duration):
                 with contextlib.suppress(TimeoutError):

@@ -25,6 +25,8 @@ _.rates_desired_frd_rad_s  # ControllerOutput: the attitude loop's virtual contr
 _.iterations, _.pitch_error_rad  # IkSolution: how the solve went
 _.spread_momentum_frd_nms  # CouplingWrench: the links' spread momentum (paper error 4)
 _.ft_noise_force_n  # scenario: the F/T sensor's force noise (the paper's MAPE table is torque only)
+_.pilot_landed_it, _.setpoints_after_take_over, _.last_setpoint_after_take_over_s  # FaultRecord: fault.json
+_.serial_link  # FlightRecord: firmware_flight.json's bytes over the serial line
 # set for pymavlink / asyncio, which read them
 _.sign_outgoing, _.allow_unsigned_callback, _.robust_parsing  # pymavlink's signing and parser
 _.datagram_received  # asyncio.DatagramProtocol callback

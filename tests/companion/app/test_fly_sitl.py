@@ -160,9 +160,9 @@ def test_autopilot_baseline_flies_and_logs_every_column(tmp_path):
     assert "autopilot" in res["controllers"] and res["controllers"]["autopilot"]["metrics"]["arm_motion"]["x"]["rmse"] > 0
 
 
-def test_operator_mode_switch_is_respected_at_once(tmp_path):
-    """A ground station on the bridge's second link switches OFFBOARD -> POSCTL mid-mission:
-    the companion stops at once and reports it; it does not fight for the vehicle."""
+def _bridge_with_gcs(tmp_path: Path, lockstep: bool, out) -> tuple[int, Path, object, subprocess.Popen]:
+    """The emulated PX4 with a second link, a ground station's (system 255): (the companion's
+    port, the arm's pty, the ground station's pymavlink connection, the bridge's process)."""
     import os
 
     os.environ.setdefault("MAVLINK20", "1")
@@ -173,8 +173,16 @@ def test_operator_mode_switch_is_respected_at_once(tmp_path):
     gcs = mavutil.mavlink_connection(f"udpin:127.0.0.1:{gcs_port}", source_system=255)
     bridge = subprocess.Popen(
         [str(BIN / "sim-bridge"), "run", "--vehicle", str(ROOT / "configs/vehicles/paper_hexa.yaml"),
-         "--lockstep", "--mavlink", f"udpout:127.0.0.1:{port}", "--mavlink", f"udpout:127.0.0.1:{gcs_port}",
-         "--arm-pty", str(pty)], cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+         *(("--lockstep",) if lockstep else ()), "--mavlink", f"udpout:127.0.0.1:{port}",
+         "--mavlink", f"udpout:127.0.0.1:{gcs_port}", "--arm-pty", str(pty)],
+        cwd=ROOT, stdout=out, stderr=subprocess.STDOUT, text=True)
+    return port, pty, gcs, bridge
+
+
+def test_operator_mode_switch_is_respected_at_once(tmp_path):
+    """A ground station on the bridge's second link switches OFFBOARD -> POSCTL mid-mission:
+    the companion stops at once and reports it; it does not fight for the vehicle."""
+    port, pty, gcs, bridge = _bridge_with_gcs(tmp_path, lockstep=True, out=subprocess.DEVNULL)
     try:
         t0 = time.monotonic()
         while not pty.exists():
@@ -255,21 +263,12 @@ def test_a_vehicle_armed_before_the_companion_started_is_never_taken(tmp_path):
     vehicle is armed in the firmware's own hold when it starts. It sends no command and no
     setpoint (the emulated autopilot counts what arrived), says so, watches until the pilot has
     landed and disarmed, and exits with status 4, which the unit does not restart on."""
-    import os
-
-    os.environ.setdefault("MAVLINK20", "1")
     from pymavlink import mavutil
 
     from companion.fly_cli import FlyExit
 
-    port, gcs_port = random.randint(20000, 30000), random.randint(30001, 40000)
-    pty = tmp_path / "omx"
-    gcs = mavutil.mavlink_connection(f"udpin:127.0.0.1:{gcs_port}", source_system=255)
     # real time, not lockstep: the pilot's hold flies with no companion setpoints at all
-    bridge = subprocess.Popen(
-        [str(BIN / "sim-bridge"), "run", "--vehicle", str(ROOT / "configs/vehicles/paper_hexa.yaml"),
-         "--mavlink", f"udpout:127.0.0.1:{port}", "--mavlink", f"udpout:127.0.0.1:{gcs_port}",
-         "--arm-pty", str(pty)], cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    port, pty, gcs, bridge = _bridge_with_gcs(tmp_path, lockstep=False, out=subprocess.PIPE)
     comp = None
     try:
         assert gcs.wait_heartbeat(timeout=60) is not None
