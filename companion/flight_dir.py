@@ -12,8 +12,10 @@ from __future__ import annotations
 from datetime import UTC, datetime
 from pathlib import Path
 
-#: the files that mark a folder as holding a flight (the log, its crash journal, the summary)
-FLIGHT_FILES = ("flight.json", "flight_log.parquet", "flight_log.parquet.journal")
+from companion.flight_log import journal_path
+
+#: the files that mark a folder as holding a flight (the summary, the log, its crash journal)
+FLIGHT_FILES = ("flight.json", "flight_log.parquet", journal_path("flight_log.parquet").name)
 #: the folder name of a flight started at a given UTC time
 STAMP_FORMAT = "%Y%m%d-%H%M%S"
 #: how many same-second folders to try before giving up (a clock stuck at one second)

@@ -146,7 +146,7 @@ def records(d: Path, fl: dict) -> str:
         return f"log unreadable ({exc})"
     if meta.get("recovered_from_journal"):
         return f"killed: {len(cols['t_mission_s'])} rows from the journal"
-    return str(fl["cycles"] - fl["log_rows"] + (fl["log_rows"] - len(cols["t_mission_s"])))
+    return str(fl["cycles"] - len(cols["t_mission_s"]))
 
 
 def table(rows: list[dict]) -> str:

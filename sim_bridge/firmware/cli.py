@@ -37,12 +37,12 @@ def add_firmware_parser(sub) -> None:
                         "to the companion at mission T s), hang (SIGSTOP at T for D s), pilot (the pilot takes over "
                         "in a position mode at T), airborne (the companion started on a vehicle the pilot flies); "
                         "the pilot lands what is left flying; OUT/fault.json says what happened. Also "
-                        "param:T:NAME=VALUE: the ground station sets a firmware parameter at T (a battery "
-                        "draining, a fence)")
+                        "param:T:NAME=VALUE[,...]: the ground station sets firmware parameters at T (a battery "
+                        "draining, a fence); plant:NAME: configs/faults/NAME.yaml timed from the mission's start")
     p.add_argument("--link", choices=("udp", "serial"), default="udp",
                    help="the companion's MAVLink: udp (PX4's offboard port, ArduCopter's TCP SERIAL0; default) or "
-                        "serial (a pty pair with a UART's timing at --baud: ArduCopter --serial0 uart:, PX4's "
-                        "mavlink module on the device)")
+                        "serial (a pty pair with a UART's timing at --baud: ArduCopter's TELEM2, --serial2 uart:, "
+                        "PX4's mavlink module on the device)")
     p.add_argument("--baud", type=int, default=921600, help="the serial link's baud rate (default 921600)")
     p.add_argument("--signing-key", default=None, metavar="FILE",
                    help="with --link serial on ArduCopter: MAVLink 2 signing, the key given to the firmware by the "

@@ -4,7 +4,9 @@ harness (:func:`sim_bridge.firmware.flight.fly`) runs the flight; this module do
 at its time, has the pilot (:class:`sim_bridge.firmware.pilot.Pilot`) land the vehicle where
 nobody else will, and measures what happened from the physics' truth log.
 
-Kinds, ``--fault KIND:T[:D]`` (T mission seconds, D seconds), or ``param:T:NAME=VALUE``:
+Kinds, ``--fault KIND:T[:D]``, ``param:T:NAME=VALUE`` or ``plant:NAME``. T and D are seconds
+of the flight's ``--speed`` after the companion reports its mission's start (wall seconds times
+the speed: an autopilot clock that runs slow under load reaches a little less mission time):
 - ``kill``: SIGKILL to the companion at T;
 - ``hang``: SIGSTOP at T, SIGCONT D s later (default 2);
 - ``pilot``: at T the pilot switches to a position mode (PX4 POSCTL, ArduCopter LOITER) with the
@@ -126,16 +128,6 @@ class FaultRun:
         self.rec = FaultRecord(fault.kind, fault.at_mission_s, fault.duration_s)
         self.mission_started = asyncio.Event()
         self.held_off = asyncio.Event()
-
-    def open_pilot(self) -> None:
-        self.pilot.__enter__()
-        self._pilot_open = True
-
-    def close_pilot(self) -> None:
-        """Idempotent: the harness closes it once the fault is done, and again on its way out."""
-        if getattr(self, "_pilot_open", False):
-            self._pilot_open = False
-            self.pilot.__exit__(None, None, None)
 
     def on_line(self, text: str) -> None:
         if "mission start at autopilot t" in text:

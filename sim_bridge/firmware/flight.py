@@ -160,25 +160,27 @@ def _fault_rc(fault: dict) -> int:
     return 0 if fault["error"] is None and fault["disarmed"] else 1
 
 
+def _autopilot_sysid(spec: FlightSpec) -> int:
+    """The firmware's MAVLink system id: PX4 SITL sets MAV_SYS_ID to instance + 1 (rcS);
+    ArduCopter keeps SYSID_THISMAV 1."""
+    return spec.instance + 1 if spec.firmware == "px4" else 1
+
+
 @dataclass
 class _Run:
-    """What the flight's steps hand back to its clean-up: the companion's process and status,
-    and the ground station of a serial flight."""
+    """What the flight's steps hand back to its clean-up: the companion's process and status."""
 
     companion: asyncio.subprocess.Process | None = None
     rc: int = 3
-    ground_station: Pilot | None = None
     physics: asyncio.subprocess.Process | None = None
 
 
-async def _ground_station(spec: FlightSpec, serial: SerialLink, run: _Run) -> None:
+async def _ground_station(spec: FlightSpec, serial: SerialLink, links: contextlib.ExitStack) -> None:
     """ArduCopter's SERIAL0 client (its loop waits for one), which gives the firmware the
-    signing key when there is one; watches only."""
+    signing key when there is one; watches only. Closed by ``links``."""
     from aerial_common.signing import load_signing_key
 
-    gs = Pilot(spec.firmware, pilot_url(spec.firmware, spec.instance), 1)
-    gs.__enter__()
-    run.ground_station = gs
+    gs = links.enter_context(Pilot(spec.firmware, pilot_url(spec.firmware, spec.instance), _autopilot_sysid(spec)))
     if spec.signing_key is not None:
         await asyncio.to_thread(gs.wait, lambda: gs.custom_mode is not None, 60.0, "ArduCopter's heartbeat")
         serial.provision_signing(gs, load_signing_key(spec.signing_key))
@@ -187,50 +189,48 @@ async def _ground_station(spec: FlightSpec, serial: SerialLink, run: _Run) -> No
 
 async def _fly_firmware(spec: FlightSpec, fw: FirmwareProcess, serial: SerialLink | None, fault: FaultRun | None,
                         fly_argv: list[str], env: dict, out: Path, rec: FlightRecord, t0: float, run: _Run) -> None:
-    """The firmware up, the pilot (if any) on, the companion flown to its end."""
+    """The firmware up, the pilot (if any) on, the companion flown to its end. The pilot and the
+    ground station (``links``) close before the firmware stops, so their links close cleanly."""
     async with fw:
-        rec.argv["firmware"] = fw.command()[0]
-        _say(f"{spec.firmware} started in {fw.run_dir} (physics port {fw.ports.physics}, MAVLink {fw.ports.mavlink})")
-        # start the companion once the firmware's MAVLink is up (a loaded machine boots PX4 in
-        # 5-20 s; ArduCopter listens on SERIAL0 at once and waits there for its one client)
-        ready = b"SERIAL0 on TCP" if spec.firmware == "arducopter" else b"Startup script returned successfully"
-        await _wait_for(lambda: ready in (out / "firmware.txt").read_bytes(), 120.0,
-                        f"{spec.firmware} start-up ({ready.decode()!r} in firmware.txt)", {spec.firmware: fw.proc})
-        if serial is not None:  # PX4 opens the serial line once booted; ArduCopter did at start
-            await serial.start_on_px4(fw.run_dir, spec.instance)
-            if spec.firmware == "arducopter":  # its ground station on SERIAL0, as on the aircraft
-                await _ground_station(spec, serial, run)
-        if fault is not None:
-            fault.open_pilot()
-            if spec.firmware == "arducopter":  # the pilot on SERIAL0 lets it open SERIAL1, the companion's
-                await _wait_for(lambda: b"SERIAL1 on TCP" in (out / "firmware.txt").read_bytes(), 60.0,
-                                "ArduCopter's SERIAL1", {spec.firmware: fw.proc})
-            await fault.before_companion()
-        run.companion = companion = await asyncio.create_subprocess_exec(*fly_argv, stdout=asyncio.subprocess.PIPE,
-                                                         stderr=asyncio.subprocess.STDOUT,
-                                                         stdin=asyncio.subprocess.DEVNULL, env=env)
-        pump = asyncio.create_task(_pump(companion.stdout, out / "fly.txt", "  companion: ",
-                                         fault.on_line if fault is not None else None))
-        faulting = asyncio.create_task(fault.run(companion, run.physics)) if fault is not None else None
-        try:
-            left = spec.timeout_s - (time.monotonic() - t0)
-            run.rc = await asyncio.wait_for(companion.wait(), max(left, 1.0))
-            if faulting is not None:  # the pilot lands what the companion left flying
-                await asyncio.wait_for(faulting, max(spec.timeout_s - (time.monotonic() - t0), 1.0))
-                fault.close_pilot()  # before the firmware stops: its link closes cleanly
-        except TimeoutError:
-            rec.error = f"companion still running after {spec.timeout_s:.0f} s"
-            await _stop(companion)
-            run.rc = 3
-        finally:
-            if faulting is not None and not faulting.done():
-                faulting.cancel()
-            await pump
-        rec.exit_codes["companion"] = companion.returncode
+        with contextlib.ExitStack() as links:
+            rec.argv["firmware"] = fw.command()[0]
+            _say(f"{spec.firmware} started in {fw.run_dir} (physics port {fw.ports.physics}, MAVLink {fw.ports.mavlink})")
+            # start the companion once the firmware's MAVLink is up (a loaded machine boots PX4 in
+            # 5-20 s; ArduCopter listens on SERIAL0 at once and waits there for its one client)
+            ready = b"SERIAL0 on TCP" if spec.firmware == "arducopter" else b"Startup script returned successfully"
+            await _wait_for(lambda: ready in (out / "firmware.txt").read_bytes(), 120.0,
+                            f"{spec.firmware} start-up ({ready.decode()!r} in firmware.txt)", {spec.firmware: fw.proc})
+            if serial is not None:  # PX4 opens the serial line once booted; ArduCopter did at start
+                await serial.start_on_px4(fw.run_dir, spec.instance)
+                if spec.firmware == "arducopter":  # its ground station on SERIAL0, as on the aircraft
+                    await _ground_station(spec, serial, links)
+            if fault is not None:
+                links.enter_context(fault.pilot)
+                if spec.firmware == "arducopter":  # the pilot on SERIAL0 lets it open SERIAL1, the companion's
+                    await _wait_for(lambda: b"SERIAL1 on TCP" in (out / "firmware.txt").read_bytes(), 60.0,
+                                    "ArduCopter's SERIAL1", {spec.firmware: fw.proc})
+                await fault.before_companion()
+            run.companion = companion = await asyncio.create_subprocess_exec(*fly_argv, stdout=asyncio.subprocess.PIPE,
+                                                             stderr=asyncio.subprocess.STDOUT,
+                                                             stdin=asyncio.subprocess.DEVNULL, env=env)
+            pump = asyncio.create_task(_pump(companion.stdout, out / "fly.txt", "  companion: ",
+                                             fault.on_line if fault is not None else None))
+            faulting = asyncio.create_task(fault.run(companion, run.physics)) if fault is not None else None
+            try:
+                left = spec.timeout_s - (time.monotonic() - t0)
+                run.rc = await asyncio.wait_for(companion.wait(), max(left, 1.0))
+                if faulting is not None:  # the pilot lands what the companion left flying
+                    await asyncio.wait_for(faulting, max(spec.timeout_s - (time.monotonic() - t0), 1.0))
+            except TimeoutError:
+                rec.error = f"companion still running after {spec.timeout_s:.0f} s"
+                await _stop(companion)
+                run.rc = 3
+            finally:
+                if faulting is not None and not faulting.done():
+                    faulting.cancel()
+                await pump
+            rec.exit_codes["companion"] = companion.returncode
         rec.exit_codes["firmware_before_stop"] = fw.proc.returncode
-        if run.ground_station is not None:  # before the firmware stops: its link closes cleanly
-            run.ground_station.__exit__(None, None, None)
-            run.ground_station = None
     rec.exit_codes["firmware"] = fw.proc.returncode
 
 
@@ -268,14 +268,12 @@ async def fly(spec: FlightSpec) -> int:
         phys_argv += ["--faults", str(spec.fault.plant_faults), "--faults-start", "signal"]
     if backend == "px4-hil":
         phys_argv += ["--speed", f"{spec.speed:g}"]
-    mav_url = fw.ports.mavlink if spec.fault is None else companion_url_beside_pilot(spec.firmware, spec.instance,
-                                                                                     fw.ports.mavlink)
-    mav_url = serial.companion_url() if serial is not None else mav_url
+    mav_url = (serial.companion_url() if serial is not None else fw.ports.mavlink if spec.fault is None
+               else companion_url_beside_pilot(spec.firmware, spec.instance, fw.ports.mavlink))
     fly_argv = [str(bridge / "companion"), "fly", "--config", str(cfg), "--vehicle", str(spec.vehicle),
                 "--mission", str(spec.mission), "--controller", spec.controller, "--mavlink", mav_url,
                 "--arm-port", str(out / "omx"), "--out", str(out / "flight"),
-                # PX4 SITL sets MAV_SYS_ID to instance + 1 (rcS); ArduCopter keeps SYSID_THISMAV 1
-                "--sysid", str(spec.instance + 1 if spec.firmware == "px4" else 1),
+                "--sysid", str(_autopilot_sysid(spec)),
                 *(("--signing-key", str(spec.signing_key)) if spec.signing_key is not None else ()),
                 *spec.fly_args]  # last: they win (a test gives the companion another key)
     rec.argv = {"physics": phys_argv, "firmware": None, "companion": fly_argv}  # firmware: once laid out
@@ -284,9 +282,8 @@ async def fly(spec: FlightSpec) -> int:
     run = _Run()
     fault = None
     if spec.fault is not None:
-        sysid = spec.instance + 1 if spec.firmware == "px4" else 1
-        fault = FaultRun(spec.fault, spec.firmware, Pilot(spec.firmware, pilot_url(spec.firmware, spec.instance), sysid),
-                         spec.speed, _say)
+        pilot = Pilot(spec.firmware, pilot_url(spec.firmware, spec.instance), _autopilot_sysid(spec))
+        fault = FaultRun(spec.fault, spec.firmware, pilot, spec.speed, _say)
     env = {**os.environ, "PYTHONUNBUFFERED": "1"}
     try:
         _say(f"{spec.firmware} {spec.vehicle.stem} {spec.controller} {spec.mission.stem} -> {out}")
@@ -305,14 +302,8 @@ async def fly(spec: FlightSpec) -> int:
         print(f"error: {exc}", file=sys.stderr)
         run.rc = 3
     finally:
-        try:
-            if fault is not None:
-                fault.close_pilot()
-            if run.ground_station is not None:
-                run.ground_station.__exit__(None, None, None)
-        finally:
-            await _stop(run.companion)
-            await _stop(physics)
+        await _stop(run.companion)
+        await _stop(physics)
         if physics is not None:
             rec.exit_codes["physics"] = physics.returncode
         rc = run.rc
