@@ -47,6 +47,9 @@ def add_firmware_parser(sub) -> None:
     p.add_argument("--signing-key", default=None, metavar="FILE",
                    help="with --link serial on ArduCopter: MAVLink 2 signing, the key given to the firmware by the "
                         "ground station on SERIAL0 and to the companion (`companion fly --signing-key`)")
+    p.add_argument("--companion-cpu", type=float, default=None, metavar="PCT",
+                   help="the companion alone inside a kernel CPU quota of PCT %% of one core per 4 ms (cgroup CFS "
+                        "bandwidth; needs root): a slower onboard computer, the firmware and the physics outside it")
     p.add_argument("--hold", type=float, default=8.0,
                    help="simulated s the pilot watches after the fault before landing what still flies (default 8)")
     p.set_defaults(func=_run)
@@ -116,6 +119,9 @@ def _run(args: argparse.Namespace) -> int:
     if not args.speed > 0:
         print(f"error: --speed must be > 0, got {args.speed}", file=sys.stderr)
         return 2
+    if args.companion_cpu is not None and not 0 < args.companion_cpu <= 100:
+        print(f"error: --companion-cpu must be in (0, 100] %, got {args.companion_cpu}", file=sys.stderr)
+        return 2
     for name in ("vehicle", "mission", "plant_vehicle"):
         if getattr(args, name) is not None and not Path(getattr(args, name)).is_file():
             print(f"error: {name} file {getattr(args, name)} not found", file=sys.stderr)
@@ -134,7 +140,8 @@ def _run(args: argparse.Namespace) -> int:
                           args.timeout, plant_vehicle=Path(args.plant_vehicle) if args.plant_vehicle else None,
                           physics_args=() if args.sensor_seed is None else ("--sensor-seed", str(args.sensor_seed)),
                           fault=fault, link=args.link, serial_baud=args.baud,
-                          signing_key=Path(args.signing_key) if args.signing_key else None)
+                          signing_key=Path(args.signing_key) if args.signing_key else None,
+                          companion_cpu_share=None if args.companion_cpu is None else args.companion_cpu / 100.0)
         return asyncio.run(fly(spec))
     except FirmwareError as exc:
         print(f"error: {exc}", file=sys.stderr)

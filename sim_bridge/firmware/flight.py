@@ -21,6 +21,7 @@ import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
+from sim_bridge.firmware.cpu_quota import CpuQuota, QuotaUnavailable
 from sim_bridge.firmware.fault_flight import FaultRun, FirmwareFault
 from sim_bridge.firmware.pilot import Pilot, companion_url_beside_pilot, pilot_url
 from sim_bridge.firmware.serial_link import SerialLink
@@ -63,6 +64,12 @@ class FlightSpec:
     #: MAVLink 2 signing key file: the ground station provisions the firmware (ArduCopter, serial
     #: link), the companion signs with it
     signing_key: Path | None = None
+    #: a command the companion runs under (``taskset -c 1``, a CPU-quota wrapper, a profiler);
+    #: the physics and the firmware run outside it
+    companion_prefix: tuple[str, ...] = ()
+    #: the companion (alone) inside a kernel CPU quota of this share of one core per 4 ms
+    #: (:mod:`sim_bridge.firmware.cpu_quota`): a slower onboard computer; None: no quota
+    companion_cpu_share: float | None = None
 
 
 @dataclass
@@ -75,6 +82,7 @@ class FlightRecord:
     error: str | None = None
     fault: dict | None = None  # fault.json, for a flight with a fault
     serial_link: dict | None = None  # bytes each way over the serial line, for a serial flight
+    cpu_quota: dict | None = None  # the companion's CPU quota and how often the kernel held it
 
 
 def default_param_files(firmware: str, vehicle: Path) -> tuple[Path, ...]:
@@ -237,6 +245,16 @@ async def _fly_firmware(spec: FlightSpec, fw: FirmwareProcess, serial: SerialLin
 async def fly(spec: FlightSpec) -> int:
     """Run the flight; returns the companion's exit code (0 = landed and disarmed), 3 when the
     set-up failed (named in the record and on stderr)."""
+    if spec.companion_cpu_share is None:
+        return await _fly(spec, None)
+    try:
+        with CpuQuota(spec.companion_cpu_share) as quota:
+            return await _fly(spec, quota)
+    except QuotaUnavailable as exc:
+        raise FirmwareError(f"companion CPU quota: {exc}") from None
+
+
+async def _fly(spec: FlightSpec, quota: CpuQuota | None) -> int:
     if spec.firmware not in FIRMWARES:
         raise FirmwareError(f"firmware must be one of {FIRMWARES}, got {spec.firmware!r}")
     binary(spec.fw_dir, spec.firmware)  # fail before anything starts
@@ -270,7 +288,8 @@ async def fly(spec: FlightSpec) -> int:
         phys_argv += ["--speed", f"{spec.speed:g}"]
     mav_url = (serial.companion_url() if serial is not None else fw.ports.mavlink if spec.fault is None
                else companion_url_beside_pilot(spec.firmware, spec.instance, fw.ports.mavlink))
-    fly_argv = [str(bridge / "companion"), "fly", "--config", str(cfg), "--vehicle", str(spec.vehicle),
+    fly_argv = [*(quota.prefix() if quota is not None else ()), *spec.companion_prefix,
+                str(bridge / "companion"), "fly", "--config", str(cfg), "--vehicle", str(spec.vehicle),
                 "--mission", str(spec.mission), "--controller", spec.controller, "--mavlink", mav_url,
                 "--arm-port", str(out / "omx"), "--out", str(out / "flight"),
                 "--sysid", str(_autopilot_sysid(spec)),
@@ -314,6 +333,9 @@ async def fly(spec: FlightSpec) -> int:
             rc = _fault_rc(rec.fault)
         if serial is not None:
             rec.serial_link = serial.stats()
+        if quota is not None:
+            rec.cpu_quota = {"share_of_core": quota.share, "period_us": quota.period_us, "quota_us": quota.quota_us,
+                             **asdict(quota.stats())}
         logs = fw.logs() if fw.run_dir.exists() else []
         if logs:
             (out / "firmware_log").mkdir(exist_ok=True)
