@@ -52,6 +52,7 @@ from companion.control_cycle import CycleInputs, CycleMemory, CycleParams, contr
 from companion.estimation.estimator import estimator_initial_memory
 from companion.firmware_params import FirmwareParamsError, read_torque_path
 from companion.flight_log import LogWriterError, ParquetFlightLog
+from companion.headroom import Headroom, ProbeMemory, available_cpu_share, judge, probe_done, probe_step
 from companion.flight_record import (
     LOG_COLUMNS,
     FlightSummary,
@@ -71,6 +72,14 @@ from companion.supervisor import SupervisedMemory, Supervisor
 log = logging.getLogger(__name__)
 
 AUTOPILOT_BASELINE = "autopilot"
+
+
+class RateDoesNotFit(FlightAborted):
+    """The before-arming probe found the loop does not fit the computer at this rate."""
+
+    def __init__(self, headroom: Headroom):
+        self.headroom = headroom
+        super().__init__(headroom.describe())
 #: fault drills the companion can run on itself (``companion fly --drill KIND:T``)
 DRILLS = ("nn_nan", "arm_silent")
 #: the vehicle counts as airborne once it is this far above its start point (m); before that
@@ -82,6 +91,8 @@ HOVER_LEARN_AFTER_TAKEOFF_S = 2.0
 
 #: the outcome's first words when the vehicle was armed before the companion started
 HELD_OFF = "held off"
+#: the outcome's first words when the before-arming probe found the loop does not fit the computer
+REFUSED = "refused before arming"
 #: the outcome's first words when the mode was switched away from the companion's
 HANDED_OVER = "handed over"
 #: the firmware's messages of the last this many seconds go with a hand-over (why it switched)
@@ -137,6 +148,7 @@ class OffboardApp:
                 raise ValueError(f"unknown drill {kind!r} (known: {DRILLS})")
         self.cfg, self.mission, self.out = cfg, mission, Path(out_dir)
         self.clock = clock
+        self._available: float | None = None  # the CPU share measured before arming (companion/headroom.py)
         self.cpu_clock = cpu_clock  # this process's CPU seconds (all threads), for its CPU share
         self.drills = tuple(sorted(drills, key=lambda d: d[1]))
         self.model = build_vehicle_model(cfg.vehicle)
@@ -226,7 +238,7 @@ class OffboardApp:
                         self.link_stats = link.stats
         except (LinkError, FlightAborted, ControllerFault, TransportError, DxlError, ArmFaultError,
                 JointLimitError, SigningKeyError, LogWriterError) as exc:
-            self.summary.outcome = f"aborted: {exc}"
+            self.summary.outcome = str(exc) if str(exc).startswith(REFUSED) else f"aborted: {exc}"
             self._event(self.summary.outcome)
         finally:
             rejected = dict(self.vlink.assembler.rejected) if self.vlink is not None else None
@@ -263,8 +275,28 @@ class OffboardApp:
             arm = ArmService(self.cfg, self.clock, self._event, lambda tm: self._drill_due("arm_silent", tm),
                              vehicle_clock=lambda: vl.assembler.vehicle_time_s(self.clock(), period_s))
             await arm.open(stack)
-            await self._control(vl, tp, arm)
+            self._available = available_cpu_share(self.cpu_clock) if self.cfg.budget.enabled else None
+            while True:
+                self.summary.control_rate_hz = self.cfg.control_rate_hz
+                try:
+                    await self._control(vl, tp, arm)
+                    break
+                except RateDoesNotFit as exc:  # before arming: nothing taken, nothing to land
+                    await self._fall_back(vl, arm, exc.headroom)
             self.summary.counters.update(arm.counters())
+
+    async def _fall_back(self, vl: VehicleLink, arm: ArmService, h: Headroom) -> None:
+        """The loop did not fit at the configured rate: fly the budget's fallback rate (its
+        streams asked again, the probe run again) or refuse, naming what was measured."""
+        fb = self.cfg.budget.fallback_rate_hz
+        if fb is None or self.cfg.control_rate_hz <= fb:
+            tail = ("" if fb is None else f" (the fallback {fb:g} Hz did not fit either)") + (
+                "; a faster computer, fewer other processes, or budget.fallback_rate_hz in the config")
+            raise FlightAborted(f"{REFUSED}: the control loop does not fit this computer: {h.describe()}{tail}")
+        self._event(f"{h.configured_rate_hz:g} Hz does not fit; flying at the fallback rate {fb:g} Hz")
+        # one frozen config for the whole flight: the link and the arm read the rate from it
+        self.cfg = vl.cfg = arm.cfg = dataclasses.replace(self.cfg, control_rate_hz=fb)
+        await vl.request_state_streams()
 
     async def _hands_off(self, vl: VehicleLink) -> None:
         """The vehicle was armed before the companion started: someone else flies it (a pilot,
@@ -307,10 +339,10 @@ class OffboardApp:
         await commander.arm(link)
 
     async def _before_mission(self, vl: VehicleLink, arm: ArmService, pm: PhaseMemory, t_s: float,
-                              t_stream0_s: float, spool_s: float) -> tuple[PhaseMemory, bool]:
+                              t_stream0_s: float, spool_s: float, judged: bool) -> tuple[PhaseMemory, bool]:
         """One cycle of the phases before the mission (:mod:`companion.phases`): the idle stream,
-        the arm to its start pose, the take-over, the spool-up. Returns the phase memory and
-        whether the mission starts in this very cycle."""
+        the arm to its start pose, the take-over (once the headroom is ``judged``), the spool-up.
+        Returns the phase memory and whether the mission starts in this very cycle."""
         ms, sf = self.mission, self.cfg.safety
         if pm.phase == Phase.STREAM:
             pm = phases.streamed(pm)
@@ -318,7 +350,7 @@ class OffboardApp:
                 if not await arm.approach_start_pose(np.array(ms.arm_start_q_rad), t_s, t_stream0_s, WAIT_PROGRESS_S):
                     vl.send_idle(t_s)
                     return pm, False
-            if phases.take_over_due(pm, t_s, arm.ready, self.cfg.control_rate_hz):
+            if judged and phases.take_over_due(pm, t_s, arm.ready, self.cfg.control_rate_hz):
                 # > 1 s of setpoints. A firmware still settling (EKF, sensors) refuses the
                 # mode or the arming with its reason: keep streaming and try again each second
                 pm = phases.trying(pm, t_s)
@@ -346,6 +378,31 @@ class OffboardApp:
             vl.send_idle(t_s, sf.thrust_norm_min)
             return pm, False
         return pm, True
+
+    async def _probe_cycle(self, probe: ProbeMemory, vl: VehicleLink, arm: ArmService, meas, cmem: CycleMemory,
+                           cparams: CycleParams, t0: float) -> ProbeMemory | None:
+        """One dry cycle of the before-arming probe: the arm's start pose posted as in flight,
+        the whole control cycle on the live state with the hold here as its reference (its
+        setpoint not sent, its memory dropped). Once the probe is long enough: judged; None when
+        the loop fits, :class:`RateDoesNotFit` when not."""
+        cfg = self.cfg
+        q0 = np.array(self.mission.arm_start_q_rad)
+        froze = await arm.step(q0, 0.0, meas.t_s)
+        if froze is not None:
+            raise FlightAborted(f"arm fault before arming ({froze})")
+        jm = joint_measurement(arm.health, meas.t_s, q0, np.zeros_like(q0), arm.present)
+        ref = Reference(meas.pos_ned_m.copy(), np.zeros(3), np.zeros(3), float(meas.rpy_rad[2]), 0.0)
+        cin = CycleInputs(meas, jm, ref, 1.0 / cfg.control_rate_hz, False, False, False, 0.0, None, None)
+        control_cycle(cin, self._supervisor_for(0.0), cmem, cparams)  # dry: result and memory dropped
+        probe = probe_step(probe, meas.t_s, self.clock(), self.cpu_clock(), (self.clock() - t0) * 1e3)
+        if not probe_done(probe, cfg.budget):
+            return probe
+        h = judge(probe, cfg.control_rate_hz, self._available, cfg.budget)
+        self.summary.headroom.append(h.as_dict())
+        if not h.fits:
+            raise RateDoesNotFit(h)
+        self._event(f"the loop fits: {h.describe()}")
+        return None
 
     def _start_mission(self, meas) -> MissionFrame:
         if os.environ.get("COMPANION_TRACEMALLOC"):  # diagnosis: what grows during the mission
@@ -398,6 +455,8 @@ class OffboardApp:
         cparams = CycleParams(cfg, rate_model, tp.attitude_p, m_model, g)
         t_stream0 = None
         t_wait0, t_wait_said = None, -math.inf  # the wait for a complete state, and its last word
+        # the before-arming probe (companion/headroom.py); None once judged (or switched off)
+        probe = ProbeMemory() if cfg.budget.enabled and not self.baseline else None
         vl.send_idle(0.0)  # bootstrap: one setpoint so a lockstep bridge produces the first state
         while True:
             # ---- wait for fresh state
@@ -433,8 +492,10 @@ class OffboardApp:
             if t_stream0 is None:
                 t_stream0 = meas.t_s
             # ---- the phases before the mission
+            if probe is not None and pm.phase == Phase.STREAM and arm.ready:
+                probe = await self._probe_cycle(probe, vl, arm, meas, cmem, cparams, t0)
             if pm.phase != Phase.MISSION:
-                pm, go = await self._before_mission(vl, arm, pm, meas.t_s, t_stream0, tp.spool_s)
+                pm, go = await self._before_mission(vl, arm, pm, meas.t_s, t_stream0, tp.spool_s, probe is None)
                 if not go:
                     continue
             if self._frame is None:

@@ -13,6 +13,7 @@ from companion.control.config import load_controller_params
 from companion.control.pid import PidParams
 from companion.control.torque_id import TorqueIdConfigError, TorqueIdParams
 from companion.estimation.estimator import EstimatorParams
+from companion.headroom import BudgetParams
 from companion.supervisor import ON_ARM_FAULT, ON_HAND_OVER, SafetyConfig
 
 DIALECTS = ("px4", "ardupilot")
@@ -38,6 +39,8 @@ class CompanionConfig:
     torque_id: TorqueIdParams = TorqueIdParams()
     #: the share of each controller's torque the rate mapping asks of the firmware (absent: 1 = all)
     torque_scale: dict = field(default_factory=dict)
+    #: does the loop fit this computer, measured before arming (companion/headroom.py)
+    budget: BudgetParams = BudgetParams()
 
     def torque_scale_for(self, controller: str) -> float:
         return self.torque_scale.get(controller, 1.0)
@@ -50,7 +53,7 @@ def load_companion_config(path: str | Path) -> CompanionConfig:
         raise doc.error((), "expected a mapping at the top level")
     r.unknown_keys((), ("dialect", "mavlink", "arm_port", "vehicle", "controller", "controllers",
                         "control_rate_hz", "state_timeout_s", "estimator", "set_guided_options",
-                        "setpoint_mode", "safety", "target_system", "torque_id", "torque_scale"))
+                        "setpoint_mode", "safety", "target_system", "torque_id", "torque_scale", "budget"))
     base = Path(path).resolve().parent
     controllers = {n: load_controller_params(base / r.string(("controllers", n)))
                    for n in r.mapping(("controllers",))}
@@ -69,10 +72,11 @@ def load_companion_config(path: str | Path) -> CompanionConfig:
         raise doc.error(("set_guided_options",), "expected true or false")
     safety = _read_safety(r, base, tuple(controllers))
     torque_id = _read_torque_id(r)
+    rate = r.number(("control_rate_hz",), positive=True, maximum=1000.0)
     return CompanionConfig(
         path=str(path), dialect=r.string(("dialect",), choices=DIALECTS), mavlink=r.string(("mavlink",)),
         arm_port=arm, vehicle=vehicle, controller=ctrl, controllers=controllers,
-        control_rate_hz=r.number(("control_rate_hz",), positive=True, maximum=1000.0),
+        control_rate_hz=rate,
         state_timeout_s=r.number(("state_timeout_s",), positive=True),
         estimator=EstimatorParams(mode=r.string(("estimator", "mode"), choices=("ideal", "filtered")),
                                   gravity_m_s2=vehicle.gravity_m_s2, **est),
@@ -82,7 +86,32 @@ def load_companion_config(path: str | Path) -> CompanionConfig:
         target_system=int(r.number(("target_system",), positive=True, maximum=255)) if r.has(("target_system",)) else 1,
         torque_id=torque_id,
         torque_scale=_read_torque_scale(r, tuple(controllers)),
+        budget=_read_budget(r, rate),
     )
+
+
+def _read_budget(r: Reader, rate_hz: float) -> BudgetParams:
+    """The optional ``budget`` section (companion/headroom.py); absent keys take the defaults."""
+    k = ("budget",)
+    if not r.has(k):
+        return BudgetParams()
+    r.unknown_keys(k, ("enabled", "fallback_rate_hz", "max_load", "probe_s"))
+    kw = {}
+    if r.has(k + ("enabled",)):
+        v = r.get(k + ("enabled",))
+        if not isinstance(v, bool):
+            raise r.doc.error(k + ("enabled",), "expected true or false")
+        kw["enabled"] = v
+    if r.has(k + ("fallback_rate_hz",)) and r.get(k + ("fallback_rate_hz",)) is not None:
+        fb = r.number(k + ("fallback_rate_hz",), positive=True)
+        if fb >= rate_hz:
+            raise r.doc.error(k + ("fallback_rate_hz",), f"must be below control_rate_hz ({rate_hz:g}), got {fb:g}")
+        kw["fallback_rate_hz"] = fb
+    if r.has(k + ("max_load",)):
+        kw["max_load"] = r.number(k + ("max_load",), positive=True, maximum=1.0)
+    if r.has(k + ("probe_s",)):
+        kw["probe_s"] = r.number(k + ("probe_s",), positive=True, maximum=30.0)
+    return BudgetParams(**kw)
 
 
 def _read_torque_scale(r: Reader, controllers: tuple[str, ...]) -> dict[str, float]:

@@ -89,6 +89,10 @@ class FlightSummary:
     stale_detections: deque = field(default_factory=lambda: deque(maxlen=1000))
     log_rows: int = 0
     nn_weight_bound_ratio_max: float = 0.0  # max over cycles and channels of |W_c| / bound_c
+    #: the rate the loop flew at (Hz): the configured one, or the budget's fallback
+    control_rate_hz: float | None = None
+    #: each before-arming headroom verdict (companion/headroom.py Headroom.as_dict), in order
+    headroom: list = field(default_factory=list)
     counters: dict = field(default_factory=dict)
     torque_id: dict = field(default_factory=dict)  # what the torque-path identification found
 
@@ -131,7 +135,7 @@ class FlightSummary:
                 "wall_period_ms_p50": w.percentile(50), "wall_period_ms_p99": w.percentile(99),
                 "wall_jitter_ms_p99": w.jitter_percentile(99),
                 "safety_events": self.safety_events, "counters": self.counters, "torque_id": self.torque_id,
-                "events": self.events}
+                "events": self.events, "control_rate_hz": self.control_rate_hz, "headroom": self.headroom}
 
 
 def flight_metadata(cfg, mission, controller: str) -> dict:

@@ -24,6 +24,7 @@ class FlyExit(IntEnum):
     NOT_COMPLETED = 1  # the flight ended short of the mission: aborted and landed, handed over, link lost
     USAGE = 2  # a bad command line, config, mission or output folder: nothing was flown
     HELD_OFF = 4  # the vehicle was armed before the companion started: control not taken
+    REFUSED = 5  # the control loop does not fit this computer (measured before arming): not armed
     INTERNAL_ERROR = 70  # an error the companion did not expect (EX_SOFTWARE), traceback on stderr
 
 
@@ -46,6 +47,12 @@ def add_fly_parser(sub) -> None:
     p.add_argument("--signing-key", default=None, metavar="FILE",
                    help="MAVLink 2 signing key file (mode 0600; 32 raw bytes or 64 hex characters), in place of "
                         "the config's safety.signing_key_file")
+    p.add_argument("--budget", choices=("on", "off"), default=None,
+                   help="the before-arming check that the loop fits this computer (companion/headroom.py): "
+                        "override the config's budget.enabled")
+    p.add_argument("--fallback-rate-hz", type=float, default=None, metavar="HZ",
+                   help="with the check on: the rate flown when control_rate_hz does not fit (override the "
+                        "config's budget.fallback_rate_hz; 0 = none: refuse)")
     where = p.add_mutually_exclusive_group(required=True)
     where.add_argument("--out", help="output folder; refused if it already holds a flight")
     where.add_argument("--flights-dir", help="a new folder per flight under this one, FLIGHTS_DIR/YYYYmmdd-HHMMSS (UTC); "
@@ -104,6 +111,11 @@ def _fly(args: argparse.Namespace) -> int:
     cfg = dataclasses.replace(cfg, **changes)
     if args.signing_key:
         cfg = dataclasses.replace(cfg, safety=dataclasses.replace(cfg.safety, signing_key_file=args.signing_key))
+    budget = _budget(args, cfg)
+    if isinstance(budget, str):
+        print(f"error: {budget}", file=sys.stderr)
+        return FlyExit.USAGE
+    cfg = dataclasses.replace(cfg, budget=budget)
     name = args.controller or cfg.controller
     if name not in cfg.controllers and name != "autopilot":
         print(f"error: {args.config}: no controller {name!r} (has {sorted(cfg.controllers)})", file=sys.stderr)
@@ -124,6 +136,19 @@ def _fly(args: argparse.Namespace) -> int:
     return _exit_status(summary.outcome)
 
 
+def _budget(args: argparse.Namespace, cfg):
+    """The config's budget with --budget / --fallback-rate-hz applied; a str says what is wrong."""
+    b = cfg.budget
+    if args.budget is not None:
+        b = dataclasses.replace(b, enabled=args.budget == "on")
+    if args.fallback_rate_hz is not None:
+        fb = args.fallback_rate_hz
+        if not 0 <= fb < cfg.control_rate_hz:
+            return f"--fallback-rate-hz must be 0 (none) or below control_rate_hz {cfg.control_rate_hz:g}, got {fb:g}"
+        b = dataclasses.replace(b, fallback_rate_hz=fb or None)
+    return b
+
+
 def _flight_folder(args: argparse.Namespace) -> Path:
     from companion.flight_dir import check_fresh, new_flight_dir
 
@@ -135,12 +160,14 @@ def _flight_folder(args: argparse.Namespace) -> Path:
 
 
 def _exit_status(outcome: str) -> FlyExit:
-    from companion.app import HELD_OFF
+    from companion.app import HELD_OFF, REFUSED
 
     if outcome.startswith(("landed", "mission done")):
         return FlyExit.FLOWN
     if outcome.startswith(HELD_OFF):
         return FlyExit.HELD_OFF
+    if outcome.startswith(REFUSED):
+        return FlyExit.REFUSED
     # an aborted mission that landed safely is still 1, so a script sees that the work was not done
     return FlyExit.NOT_COMPLETED
 

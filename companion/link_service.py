@@ -168,13 +168,7 @@ class VehicleLink:
         want = mavlink.MAV_AUTOPILOT_PX4 if cfg.dialect == "px4" else mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA
         if hb.autopilot != want:
             raise FlightAborted(f"autopilot type {hb.autopilot}, config {cfg.path} says {cfg.dialect}")
-        for mid in STATE_MSGS:
-            await link.set_message_interval(mid, cfg.control_rate_hz)
-        if cfg.dialect == "ardupilot":  # its attitude target, for the rate mapping (RateLoopState)
-            try:
-                await link.set_message_interval(mavlink.MAVLINK_MSG_ID_ATTITUDE_TARGET, cfg.control_rate_hz)
-            except LinkError as exc:
-                self._event(f"no ATTITUDE_TARGET stream ({exc}): the attitude target's lead is integrated")
+        await self.request_state_streams()
         try:
             await link.set_message_interval(mavlink.MAVLINK_MSG_ID_HEARTBEAT, HEARTBEAT_RATE_HZ)
         except LinkError as exc:
@@ -183,6 +177,17 @@ class VehicleLink:
             await link.set_message_interval(mavlink.MAVLINK_MSG_ID_EXTENDED_SYS_STATE, LAND_STATE_RATE_HZ)
         except LinkError as exc:
             self._event(f"EXTENDED_SYS_STATE stays at the autopilot's rate ({exc})")
+
+    async def request_state_streams(self) -> None:
+        """The state streams at the control rate (and ArduCopter's attitude target)."""
+        link, cfg = self.link, self.cfg
+        for mid in STATE_MSGS:
+            await link.set_message_interval(mid, cfg.control_rate_hz)
+        if cfg.dialect == "ardupilot":  # its attitude target, for the rate mapping (RateLoopState)
+            try:
+                await link.set_message_interval(mavlink.MAVLINK_MSG_ID_ATTITUDE_TARGET, cfg.control_rate_hz)
+            except LinkError as exc:
+                self._event(f"no ATTITUDE_TARGET stream ({exc}): the attitude target's lead is integrated")
 
     async def set_guided_options(self) -> None:
         """ArduCopter ``GUID_OPTIONS`` bit 3: SET_ATTITUDE_TARGET's thrust is thrust, not a

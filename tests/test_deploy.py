@@ -57,7 +57,7 @@ def test_the_unit_verifies_and_restarts_only_after_a_crash(tmp_path):
     from companion.fly_cli import FlyExit
 
     prevent = {int(x) for x in _service_key("RestartPreventExitStatus").split()}
-    assert prevent == {FlyExit.NOT_COMPLETED, FlyExit.USAGE, FlyExit.HELD_OFF}
+    assert prevent == {FlyExit.NOT_COMPLETED, FlyExit.USAGE, FlyExit.HELD_OFF, FlyExit.REFUSED}
     assert FlyExit.INTERNAL_ERROR not in prevent
 
 

@@ -35,6 +35,11 @@ torque_scale:                         # share of a controller's torque asked of 
 torque_id:                            # companion/control/torque_id.py: the path's gain and lag identified in flight
   enabled: true                       # logged (tq_gain_*, tq_real_*_nm) and reported in flight.json
   apply: false                        # true: divide by the trusted gain (measured: no gain on nominal vehicles; see docs)
+budget:                               # companion/headroom.py: does the loop fit the computer, measured before arming
+  enabled: true
+  fallback_rate_hz: 125               # Hz; flown when control_rate_hz does not fit (its gains flown at 125 Hz on both firmwares: docs/performance.md)
+  max_load: 0.8                       # share of the CPU available the loop may use (the rest: the OS, bursts)
+  probe_s: 1.0                        # s of autopilot time the loop is measured for, dry, before arming
 safety:                               # companion/supervisor.py; every key required
   link_stale_periods: 3               # control periods without fresh state: no setpoint is sent
   link_lost_s: 0.3                    # s without state: control given up for this flight (below COM_OF_LOSS_T / GUID_TIMEOUT)

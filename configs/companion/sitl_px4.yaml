@@ -35,6 +35,8 @@ torque_scale:                         # share of a controller's torque asked of 
 torque_id:                            # companion/control/torque_id.py: the path's gain and lag identified in flight
   enabled: true                       # logged (tq_gain_*, tq_real_*_nm) and reported in flight.json
   apply: false                        # true: divide by the trusted gain (measured: no gain on nominal vehicles; see docs)
+budget:                               # companion/headroom.py: does the loop fit the computer, measured before arming
+  enabled: false                      # a SITL bench shares its CPU with the simulator and the firmware: the check would measure them
 safety:                               # companion/supervisor.py; every key required
   link_stale_periods: 3               # control periods without fresh state: no setpoint is sent
   link_lost_s: 1.0                    # s without state: control given up. SITL: lockstep stops the simulated clock while a starved
