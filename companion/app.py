@@ -52,13 +52,20 @@ from companion.control_cycle import CycleInputs, CycleMemory, CycleParams, contr
 from companion.estimation.estimator import estimator_initial_memory
 from companion.firmware_params import FirmwareParamsError, read_torque_path
 from companion.flight_log import LogWriterError, ParquetFlightLog
-from companion.headroom import Headroom, ProbeMemory, available_cpu_share, judge, probe_done, probe_step
 from companion.flight_record import (
     LOG_COLUMNS,
     FlightSummary,
     flight_json,
     flight_metadata,
     log_row,
+)
+from companion.headroom import (
+    Headroom,
+    ProbeMemory,
+    available_cpu_share,
+    judge,
+    probe_done,
+    probe_step,
 )
 from companion.link.mav import CommandRefused, LinkError, MavLink, mavlink
 from companion.link.state import StaleState
