@@ -69,7 +69,7 @@ from companion.headroom import (
 )
 from companion.link.mav import CommandRefused, LinkError, MavLink, mavlink
 from companion.link.state import StaleState
-from companion.link_service import VehicleLink
+from companion.link_service import FLIGHT_MSG_IDS, VehicleLink
 from companion.mission.payload import with_payload
 from companion.mission.plan import MissionPlan, RunnerState, runner_step
 from companion.model.arm import build_vehicle_model
@@ -236,7 +236,7 @@ class OffboardApp:
             with ParquetFlightLog(self.out / "flight_log.parquet", LOG_COLUMNS, ("phase", "controller"),
                                   flight_metadata(self.cfg, self.mission, self.summary.controller)) as self.log:
                 async with MavLink(self.cfg.mavlink, target_system=self.cfg.target_system, clock=self.clock,
-                                   signing_key=key) as link:
+                                   signing_key=key, accept_ids=FLIGHT_MSG_IDS) as link:
                     self.vlink = VehicleLink(link, self.cfg, self.clock, self.summary, self._event, self._safety)
                     try:
                         await self._fly(self.vlink)

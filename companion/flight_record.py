@@ -174,7 +174,7 @@ def flight_json(summary: FlightSummary, link_stats=None, state_rejected: dict | 
     if link_stats is not None:
         st = link_stats
         summary.counters["mavlink"] = {"received": st.received, "bad_data": st.bad_data, "foreign": st.foreign,
-                                       "signing_rejects": st.signing_rejects, "lost": st.lost, "sent": st.sent,
+                                       "signing_rejects": st.signing_rejects, "lost": st.lost, "skipped": st.skipped, "sent": st.sent,
                                        "retries": st.retries}
     if state_rejected is not None:
         summary.counters["state_rejected"] = dict(state_rejected)

@@ -28,6 +28,12 @@ from companion.phases import FlightAborted, Phase
 #: the state messages, each asked at the control rate
 STATE_MSGS = (mavlink.MAVLINK_MSG_ID_ATTITUDE_QUATERNION, mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED,
               mavlink.MAVLINK_MSG_ID_HIGHRES_IMU)
+#: every message the flight reads (the state, the autopilot's word, the answers to its commands
+#: and parameter reads, the clock): the link files these and skips the rest unparsed
+FLIGHT_MSG_IDS = frozenset((*STATE_MSGS, mavlink.MAVLINK_MSG_ID_HEARTBEAT, mavlink.MAVLINK_MSG_ID_ATTITUDE_TARGET,
+                            mavlink.MAVLINK_MSG_ID_EXTENDED_SYS_STATE, mavlink.MAVLINK_MSG_ID_STATUSTEXT,
+                            mavlink.MAVLINK_MSG_ID_COMMAND_ACK, mavlink.MAVLINK_MSG_ID_PARAM_VALUE,
+                            mavlink.MAVLINK_MSG_ID_TIMESYNC))
 #: asyncio's epoll wait takes whole milliseconds, rounded up (selectors.EpollSelector), so a wake-up
 #: comes up to 1 ms after its deadline, plus the scheduler's delay: the stale deadline is set 1 ms
 #: + 0.5 ms early, so that stale state is declared within ``link_stale_periods`` periods

@@ -533,6 +533,16 @@ def onboard_budget_figures() -> dict:
     return out
 
 
+def onboard_quota_figures() -> dict:
+    """The companion alone in a kernel CPU quota (100 / 50 / 25 / 12 % of a core per 4 ms) on
+    real-firmware short missions, the before-arming check off and on
+    (:mod:`scripts.onboard_quota`; ``--quick``: PX4 at 100 and 25 %, and the check at 12 %).
+    Skipped, saying why, without root or the firmware."""
+    from scripts.onboard_quota import run
+
+    return run(QUICK, ROOT / "results/bench_onboard_quota")
+
+
 def physics_figures(j: Judge, frames: int = 2000) -> dict:
     """``sim-bridge physics`` per-frame cost, in process (decode, plant + arm step, sensors,
     reply encode), for the JSON backend at SITL's 1200 Hz and PX4's 250 Hz HIL rate; each of
@@ -629,6 +639,7 @@ def main(argv: list[str] | None = None) -> int:
         "log_and_sweep": log_and_sweep_figures,
         "end_to_end": lambda: e2e_figures(j),
         "onboard_budget": onboard_budget_figures,
+        "onboard_quota": onboard_quota_figures,
     }
     unknown = sorted(set(args.only or ()) - set(groups))
     if unknown:

@@ -72,6 +72,7 @@ class LinkStats:
     foreign: int = 0  # well-formed, but from another system or component: not listened to
     signing_rejects: int = 0  # unsigned, wrongly signed or replayed (with a key configured)
     lost: int = 0  # messages the autopilot sent that never arrived (gaps in its sequence numbers)
+    skipped: int = 0  # well-formed frames of messages the companion does not read, left unparsed
     sent: int = 0
     retries: int = 0
     #: TIMESYNC round trips (s) and offsets (autopilot clock - ours, s), newest last
@@ -89,8 +90,10 @@ class LinkStats:
 class MavLink:
     def __init__(self, url: str, target_system: int = 1, target_component: int = 1,
                  clock: Callable[[], float] = time.monotonic, heartbeat_hz: float = 1.0,
-                 signing_key: bytes | None = None):
+                 signing_key: bytes | None = None, accept_ids: frozenset[int] | None = None):
         self.url = url
+        #: message ids filed (None: all); the others are skipped unparsed on UDP (:meth:`_select`)
+        self.accept_ids = accept_ids
         self.target_system, self.target_component = target_system, target_component
         self.param_bytewise = False  # set from the heartbeat: how integer parameters are encoded
         self.clock = clock
@@ -218,11 +221,53 @@ class MavLink:
                 return got
             if conn.first_byte:
                 conn.auto_mavlink_version(data)
+            counted = False
+            if self.accept_ids is not None:
+                data, counted = self._select(data)
             for m in conn.mav.parse_buffer(data) or ():
                 got = True
-                self._file(m)
+                self._file(m, seq_counted=counted)
 
-    def _file(self, m) -> None:
+    def _select(self, data: bytes) -> tuple[bytes, bool]:
+        """The frames of ``data`` whose message id the companion reads (``accept_ids``), found by
+        their headers alone: a firmware streams several hundred messages a second the companion
+        never reads, and pymavlink's parse and decode of each is most of the receive path's
+        cost. The autopilot's sequence numbers are counted here, over every frame, so its
+        losses stay exact. A datagram that does not split into whole frames is handed on whole
+        (pymavlink resynchronises and counts it). Returns (bytes to parse, seq counted)."""
+        keep, seqs, skipped, i, n = [], [], 0, 0, len(data)
+        accept, sysid, compid = self.accept_ids, self.target_system, self.target_component
+        while i < n:
+            magic = data[i]
+            if magic == 0xFD and i + 10 <= n:  # MAVLink 2: 10-byte header, payload, crc, signature
+                end = i + 12 + data[i + 1] + (13 if data[i + 2] & 0x01 else 0)
+                seq, src, comp = data[i + 4], data[i + 5], data[i + 6]
+                msgid = data[i + 7] | data[i + 8] << 8 | data[i + 9] << 16
+            elif magic == 0xFE and i + 6 <= n:  # MAVLink 1: 6-byte header, payload, crc
+                end = i + 8 + data[i + 1]
+                seq, src, comp, msgid = data[i + 2], data[i + 3], data[i + 4], data[i + 5]
+            else:
+                return data, False
+            if end > n:
+                return data, False
+            if src == sysid and comp == compid:
+                seqs.append(seq)
+            if msgid in accept:
+                keep.append(data[i:end])
+            else:
+                skipped += 1
+            i = end
+        for seq in seqs:  # counted once the whole datagram split into frames
+            self._count_seq(seq)
+        self.stats.skipped += skipped
+        return b"".join(keep), True
+
+    def _count_seq(self, seq: int) -> None:
+        if self._last_seq is not None:
+            self.stats.lost += (seq - self._last_seq - 1) % 256  # the autopilot's sequence gaps
+        self._last_seq = seq
+
+    def _file(self, m, seq_counted: bool = False) -> None:
         kind = m.get_type()
         if kind == "BAD_DATA":
             self.stats.bad_data += 1
@@ -234,10 +279,8 @@ class MavLink:
             return  # only the autopilot we fly speaks to us here
         now = self.clock()
         self.stats.received += 1
-        seq = m.get_seq()
-        if self._last_seq is not None:
-            self.stats.lost += (seq - self._last_seq - 1) % 256  # the autopilot's sequence gaps
-        self._last_seq = seq
+        if not seq_counted:
+            self._count_seq(m.get_seq())
         self.latest[kind] = (now, m)
         if kind == "STATUSTEXT":
             self.statustexts.append((now, m.text))

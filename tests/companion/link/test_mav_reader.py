@@ -65,3 +65,43 @@ async def test_reader_task_ends_when_the_link_closes():
     reader = link._tasks[0]
     await asyncio.wait_for(link.__aexit__(None, None, None), 5.0)
     assert reader.done()
+
+
+async def test_reader_with_accept_ids_files_only_those_and_still_counts_every_gap():
+    """The flight's link files only the messages it reads (``accept_ids``): the rest are
+    skipped by their headers, unparsed, but their sequence numbers still count, so the losses
+    are those of the whole stream. A datagram that does not split into whole frames goes to
+    pymavlink whole."""
+    port = random.randint(44001, 47000)
+    buf = _Buf()
+    ap = mavlink.MAVLink(buf, srcSystem=1, srcComponent=1)
+    tx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    seen = []
+    want = frozenset((mavlink.MAVLINK_MSG_ID_ATTITUDE_QUATERNION, mavlink.MAVLINK_MSG_ID_HEARTBEAT))
+    async with MavLink(f"udpin:127.0.0.1:{port}", target_system=1, accept_ids=want) as link:
+        link.add_listener(lambda m, t: seen.append((m.get_type(), m.get_seq())))
+        for k in range(6):  # seq 0-11: a filed message, then one the companion does not read
+            ap.attitude_quaternion_send(k, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+            ap.attitude_send(k, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+        ap.seq = (ap.seq + 2) % 256  # seq 12, 13 never arrive
+        ap.vfr_hud_send(0.0, 0.0, 0, 0, 0.0, 0.0)  # seq 14, skipped
+        ap.heartbeat_send(2, 12, 0, 0, 4)  # seq 15
+        tx.sendto(b"".join(buf.parts[:12]), ("127.0.0.1", port))
+        tx.sendto(buf.parts[12] + buf.parts[13], ("127.0.0.1", port))
+        torn = buf.parts[0][:-3]  # a frame cut short, then a whole one
+        ap.attitude_quaternion_send(99, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)  # seq 16
+        tx.sendto(torn + buf.parts[14], ("127.0.0.1", port))
+        for _ in range(200):
+            if len(seen) >= 8:
+                break
+            await asyncio.sleep(0.01)
+        await asyncio.sleep(0.05)
+        kinds = [t for t, _ in seen]
+        assert kinds[:7] == ["ATTITUDE_QUATERNION"] * 6 + ["HEARTBEAT"]
+        assert [s for _, s in seen[:7]] == [0, 2, 4, 6, 8, 10, 15]
+        assert link.stats.skipped == 7  # six ATTITUDE and one VFR_HUD, never decoded
+        assert "ATTITUDE" not in link.latest and "VFR_HUD" not in link.latest
+        # the torn datagram went to pymavlink whole: counted as bad data, its frames' sequence
+        # numbers not guessed from a split that failed
+        assert link.stats.bad_data >= 1 and link.stats.lost == 2
+    tx.close()
