@@ -11,7 +11,14 @@ import pytest
 
 from aerial_common.yamlio import ConfigError
 from companion.app_config import load_companion_config
-from companion.headroom import BudgetParams, ProbeMemory, available_cpu_share, judge, probe_done, probe_step
+from companion.headroom import (
+    BudgetParams,
+    ProbeMemory,
+    available_cpu_share,
+    judge,
+    probe_done,
+    probe_step,
+)
 
 ROOT = Path(__file__).resolve().parents[2]
 
