@@ -74,12 +74,20 @@ class ErrorByte:
 
     @staticmethod
     def decode(b: int) -> ErrorByte:
-        low = b & 0x7F
-        try:
-            code = StatusError(low)
-        except ValueError:
-            code = StatusError.RESULT_FAIL  # undefined code: treat as a failed result
-        return ErrorByte(code=code, alert=bool(b & ALERT_BIT))
+        return _ERROR_BYTES[b & 0xFF]
+
+
+def _decode_error_byte(b: int) -> ErrorByte:
+    low = b & 0x7F
+    try:
+        code = StatusError(low)
+    except ValueError:
+        code = StatusError.RESULT_FAIL  # undefined code: treat as a failed result
+    return ErrorByte(code=code, alert=bool(b & ALERT_BIT))
+
+
+#: every error byte decoded once (an enum lookup per status packet was a tenth of the bus's cost)
+_ERROR_BYTES = tuple(_decode_error_byte(b) for b in range(256))
 
 
 def _make_crc_table() -> tuple[int, ...]:

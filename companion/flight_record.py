@@ -48,14 +48,22 @@ def log_row(meas, tm: float, phase: str, controller: str, ref: Reference, out, t
         ctrl = [*z3, 0.0, *z3]
         dis, nn, wn = z3, [0.0] * 6, 0.0
     else:
-        ctrl = [*out.rpy_desired_rad, out.thrust_n, *out.torque_frd_nm]
-        dis = out.coupling.torque_frd_nm if out.coupling is not None else z3
-        nn, wn = out.nn_output, float(np.max(out.nn_weight_norm))
-    return [meas.t_s, tm, phase, controller, *meas.pos_ned_m, *meas.vel_ned_m_s, *meas.rpy_rad,
-            *meas.rates_frd_rad_s, *ref.pos_ned_m, *ctrl, thrust_norm, *rates_sp, *dis, *nn, wn, *q_rad,
-            *goal_q, hover_norm, saturation, period_ms, compute_ms, *tq_gain, *tq_real_nm, *asked_nm,
-            *(ap_state.integ if ap_state is not None else ZERO3),
-            *(ap_state.angle_err_rad if ap_state is not None else ZERO3), *excitation_nm, t_sent_mono_s]
+        ctrl = [*_floats(out.rpy_desired_rad), out.thrust_n, *_floats(out.torque_frd_nm)]
+        dis = _floats(out.coupling.torque_frd_nm) if out.coupling is not None else z3
+        nn, wn = _floats(out.nn_output), float(np.max(out.nn_weight_norm))
+    # vectors as Python floats (ndarray.tolist): the same values, a third of the cost of
+    # unpacking numpy scalars here and in the writer's conversion
+    return [meas.t_s, tm, phase, controller, *meas.pos_ned_m.tolist(), *meas.vel_ned_m_s.tolist(),
+            *meas.rpy_rad.tolist(), *meas.rates_frd_rad_s.tolist(), *_floats(ref.pos_ned_m), *ctrl, thrust_norm,
+            *_floats(rates_sp), *dis, *nn, wn, *_floats(q_rad), *_floats(goal_q), hover_norm, saturation, period_ms,
+            compute_ms, *_floats(tq_gain), *_floats(tq_real_nm), *_floats(asked_nm),
+            *(_floats(ap_state.integ) if ap_state is not None else ZERO3),
+            *(_floats(ap_state.angle_err_rad) if ap_state is not None else ZERO3), *_floats(excitation_nm),
+            t_sent_mono_s]
+
+
+def _floats(v) -> list | tuple:
+    return v.tolist() if isinstance(v, np.ndarray) else v
 
 
 @dataclass

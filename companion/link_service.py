@@ -86,6 +86,11 @@ class VehicleLink:
         self._stale_said_t = -math.inf
         link.add_listener(self._on_message)
         link.add_listener(self.assembler.on_message)
+        #: set when the assembler takes a new attitude (a new state): what :meth:`wait_state`
+        #: waits on, so the loop wakes once a state, not once a message
+        self.fresh = asyncio.Event()
+        self._updates_seen = self.assembler.updates
+        link.add_listener(self._after_state)
 
     # ------------------------------------------------------------------ the autopilot's word
     def _on_message(self, m, t: float) -> None:
@@ -93,6 +98,11 @@ class VehicleLink:
             self.hb_t = t
             self.custom_mode = m.custom_mode
             self.armed = bool(m.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
+
+    def _after_state(self, m, t: float) -> None:
+        if self.assembler.updates != self._updates_seen:
+            self._updates_seen = self.assembler.updates
+            self.fresh.set()
 
     def in_control_mode(self) -> bool:
         """PX4 OFFBOARD, ArduCopter GUIDED_NOGPS: the companion's setpoints fly."""
@@ -211,7 +221,7 @@ class VehicleLink:
         ``link_stale_periods`` periods without state nothing is sent (there is nothing fresh to
         compute it from). Before the flight, :class:`FlightAborted` after
         ``NO_STATE_BEFORE_FLIGHT_S`` without any."""
-        sf, assembler, link, summary = self.cfg.safety, self.assembler, self.link, self.summary
+        sf, assembler, summary = self.cfg.safety, self.assembler, self.summary
         rate = self.deadline_clock_rate()
         period_s = self.period_local_s(rate)
         stale_s = max(sf.link_stale_periods * period_s - WAKE_MARGIN_S, 0.5 * sf.link_stale_periods * period_s)
@@ -246,11 +256,11 @@ class VehicleLink:
                 # waits for one before it produces the next state
                 t_nudge = now
                 self.send_idle(0.0)
-            link.new_message.clear()
+            self.fresh.clear()
             # wake at the next deadline (stale, lost) or in 50 ms, whichever is first
             due = [last + stale_s - now] if not stale_said else []
             due.append(max(last, t_wait) + sf.link_lost_s - now)
-            await wait_event(link.new_message, max(0.0005, min([0.05, *due])))
+            await wait_event(self.fresh, max(0.0005, min([0.05, *due])))
         return "fresh"
 
     async def after_link_loss(self, why: str = "link lost") -> tuple[str, bool]:

@@ -172,7 +172,7 @@ class Saturation(enum.IntFlag):
     THRUST_HIGH = 32
 
 
-_RATE_BITS = (Saturation.ROLL_RATE, Saturation.PITCH_RATE, Saturation.YAW_RATE)
+_RATE_BIT_VALUES = (Saturation.ROLL_RATE.value, Saturation.PITCH_RATE.value, Saturation.YAW_RATE.value)
 
 
 def _thrust_limited(thrust_norm: float, s: SafetyConfig) -> tuple[float, Saturation]:
@@ -187,20 +187,21 @@ def saturate_rates(rates_sp: np.ndarray, thrust_norm: float, rpy_rad: np.ndarray
                    ) -> tuple[np.ndarray, float, Saturation]:
     """Body rates (3,) FRD rad/s + normalised thrust within the limits; returns (rates, thrust,
     the limits hit)."""
-    r = np.array(rates_sp, dtype=float)
-    tilt = tilt_rad(rpy_rad)
-    sat = Saturation.NONE
-    if tilt > s.max_tilt_rad:
+    # on Python floats, the bits as an int, one flag built at the end: numpy scalar indexing and
+    # flag arithmetic were most of this function's cost, once a cycle
+    r = np.asarray(rates_sp, dtype=float).tolist()
+    sat = 0
+    if tilt_rad(rpy_rad) > s.max_tilt_rad:
         # past the envelope the controller's roll and pitch rates are not trusted: level
-        r[0], r[1] = -LEVELLING_GAIN_1_S * rpy_rad[0], -LEVELLING_GAIN_1_S * rpy_rad[1]
-        sat |= Saturation.TILT
-    for i, bit in enumerate(_RATE_BITS):
+        r[0], r[1] = -LEVELLING_GAIN_1_S * float(rpy_rad[0]), -LEVELLING_GAIN_1_S * float(rpy_rad[1])
+        sat |= Saturation.TILT.value
+    for i, bit in enumerate(_RATE_BIT_VALUES):
         lim = s.max_rates_frd_rad_s[i]
         if abs(r[i]) > lim:
             r[i] = math.copysign(lim, r[i])
             sat |= bit
     t, t_sat = _thrust_limited(thrust_norm, s)
-    return r, t, sat | t_sat
+    return np.array(r), t, Saturation(sat) | t_sat
 
 
 def saturate_attitude(q_sp_wxyz: np.ndarray, thrust_norm: float, s: SafetyConfig

@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import argparse
 import asyncio
+import contextlib
 import json
 import os
 import re
@@ -52,7 +53,8 @@ def fly_row(fw: str, share: float, checked: bool, out: Path, fw_dir: Path, insta
     fly_args = ("--budget", "on", "--fallback-rate-hz", str(FALLBACK_HZ)) if checked else ("--budget", "off")
     spec = FlightSpec(fw, ROOT / "configs/vehicles" / VEHICLE[fw], "annb", MISSION, out, fw_dir, instance,
                       companion_cpu_share=None if share >= 1.0 else share, fly_args=fly_args, timeout_s=400.0)
-    rc = asyncio.run(fly(spec))
+    with contextlib.redirect_stdout(sys.stderr):  # the runner's progress; stdout is the JSON
+        rc = asyncio.run(fly(spec))
     row = {"firmware": FW_NAME[fw], "share_pct": round(share * 100), "check": "on" if checked else "off",
            "companion_exit": rc}
     try:
@@ -95,9 +97,9 @@ def _cells(r: dict) -> list[str]:
     dash = "-"
     return [r["firmware"], str(r["share_pct"]), r["check"], dash if r["check"] == "off" else _decided(r),
             str(r["loop_rate_hz"]) if flown else dash,
-            f"{r['period_ms_p99']} / {r['period_ms_max']}" if flown else dash,
+            f"{r['period_ms_p99']:.1f} / {r['period_ms_max']:.1f}" if flown else dash,
             f"{r['stale_cycles']} ({r['stale_pct']} %)" if flown and r["stale_pct"] is not None else dash,
-            f"{r['compute_ms_p50']} / {r['compute_ms_p99']}" if flown else dash,
+            f"{r['compute_ms_p50']:.2f} / {r['compute_ms_p99']:.2f}" if flown else dash,
             str(r["cpu_share_mission"]) if flown else dash,
             f"{r['x_mm']} / {r['y_mm']}" if r["x_mm"] is not None else dash, r["outcome"].split(":")[0]]
 
@@ -105,8 +107,8 @@ def _cells(r: dict) -> list[str]:
 def _decided(r: dict) -> str:
     h = r.get("headroom") or []
     if r["outcome"].startswith("refused"):
-        said = ", ".join(f"{v['configured_rate_hz']:g} Hz needs {100 * v['cpu_share']:.0f} % of "
-                         f"{100 * v['available_share']:.0f} %" for v in h)
+        said = "; ".join(f"{v['configured_rate_hz']:g} Hz: ran {v['rate_hz']:.0f} Hz on {100 * v['cpu_share']:.0f} % "
+                         f"of {100 * v['available_share']:.0f} %" for v in h)
         return f"refused ({said})"
     if r.get("control_rate_hz") and len(h) > 1:
         return f"fell back to {r['control_rate_hz']:g} Hz"
