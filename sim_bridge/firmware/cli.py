@@ -50,6 +50,10 @@ def add_firmware_parser(sub) -> None:
     p.add_argument("--companion-cpu", type=float, default=None, metavar="PCT",
                    help="the companion alone inside a kernel CPU quota of PCT %% of one core per 4 ms (cgroup CFS "
                         "bandwidth; needs root): a slower onboard computer, the firmware and the physics outside it")
+    p.add_argument("--budget", choices=("on", "off"), default=None,
+                   help="`companion fly --budget`: its before-arming check that the loop fits the computer")
+    p.add_argument("--fallback-rate-hz", type=float, default=None, metavar="HZ",
+                   help="`companion fly --fallback-rate-hz`: the rate it flies when the configured one does not fit")
     p.add_argument("--hold", type=float, default=8.0,
                    help="simulated s the pilot watches after the fault before landing what still flies (default 8)")
     p.set_defaults(func=_run)
@@ -141,7 +145,10 @@ def _run(args: argparse.Namespace) -> int:
                           physics_args=() if args.sensor_seed is None else ("--sensor-seed", str(args.sensor_seed)),
                           fault=fault, link=args.link, serial_baud=args.baud,
                           signing_key=Path(args.signing_key) if args.signing_key else None,
-                          companion_cpu_share=None if args.companion_cpu is None else args.companion_cpu / 100.0)
+                          companion_cpu_share=None if args.companion_cpu is None else args.companion_cpu / 100.0,
+                          fly_args=(*(("--budget", args.budget) if args.budget else ()),
+                                    *(("--fallback-rate-hz", f"{args.fallback_rate_hz:g}")
+                                      if args.fallback_rate_hz is not None else ())))
         return asyncio.run(fly(spec))
     except FirmwareError as exc:
         print(f"error: {exc}", file=sys.stderr)

@@ -1,0 +1,73 @@
+"""The companion in a slower computer's CPU on real PX4 SITL: alone inside a kernel CPU quota
+(``sim-bridge firmware-flight --companion-cpu PCT``), with its before-arming check on and the
+onboard configs' 125 Hz fallback. In 12 % of a core neither 250 nor 125 Hz fits and it refuses
+before arming, naming what it measured; in 45 % the 250 Hz loop does not fit (it needs about
+40 % of a core on this machine, 80 % of 45 % is 36 %) and the 125 Hz one does (20-25 %), which it
+flies and holds. The full table, both firmwares and the loop without the check:
+``python -m scripts.onboard_quota`` (docs/performance.md)."""
+
+from __future__ import annotations
+
+import csv
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from sim_bridge.firmware.cpu_quota import available
+from tests.sim_bridge.firmware.test_real_firmware import FW, MISSION, ROOT, _need
+
+pytestmark = [pytest.mark.sitl, pytest.mark.firmware,
+              pytest.mark.skipif(available() is not None, reason=f"no CPU quota here: {available()}")]
+#: m; the 125 Hz fallback's X / Y RMSE bound (the onboard budget's target: 2 cm)
+FALLBACK_XY_M = 0.02
+
+
+def _quota_flight(tmp_path: Path, pct: float, instance: int) -> tuple[subprocess.CompletedProcess, Path]:
+    _need("px4")
+    out = tmp_path / f"q{pct:g}"
+    cmd = [str(Path(sys.executable).parent / "sim-bridge"), "firmware-flight", "px4",
+           str(ROOT / "configs/vehicles/paper_quad.yaml"), "annb", str(MISSION), str(out), "--firmware-dir", str(FW),
+           "--instance", str(instance), "--timeout", "400", "--companion-cpu", f"{pct:g}", "--budget", "on",
+           "--fallback-rate-hz", "125"]
+    return subprocess.run(cmd, capture_output=True, text=True, timeout=500, cwd=ROOT), out
+
+
+def test_in_12_percent_of_a_core_the_companion_refuses_before_arming(tmp_path):
+    from companion.fly_cli import FlyExit
+
+    r, out = _quota_flight(tmp_path, 12, instance=5)
+    tail = "\n".join((r.stdout + r.stderr).splitlines()[-20:])
+    flight = json.loads((out / "flight" / "flight.json").read_text())
+    assert flight["outcome"].startswith("refused before arming: the control loop does not fit this computer"), tail
+    assert "at 125 Hz" in flight["outcome"] and "12 % of a core available" in flight["outcome"], flight["outcome"]
+    assert r.returncode == FlyExit.REFUSED, tail
+    rates = [h["configured_rate_hz"] for h in flight["headroom"]]
+    assert rates == [250, 125] and not any(h["fits"] for h in flight["headroom"]), flight["headroom"]
+    for h in flight["headroom"]:  # judged by its own rule on what it measured
+        assert h["available_share"] < 0.2
+        assert h["rate_hz"] < 0.95 * h["configured_rate_hz"] or h["cpu_share"] > h["max_load"] * h["available_share"]
+    assert flight["mission_start_autopilot_s"] is None and flight["cycles"] == 0
+    with open(out / "truth.csv") as f:  # never left the ground: the vehicle was not armed
+        z = [float(row["z_ned_m"]) for row in csv.DictReader(f)]
+    up = z[0] - min(z)  # NED: up is z falling
+    assert up < 0.05, up
+    rec = json.loads((out / "firmware_flight.json").read_text())
+    assert rec["cpu_quota"]["throttled_periods"] > 0 and rec["cpu_quota"]["period_us"] > 4000  # 1 ms in 8.3 ms
+
+
+def test_in_45_percent_of_a_core_the_companion_flies_its_125_hz_fallback_and_holds(tmp_path):
+    r, out = _quota_flight(tmp_path, 45, instance=5)
+    tail = "\n".join((r.stdout + r.stderr).splitlines()[-20:])
+    assert r.returncode == 0, tail
+    flight = json.loads((out / "flight" / "flight.json").read_text())
+    first, second = flight["headroom"]
+    assert first["configured_rate_hz"] == 250 and not first["fits"], flight["headroom"]
+    assert second["configured_rate_hz"] == 125 and second["fits"], flight["headroom"]
+    assert flight["control_rate_hz"] == 125 and flight["outcome"] == "landed and disarmed"
+    assert 118 <= flight["loop_rate_hz_mean"] <= 126, flight["loop_rate_hz_mean"]
+    assert flight["stale_cycles"] <= 0.005 * flight["cycles"], flight["stale_cycles"]
+    m = json.loads((out / "flight" / "results.json").read_text())["controllers"]["annb"]["metrics"]["arm_motion"]
+    assert m["x"]["rmse"] <= FALLBACK_XY_M and m["y"]["rmse"] <= FALLBACK_XY_M, (m["x"], m["y"])
