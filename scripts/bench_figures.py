@@ -500,15 +500,35 @@ def e2e_figures(j: Judge) -> dict:
     f = r["flight"]
     rate = f["loop_rate_hz_mean"] or 250.0
     share = f["cpu_share_mission"]
-    return {"outcome": f["outcome"], "loop_rate_hz": f["loop_rate_hz_mean"],
-            "wall_period_ms_p50": f["wall_period_ms_p50"], "wall_period_ms_p99": f["wall_period_ms_p99"],
-            "wall_jitter_ms_p99": f["wall_jitter_ms_p99"],
-            "compute_p50": j.cost("companion_compute_p50", f["compute_ms_p50"] * 1e3, "numpy_matmul3", 500),
-            "compute_ms_p99": f["compute_ms_p99"],
-            "cpu_share_mission": share,
-            "cpu_per_cycle": j.cost("companion_cpu_per_cycle", share * 1e6 / rate, "numpy_matmul3", 0.15e6 / 250),
-            "cpu_share_companion_run": r["cpu_share_companion_run"], "cpu_share_bridge_run": r["cpu_share_bridge_run"],
-            "wall_s": r["wall_s"], "targets": {"loop_rate_hz_min": 200, "jitter_ms_p99_max": 2.0}}
+    out = {"outcome": f["outcome"], "loop_rate_hz": f["loop_rate_hz_mean"],
+           "wall_period_ms_p50": f["wall_period_ms_p50"], "wall_period_ms_p99": f["wall_period_ms_p99"],
+           "wall_jitter_ms_p99": f["wall_jitter_ms_p99"],
+           "compute_p50": j.cost("companion_compute_p50", f["compute_ms_p50"] * 1e3, "numpy_matmul3", 300),
+           "compute_ms_p99": f["compute_ms_p99"],
+           "cpu_share_mission": share,
+           "cpu_per_cycle": j.cost("companion_cpu_per_cycle", share * 1e6 / rate, "numpy_matmul3", 0.15e6 / 250),
+           "cpu_share_companion_run": r["cpu_share_companion_run"], "cpu_share_bridge_run": r["cpu_share_bridge_run"],
+           "wall_s": r["wall_s"], "targets": {"loop_rate_hz_min": 200, "jitter_ms_p99_max": 2.0}}
+    if not (out["compute_p50"]["met"] and out["cpu_per_cycle"]["met"]) and not QUICK:
+        out["where_the_time_goes"] = where_the_time_goes()
+    return out
+
+
+def where_the_time_goes(top: int = 10) -> dict:
+    """A missed compute or CPU target says where the cycle's time goes: ``scripts/cycle_profile``
+    (each piece of the cycle timed in flight), its pieces by their share of the cycle's time."""
+    import subprocess
+
+    p = subprocess.run([sys.executable, "-m", "scripts.cycle_profile"], capture_output=True, text=True, cwd=ROOT,
+                       timeout=600)
+    if p.returncode != 0:
+        return {"error": p.stderr.strip().splitlines()[-1:] or [f"exit {p.returncode}"]}
+    prof = json.loads(p.stdout)
+    pieces = prof["pieces_in_flight"]
+    cycles = max(1, prof["flight"]["cycles"])
+    per_cycle = {k: v["mean_us"] * v["calls"] / cycles for k, v in pieces.items()}
+    return {"flight": prof["flight"],
+            "us_per_cycle": {k: round(v, 1) for k, v in sorted(per_cycle.items(), key=lambda kv: -kv[1])[:top]}}
 
 
 def onboard_budget_figures() -> dict:

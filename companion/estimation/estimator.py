@@ -71,13 +71,14 @@ def joint_observer_step(joint: np.ndarray, q_meas_rad: np.ndarray, bandwidth_rad
     w = bandwidth_rad_s
     n = max(1, math.ceil(dt_s * w / 0.2 - 1e-9))
     h = dt_s / n
-    q, dq, ddq = joint
+    # one step as matrices on the (3, n) state: x_p = A x, then x = x_p + L (q_meas - x_p[0])
+    A = np.array(((1.0, h, 0.5 * h * h), (0.0, 1.0, h), (0.0, 0.0, 1.0)))
+    L = np.array(((3.0 * w * h,), (3.0 * w * w * h,), (w * w * w * h,)))
+    x = joint
     for _ in range(n):
-        q_p = q + dq * h + 0.5 * ddq * h * h
-        dq_p = dq + ddq * h
-        e = q_meas_rad - q_p
-        q, dq, ddq = q_p + 3.0 * w * h * e, dq_p + 3.0 * w * w * h * e, ddq + w * w * w * h * e
-    return np.stack((q, dq, ddq))
+        x_p = A @ x
+        x = x_p + L * (q_meas_rad - x_p[0])
+    return x
 
 
 def estimate(vm: VehicleMeasurement, jm: JointMeasurement, p: EstimatorParams,
