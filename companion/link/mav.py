@@ -25,9 +25,13 @@ os.environ.setdefault("MAVLINK20", "1")  # MAVLink 2 framing, before pymavlink i
 from pymavlink import mavutil  # noqa: E402
 from pymavlink.dialects.v20 import common as mavlink  # noqa: E402
 
+from companion.link.framing import split  # noqa: E402
+
 log = logging.getLogger(__name__)
 
 COMPANION_COMPID = mavlink.MAV_COMP_ID_ONBOARD_COMPUTER  # 191
+#: bytes read from a serial or TCP stream at a time (a UART at 921600 baud brings ~370 in 4 ms)
+STREAM_READ_BYTES = 4096
 
 
 _INT_TYPES = {mavlink.MAV_PARAM_TYPE_UINT8: "<B", mavlink.MAV_PARAM_TYPE_INT8: "<b",
@@ -92,8 +96,10 @@ class MavLink:
                  clock: Callable[[], float] = time.monotonic, heartbeat_hz: float = 1.0,
                  signing_key: bytes | None = None, accept_ids: frozenset[int] | None = None):
         self.url = url
-        #: message ids filed (None: all); the others are skipped unparsed on UDP (:meth:`_select`)
+        #: message ids filed (None: all); the others are skipped unparsed (:meth:`_drain`)
         self.accept_ids = accept_ids
+        self._rx = bytearray()  # a stream's bytes not yet split into frames
+        self._crc_table: dict[int, int] | None = None
         self.target_system, self.target_component = target_system, target_component
         self.param_bytewise = False  # set from the heartbeat: how integer parameters are encoded
         self.clock = clock
@@ -190,30 +196,18 @@ class MavLink:
     def _drain(self) -> bool:
         """File every message the link has ready; True if there was any.
 
-        UDP (the SITL and companion-computer case): each datagram parsed whole with
-        ``parse_buffer``, past mavutil's per-message bookkeeping (its message tables, a copy of
-        every instanced message, loss counts the companion keeps itself): that bookkeeping
-        was a third of the receive path's cost. Other links go through ``recv_msg``."""
+        The bytes (a UDP datagram, or what a serial or TCP stream has ready) are split into
+        frames by :mod:`companion.link.framing` and only the frames of ``accept_ids`` go to
+        pymavlink's parser, past mavutil's per-message bookkeeping (its message tables, a copy
+        of every instanced message, loss counts the companion keeps itself; a third of the
+        receive path's cost) and its reads of a few bytes at a time on a stream. A datagram's
+        incomplete tail is noise; a stream's waits for the next read."""
         conn = self.conn
-        if isinstance(conn, mavutil.mavudp):
-            return self._drain_datagrams(conn)
+        udp = isinstance(conn, mavutil.mavudp)
         got = False
         while True:
             try:
-                m = self.conn.recv_msg()
-            except (OSError, ConnectionError) as exc:
-                log.warning("mavlink read: %s", exc)
-                return got
-            if m is None:
-                return got
-            got = True
-            self._file(m)
-
-    def _drain_datagrams(self, conn) -> bool:
-        got = False
-        while True:
-            try:
-                data = conn.recv()  # one datagram; also what mavutil needs to reply on udpin
+                data = conn.recv() if udp else conn.recv(STREAM_READ_BYTES)
             except (OSError, ConnectionError) as exc:
                 log.warning("mavlink read: %s", exc)
                 return got
@@ -221,53 +215,39 @@ class MavLink:
                 return got
             if conn.first_byte:
                 conn.auto_mavlink_version(data)
-            counted = False
-            if self.accept_ids is not None:
-                data, counted = self._select(data)
-            for m in conn.mav.parse_buffer(data) or ():
+            if udp:
+                buf = data
+            else:
+                self._rx += data
+                buf = self._rx
+            sp = split(buf, self.accept_ids, self._crc_extra(), (self.target_system, self.target_component))
+            if udp and sp.consumed < len(buf):
+                sp.bad += 1  # a datagram ends with its last frame
+            if not udp:
+                del self._rx[:sp.consumed]
+            for seq in sp.seqs:
+                self._count_seq(seq)
+            self.stats.skipped += sp.skipped
+            self.stats.bad_data += sp.bad
+            for m in conn.mav.parse_buffer(b"".join(sp.frames)) or ():
                 got = True
-                self._file(m, seq_counted=counted)
+                self._file(m)
 
-    def _select(self, data: bytes) -> tuple[bytes, bool]:
-        """The frames of ``data`` whose message id the companion reads (``accept_ids``), found by
-        their headers alone: a firmware streams several hundred messages a second the companion
-        never reads, and pymavlink's parse and decode of each is most of the receive path's
-        cost. The autopilot's sequence numbers are counted here, over every frame, so its
-        losses stay exact. A datagram that does not split into whole frames is handed on whole
-        (pymavlink resynchronises and counts it). Returns (bytes to parse, seq counted)."""
-        keep, seqs, skipped, i, n = [], [], 0, 0, len(data)
-        accept, sysid, compid = self.accept_ids, self.target_system, self.target_component
-        while i < n:
-            magic = data[i]
-            if magic == 0xFD and i + 10 <= n:  # MAVLink 2: 10-byte header, payload, crc, signature
-                end = i + 12 + data[i + 1] + (13 if data[i + 2] & 0x01 else 0)
-                seq, src, comp = data[i + 4], data[i + 5], data[i + 6]
-                msgid = data[i + 7] | data[i + 8] << 8 | data[i + 9] << 16
-            elif magic == 0xFE and i + 6 <= n:  # MAVLink 1: 6-byte header, payload, crc
-                end = i + 8 + data[i + 1]
-                seq, src, comp, msgid = data[i + 2], data[i + 3], data[i + 4], data[i + 5]
-            else:
-                return data, False
-            if end > n:
-                return data, False
-            if src == sysid and comp == compid:
-                seqs.append(seq)
-            if msgid in accept:
-                keep.append(data[i:end])
-            else:
-                skipped += 1
-            i = end
-        for seq in seqs:  # counted once the whole datagram split into frames
-            self._count_seq(seq)
-        self.stats.skipped += skipped
-        return b"".join(keep), True
+    def _crc_extra(self) -> dict[int, int]:
+        """CRC_EXTRA per message id of the dialect the connection parses (mavutil's: all)."""
+        if self._crc_table is None:
+            import sys
+
+            mav_map = sys.modules[type(self.conn.mav).__module__].mavlink_map
+            self._crc_table = {mid: cls.crc_extra for mid, cls in mav_map.items()}
+        return self._crc_table
 
     def _count_seq(self, seq: int) -> None:
         if self._last_seq is not None:
             self.stats.lost += (seq - self._last_seq - 1) % 256  # the autopilot's sequence gaps
         self._last_seq = seq
 
-    def _file(self, m, seq_counted: bool = False) -> None:
+    def _file(self, m) -> None:
         kind = m.get_type()
         if kind == "BAD_DATA":
             self.stats.bad_data += 1
@@ -279,8 +259,6 @@ class MavLink:
             return  # only the autopilot we fly speaks to us here
         now = self.clock()
         self.stats.received += 1
-        if not seq_counted:
-            self._count_seq(m.get_seq())
         self.latest[kind] = (now, m)
         if kind == "STATUSTEXT":
             self.statustexts.append((now, m.text))

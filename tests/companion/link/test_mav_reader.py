@@ -70,8 +70,7 @@ async def test_reader_task_ends_when_the_link_closes():
 async def test_reader_with_accept_ids_files_only_those_and_still_counts_every_gap():
     """The flight's link files only the messages it reads (``accept_ids``): the rest are
     skipped by their headers, unparsed, but their sequence numbers still count, so the losses
-    are those of the whole stream. A datagram that does not split into whole frames goes to
-    pymavlink whole."""
+    are those of the whole stream. A torn frame is noise, and the frame after it is found."""
     port = random.randint(44001, 47000)
     buf = _Buf()
     ap = mavlink.MAVLink(buf, srcSystem=1, srcComponent=1)
@@ -101,7 +100,8 @@ async def test_reader_with_accept_ids_files_only_those_and_still_counts_every_ga
         assert [s for _, s in seen[:7]] == [0, 2, 4, 6, 8, 10, 15]
         assert link.stats.skipped == 7  # six ATTITUDE and one VFR_HUD, never decoded
         assert "ATTITUDE" not in link.latest and "VFR_HUD" not in link.latest
-        # the torn datagram went to pymavlink whole: counted as bad data, its frames' sequence
-        # numbers not guessed from a split that failed
+        # the torn frame is noise (its checksum fails over the bytes it claims); the search goes
+        # on past its start and finds the whole frame after it
+        assert link.latest["ATTITUDE_QUATERNION"][1].time_boot_ms == 99
         assert link.stats.bad_data >= 1 and link.stats.lost == 2
     tx.close()

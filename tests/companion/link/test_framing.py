@@ -1,0 +1,105 @@
+"""companion/link/framing.py against pymavlink's own encoder and parser: a stream of real
+frames, cut at random points and with noise between, splits into exactly the frames sent."""
+
+from __future__ import annotations
+
+import os
+import random
+
+os.environ.setdefault("MAVLINK20", "1")
+from pymavlink.dialects.v20 import ardupilotmega as mavlink  # noqa: E402
+
+from companion.link.framing import split  # noqa: E402
+
+CRC = {mid: cls.crc_extra for mid, cls in mavlink.mavlink_map.items()}
+
+
+class _Buf:
+    def __init__(self):
+        self.parts: list[bytes] = []
+
+    def write(self, b):
+        self.parts.append(bytes(b))
+
+
+def _frames(n: int, seed: int = 3, signed: bool = False) -> tuple[list[bytes], list[int]]:
+    buf = _Buf()
+    ap = mavlink.MAVLink(buf, srcSystem=1, srcComponent=1)
+    if signed:
+        ap.signing.secret_key = bytes(range(32))
+        ap.signing.link_id = 1
+        ap.signing.sign_outgoing = True
+    rng = random.Random(seed)
+    kinds = []
+    for k in range(n):
+        c = rng.randrange(4)
+        if c == 0:
+            ap.attitude_quaternion_send(k, 1.0, 0.0, 0.0, 0.0, rng.random(), 0.0, 0.0)
+        elif c == 1:
+            ap.local_position_ned_send(k, rng.random(), 0.0, 0.0, 0.0, 0.0, 0.0)
+        elif c == 2:
+            ap.attitude_send(k, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+        else:
+            ap.statustext_send(6, b"x" * rng.randrange(1, 50))
+        kinds.append(c)
+    return buf.parts, kinds
+
+
+ACCEPT = frozenset((mavlink.MAVLINK_MSG_ID_ATTITUDE_QUATERNION, mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED,
+                    mavlink.MAVLINK_MSG_ID_STATUSTEXT))
+
+
+def _stream(parts: list[bytes], noise: bool, seed: int) -> list[bytes]:
+    rng = random.Random(seed)
+    data = b"".join(p + (bytes(rng.randrange(256) for _ in range(rng.randrange(0, 9))) if noise else b"")
+                    for p in parts)
+    cuts = sorted(rng.sample(range(1, len(data)), 60))
+    return [data[a:b] for a, b in zip([0, *cuts], [*cuts, len(data)])]
+
+
+def _split_stream(chunks: list[bytes]):
+    rx, frames, seqs, skipped = bytearray(), [], [], 0
+    for c in chunks:
+        rx += c
+        sp = split(rx, ACCEPT, CRC, (1, 1))
+        del rx[:sp.consumed]
+        frames += sp.frames
+        seqs += sp.seqs
+        skipped += sp.skipped
+    return frames, seqs, skipped, rx
+
+
+def test_a_stream_cut_anywhere_splits_into_the_frames_sent():
+    parts, kinds = _frames(300)
+    frames, seqs, skipped, rest = _split_stream(_stream(parts, noise=False, seed=1))
+    assert frames == [p for p, k in zip(parts, kinds) if k != 2]
+    assert seqs == [k % 256 for k in range(300)]  # every frame's sequence number, in order
+    assert skipped == kinds.count(2) and not rest
+
+
+def test_noise_between_frames_is_passed_over_and_every_frame_still_found():
+    parts, kinds = _frames(300, seed=5)
+    # a stream goes on: the zeros after the last frame stand for what comes next, which ends a
+    # false header the noise began near the end (it waits for the bytes its length claims)
+    frames, seqs, skipped, _ = _split_stream([*_stream(parts, noise=True, seed=2), bytes(300)])
+    assert frames == [p for p, k in zip(parts, kinds) if k != 2]
+    assert seqs == [k % 256 for k in range(300)]
+
+
+def test_signed_frames_carry_their_signature_and_pymavlink_verifies_them():
+    parts, kinds = _frames(40, signed=True)
+    sp = split(b"".join(parts), ACCEPT, CRC, (1, 1))
+    assert sp.frames == [p for p, k in zip(parts, kinds) if k != 2] and sp.consumed == len(b"".join(parts))
+    rx = mavlink.MAVLink(None, 255, 191)
+    rx.signing.secret_key = bytes(range(32))
+    got = rx.parse_buffer(b"".join(sp.frames)) or []
+    assert [m.get_type() for m in got] == [("ATTITUDE_QUATERNION", "LOCAL_POSITION_NED", None, "STATUSTEXT")[k]
+                                           for k in kinds if k != 2]
+
+
+def test_a_frame_with_a_wrong_checksum_is_noise():
+    parts, _ = _frames(3)
+    bad = bytearray(parts[1])
+    bad[-1] ^= 0xFF
+    sp = split(parts[0] + bytes(bad) + parts[2], None, CRC, (1, 1))
+    assert sp.frames == [parts[0], parts[2]] and sp.bad >= 1 and sp.seqs == [0, 2]
