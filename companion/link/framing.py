@@ -56,11 +56,13 @@ def _next_magic(buf, i: int) -> int:
 
 
 def split(buf: bytes | bytearray, accept: frozenset[int] | None, crc_extra: dict[int, int],
-          target: tuple[int, int]) -> Split:
+          target: tuple[int, int], final: bool = False) -> Split:
     """The frames of ``buf``. ``accept``: the message ids to hand on (None: all); ``crc_extra``:
     the CRC_EXTRA of each message id the dialect knows; ``target``: (system, component) whose
-    sequence numbers count. A frame whose checksum fails, or of an id the dialect does not
-    know, is noise: the search goes on one byte after its start."""
+    sequence numbers count; ``final``: no more bytes follow (a datagram), so a frame cut short
+    is noise, not one to wait for. A frame whose checksum fails is noise: the search goes on
+    one byte after its start. A frame of an id the dialect does not know cannot be checked and
+    is taken by its length, as pymavlink takes it (firmwares send messages of newer dialects)."""
     out, n, i = Split(), len(buf), 0
     view = memoryview(buf)
     while i < n:
@@ -74,6 +76,9 @@ def split(buf: bytes | bytearray, accept: frozenset[int] | None, crc_extra: dict
         i = j
         if buf[i] == V2_MAGIC:
             if i + V2_HEADER > n:
+                if final:
+                    out.bad += 1
+                    i = n
                 break
             plen, hdr = buf[i + 1], i + V2_HEADER
             end = hdr + plen + 2 + (SIGNATURE_LEN if buf[i + 2] & IFLAG_SIGNED else 0)
@@ -81,16 +86,23 @@ def split(buf: bytes | bytearray, accept: frozenset[int] | None, crc_extra: dict
             msgid = buf[i + 7] | buf[i + 8] << 8 | buf[i + 9] << 16
         else:
             if i + V1_HEADER > n:
+                if final:
+                    out.bad += 1
+                    i = n
                 break
             plen, hdr = buf[i + 1], i + V1_HEADER
             end = hdr + plen + 2
             seq, src, comp, msgid = buf[i + 2], buf[i + 3], buf[i + 4], buf[i + 5]
         if end > n:
+            if final:  # cut short, or a false header in a datagram: the search goes on
+                out.bad += 1
+                i += 1
+                continue
             break
         extra = crc_extra.get(msgid)
-        if extra is None or mcrf4xx(_EXTRA[extra], mcrf4xx(view[i + 1:hdr + plen], 0xFFFF)) != (
+        if extra is not None and mcrf4xx(_EXTRA[extra], mcrf4xx(view[i + 1:hdr + plen], 0xFFFF)) != (
                 buf[hdr + plen] | buf[hdr + plen + 1] << 8):
-            out.bad += 1  # a message id the dialect does not know cannot be told from noise
+            out.bad += 1
             i += 1
             continue
         if (src, comp) == target:

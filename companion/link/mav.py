@@ -220,9 +220,8 @@ class MavLink:
             else:
                 self._rx += data
                 buf = self._rx
-            sp = split(buf, self.accept_ids, self._crc_extra(), (self.target_system, self.target_component))
-            if udp and sp.consumed < len(buf):
-                sp.bad += 1  # a datagram ends with its last frame
+            sp = split(buf, self.accept_ids, self._crc_extra(), (self.target_system, self.target_component),
+                       final=udp)  # a datagram ends with its last frame; a stream goes on
             if not udp:
                 del self._rx[:sp.consumed]
             for seq in sp.seqs:

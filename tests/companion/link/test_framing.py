@@ -49,10 +49,18 @@ ACCEPT = frozenset((mavlink.MAVLINK_MSG_ID_ATTITUDE_QUATERNION, mavlink.MAVLINK_
                     mavlink.MAVLINK_MSG_ID_STATUSTEXT))
 
 
+def _noise(rng: random.Random) -> bytes:
+    """Line noise: any bytes, a false start-of-frame among them now and then (a known message
+    id after it, so that its checksum tells it from a frame)."""
+    b = bytes(rng.choice([x for x in range(256) if x not in (0xFD, 0xFE)]) for _ in range(rng.randrange(0, 9)))
+    if rng.random() < 0.2:  # a false v2 header: LOCAL_POSITION_NED's id, a length, no frame
+        b += bytes((0xFD, 28, 0, 0, 7, 1, 1, 32, 0, 0)) + bytes(rng.randrange(256) for _ in range(5))
+    return b
+
+
 def _stream(parts: list[bytes], noise: bool, seed: int) -> list[bytes]:
     rng = random.Random(seed)
-    data = b"".join(p + (bytes(rng.randrange(256) for _ in range(rng.randrange(0, 9))) if noise else b"")
-                    for p in parts)
+    data = b"".join(p + (_noise(rng) if noise else b"") for p in parts)
     cuts = sorted(rng.sample(range(1, len(data)), 60))
     return [data[a:b] for a, b in zip([0, *cuts], [*cuts, len(data)])]
 
@@ -103,3 +111,21 @@ def test_a_frame_with_a_wrong_checksum_is_noise():
     bad[-1] ^= 0xFF
     sp = split(parts[0] + bytes(bad) + parts[2], None, CRC, (1, 1))
     assert sp.frames == [parts[0], parts[2]] and sp.bad >= 1 and sp.seqs == [0, 2]
+
+
+def test_a_message_the_dialect_does_not_know_is_taken_by_its_length():
+    """Firmwares send messages of newer dialects (PX4: ids 290, 291, 380, 410 ...): skipped as
+    frames, their sequence numbers counted, the frames after them found."""
+    parts, _ = _frames(2)
+    unknown = bytearray(parts[0])
+    unknown[7:10] = (60000).to_bytes(3, "little")  # an id no dialect has; its CRC cannot be checked
+    unknown[4] = 1
+    sp = split(bytes(unknown) + parts[1], ACCEPT, CRC, (1, 1))
+    assert sp.frames == [parts[1]] and sp.skipped == 1 and sp.seqs == [1, 1] and sp.bad == 0
+
+
+def test_in_a_datagram_a_frame_cut_short_is_noise_and_the_search_goes_on():
+    parts, _ = _frames(3)
+    torn = parts[0][:-3]
+    sp = split(torn + parts[1] + parts[2], None, CRC, (1, 1), final=True)
+    assert sp.frames == [parts[1], parts[2]] and sp.bad >= 1 and sp.consumed == len(torn + parts[1] + parts[2])
