@@ -278,9 +278,10 @@ class OffboardApp:
         if self.cfg.dialect == "ardupilot" and self.cfg.set_guided_options:
             await vl.set_guided_options()
         async with contextlib.AsyncExitStack() as stack:
-            period_s = 1.0 / self.cfg.control_rate_hz
+            # the vehicle's clock held for one period of the rate flown (a fallback changes it)
             arm = ArmService(self.cfg, self.clock, self._event, lambda tm: self._drill_due("arm_silent", tm),
-                             vehicle_clock=lambda: vl.assembler.vehicle_time_s(self.clock(), period_s))
+                             vehicle_clock=lambda: vl.assembler.vehicle_time_s(self.clock(),
+                                                                               1.0 / self.cfg.control_rate_hz))
             await arm.open(stack)
             self._available = available_cpu_share(self.cpu_clock) if self.cfg.budget.enabled else None
             while True:
