@@ -389,19 +389,25 @@ class OffboardApp:
 
     async def _probe_cycle(self, probe: ProbeMemory, vl: VehicleLink, arm: ArmService, meas, cmem: CycleMemory,
                            cparams: CycleParams, t0: float) -> ProbeMemory | None:
-        """One dry cycle of the before-arming probe: the arm's start pose posted as in flight,
-        the whole control cycle on the live state with the hold here as its reference (its
-        setpoint not sent, its memory dropped). Once the probe is long enough: judged; None when
-        the loop fits, :class:`RateDoesNotFit` when not."""
+        """One dry cycle of the before-arming probe, costing what a flight's cycle costs: the
+        arm's start pose posted, the mission runner's step, the whole control cycle on the live
+        state as if airborne (integrators, learning, the torque-path identification) with the
+        hold here as its reference, and its log row built; the setpoint is not sent, the memory
+        and the row are dropped. Once the probe is long enough: judged; None when the loop fits,
+        :class:`RateDoesNotFit` when not."""
         cfg = self.cfg
         q0 = np.array(self.mission.arm_start_q_rad)
         froze = await arm.step(q0, 0.0, meas.t_s)
         if froze is not None:
             raise FlightAborted(f"arm fault before arming ({froze})")
+        runner_step(self.mission, RunnerState(), 0.0, np.zeros(3), meas.vel_ned_m_s, tilt_rad(meas.rpy_rad))
         jm = joint_measurement(arm.health, meas.t_s, q0, np.zeros_like(q0), arm.present)
         ref = Reference(meas.pos_ned_m.copy(), np.zeros(3), np.zeros(3), float(meas.rpy_rad[2]), 0.0)
-        cin = CycleInputs(meas, jm, ref, 1.0 / cfg.control_rate_hz, False, False, False, 0.0, None, None)
-        control_cycle(cin, self._supervisor_for(0.0), cmem, cparams)  # dry: result and memory dropped
+        cin = CycleInputs(meas, jm, ref, 1.0 / cfg.control_rate_hz, True, True, True, 0.0, None, None)
+        res, mem = control_cycle(cin, self._supervisor_for(0.0), cmem, cparams)  # dry: both dropped
+        log_row(meas, 0.0, Phase.STREAM.value, mem.supervised.active, ref, res.output, res.thrust_norm,
+                res.rates_sp_frd_rad_s, jm.q_rad, q0, mem.hover.hover_norm, int(res.saturation), 0.0, 0.0,
+                mem.torque_id.gain, res.realised_frd_nm, res.asked_frd_nm, mem.rate_loop, (0.0, 0.0, 0.0), 0.0)
         probe = probe_step(probe, meas.t_s, self.clock(), self.cpu_clock(), (self.clock() - t0) * 1e3)
         if not probe_done(probe, cfg.budget):
             return probe

@@ -53,6 +53,9 @@ def add_fly_parser(sub) -> None:
     p.add_argument("--fallback-rate-hz", type=float, default=None, metavar="HZ",
                    help="with the check on: the rate flown when control_rate_hz does not fit (override the "
                         "config's budget.fallback_rate_hz; 0 = none: refuse)")
+    p.add_argument("--max-load", type=float, default=None, metavar="SHARE",
+                   help="with the check on: the share of the CPU available the loop may use (override the "
+                        "config's budget.max_load, 0 < SHARE <= 1)")
     where = p.add_mutually_exclusive_group(required=True)
     where.add_argument("--out", help="output folder; refused if it already holds a flight")
     where.add_argument("--flights-dir", help="a new folder per flight under this one, FLIGHTS_DIR/YYYYmmdd-HHMMSS (UTC); "
@@ -146,6 +149,10 @@ def _budget(args: argparse.Namespace, cfg):
         if not 0 <= fb < cfg.control_rate_hz:
             return f"--fallback-rate-hz must be 0 (none) or below control_rate_hz {cfg.control_rate_hz:g}, got {fb:g}"
         b = dataclasses.replace(b, fallback_rate_hz=fb or None)
+    if args.max_load is not None:
+        if not 0 < args.max_load <= 1:
+            return f"--max-load must be in (0, 1], got {args.max_load:g}"
+        b = dataclasses.replace(b, max_load=args.max_load)
     return b
 
 

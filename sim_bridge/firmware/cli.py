@@ -54,6 +54,8 @@ def add_firmware_parser(sub) -> None:
                    help="`companion fly --budget`: its before-arming check that the loop fits the computer")
     p.add_argument("--fallback-rate-hz", type=float, default=None, metavar="HZ",
                    help="`companion fly --fallback-rate-hz`: the rate it flies when the configured one does not fit")
+    p.add_argument("--max-load", type=float, default=None, metavar="SHARE",
+                   help="`companion fly --max-load`: the share of the CPU available its loop may use")
     p.add_argument("--hold", type=float, default=8.0,
                    help="simulated s the pilot watches after the fault before landing what still flies (default 8)")
     p.set_defaults(func=_run)
@@ -148,7 +150,8 @@ def _run(args: argparse.Namespace) -> int:
                           companion_cpu_share=None if args.companion_cpu is None else args.companion_cpu / 100.0,
                           fly_args=(*(("--budget", args.budget) if args.budget else ()),
                                     *(("--fallback-rate-hz", f"{args.fallback_rate_hz:g}")
-                                      if args.fallback_rate_hz is not None else ())))
+                                      if args.fallback_rate_hz is not None else ()),
+                                    *(("--max-load", f"{args.max_load:g}") if args.max_load is not None else ())))
         return asyncio.run(fly(spec))
     except FirmwareError as exc:
         print(f"error: {exc}", file=sys.stderr)
