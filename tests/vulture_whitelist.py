@@ -27,8 +27,9 @@ _.spread_momentum_frd_nms  # CouplingWrench: the links' spread momentum (paper e
 _.ft_noise_force_n  # scenario: the F/T sensor's force noise (the paper's MAPE table is torque only)
 _.pilot_landed_it, _.setpoints_after_take_over, _.last_setpoint_after_take_over_s  # FaultRecord: fault.json
 _.serial_link  # FlightRecord: firmware_flight.json's bytes over the serial line
+_.cpu_quota  # FlightRecord: firmware_flight.json's CPU quota and the kernel's throttle counts
 # set for pymavlink / asyncio, which read them
-_.sign_outgoing, _.allow_unsigned_callback, _.robust_parsing  # pymavlink's signing and parser
+_.sign_outgoing, _.allow_unsigned_callback, _.robust_parsing, _.secret_key  # pymavlink's signing and parser
 _.datagram_received  # asyncio.DatagramProtocol callback
 _.writeable  # numpy's array flag: shared zero and bias arrays made read-only
 # pytest's own names

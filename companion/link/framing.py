@@ -50,8 +50,11 @@ class Split:
     consumed: int = 0
 
 
+_V2_START, _V1_START = bytes((V2_MAGIC,)), bytes((V1_MAGIC,))
+
+
 def _next_magic(buf, i: int) -> int:
-    a, b = buf.find(b"\xfd", i), buf.find(b"\xfe", i)
+    a, b = buf.find(_V2_START, i), buf.find(_V1_START, i)
     return a if b < 0 else b if a < 0 else min(a, b)
 
 
@@ -83,7 +86,7 @@ def split(buf: bytes | bytearray, accept: frozenset[int] | None, crc_extra: dict
             plen, hdr = buf[i + 1], i + V2_HEADER
             end = hdr + plen + 2 + (SIGNATURE_LEN if buf[i + 2] & IFLAG_SIGNED else 0)
             seq, src, comp = buf[i + 4], buf[i + 5], buf[i + 6]
-            msgid = buf[i + 7] | buf[i + 8] << 8 | buf[i + 9] << 16
+            msgid = int.from_bytes(buf[i + 7:i + 10], "little")
         else:
             if i + V1_HEADER > n:
                 if final:
