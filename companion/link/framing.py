@@ -77,23 +77,19 @@ def split(buf: bytes | bytearray, accept: frozenset[int] | None, crc_extra: dict
         if j > i:
             out.bad += 1
         i = j
-        if buf[i] == V2_MAGIC:
-            if i + V2_HEADER > n:
-                if final:
-                    out.bad += 1
-                    i = n
-                break
-            plen, hdr = buf[i + 1], i + V2_HEADER
+        v2 = buf[i] == V2_MAGIC
+        hdr = i + (V2_HEADER if v2 else V1_HEADER)
+        if hdr > n:  # the header itself not yet whole
+            if final:
+                out.bad += 1
+                i = n
+            break
+        plen = buf[i + 1]
+        if v2:
             end = hdr + plen + 2 + (SIGNATURE_LEN if buf[i + 2] & IFLAG_SIGNED else 0)
             seq, src, comp = buf[i + 4], buf[i + 5], buf[i + 6]
             msgid = int.from_bytes(buf[i + 7:i + 10], "little")
         else:
-            if i + V1_HEADER > n:
-                if final:
-                    out.bad += 1
-                    i = n
-                break
-            plen, hdr = buf[i + 1], i + V1_HEADER
             end = hdr + plen + 2
             seq, src, comp, msgid = buf[i + 2], buf[i + 3], buf[i + 4], buf[i + 5]
         if end > n:
