@@ -113,7 +113,6 @@ class MavLink:
         self._acks: dict[int, asyncio.Future] = {}
         self._tasks: list[asyncio.Task] = []
         self._ts_sent: dict[int, float] = {}
-        self.new_message = asyncio.Event()
         self._last_seq: int | None = None  # the autopilot's last sequence number seen
 
     async def __aenter__(self) -> MavLink:
@@ -178,8 +177,7 @@ class MavLink:
                     if fd is not None:
                         loop.add_reader(fd, readable.set)
                 readable.clear()  # before draining: a message after the drain sets it again
-                if self._drain():
-                    self.new_message.set()
+                self._drain()
                 if fd is None:
                     await asyncio.sleep(0.0005)
                     continue
@@ -193,8 +191,8 @@ class MavLink:
             if fd is not None:
                 loop.remove_reader(fd)
 
-    def _drain(self) -> bool:
-        """File every message the link has ready; True if there was any.
+    def _drain(self) -> None:
+        """File every message the link has ready.
 
         The bytes (a UDP datagram, or what a serial or TCP stream has ready) are split into
         frames by :mod:`companion.link.framing` and only the frames of ``accept_ids`` go to
@@ -204,15 +202,14 @@ class MavLink:
         incomplete tail is noise; a stream's waits for the next read."""
         conn = self.conn
         udp = isinstance(conn, mavutil.mavudp)
-        got = False
         while True:
             try:
                 data = conn.recv() if udp else conn.recv(STREAM_READ_BYTES)
             except (OSError, ConnectionError) as exc:
                 log.warning("mavlink read: %s", exc)
-                return got
+                return
             if not data:
-                return got
+                return
             if conn.first_byte:
                 conn.auto_mavlink_version(data)
             if udp:
@@ -229,7 +226,6 @@ class MavLink:
             self.stats.skipped += sp.skipped
             self.stats.bad_data += sp.bad
             for m in conn.mav.parse_buffer(b"".join(sp.frames)) or ():
-                got = True
                 self._file(m)
 
     def _crc_extra(self) -> dict[int, int]:
