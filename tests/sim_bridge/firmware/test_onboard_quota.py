@@ -80,3 +80,23 @@ def test_in_40_percent_of_a_core_the_companion_flies_the_rate_its_check_found_to
     assert flight["loop_rate_hz_mean"] >= 0.9 * rate, flight["loop_rate_hz_mean"]
     m = json.loads((out / "flight" / "results.json").read_text())["controllers"]["annb"]["metrics"]["arm_motion"]
     assert m["x"]["rmse"] <= FALLBACK_XY_M and m["y"]["rmse"] <= FALLBACK_XY_M, (m["x"], m["y"])
+
+
+#: the README's quota table, PX4 quad in 25 % with the check off (`python -m scripts.onboard_quota`):
+#: 146.9 Hz, ANNB X / Y 7.2 / 7.0 mm; bounded at twice the figure
+QUOTA25_RATE_HZ, QUOTA25_X_M, QUOTA25_Y_M = 146.9, 0.0072, 0.0070
+
+
+def test_in_25_percent_of_a_core_without_the_check_the_loop_slows_and_holds_as_the_readme_says(tmp_path):
+    _need("px4")
+    out = tmp_path / "q25off"
+    cmd = [str(Path(sys.executable).parent / "sim-bridge"), "firmware-flight", "px4",
+           str(ROOT / "configs/vehicles/paper_quad.yaml"), "annb", str(MISSION), str(out), "--firmware-dir", str(FW),
+           "--instance", "5", "--timeout", "400", "--companion-cpu", "25"]
+    r = subprocess.run(cmd, capture_output=True, text=True, timeout=500, cwd=ROOT)
+    assert r.returncode == 0, "\n".join((r.stdout + r.stderr).splitlines()[-20:])
+    flight = json.loads((out / "flight" / "flight.json").read_text())
+    assert flight["outcome"] == "landed and disarmed" and flight["headroom"] == []
+    assert flight["loop_rate_hz_mean"] >= QUOTA25_RATE_HZ / 2, flight["loop_rate_hz_mean"]
+    m = json.loads((out / "flight" / "results.json").read_text())["controllers"]["annb"]["metrics"]["arm_motion"]
+    assert m["x"]["rmse"] <= 2 * QUOTA25_X_M and m["y"]["rmse"] <= 2 * QUOTA25_Y_M, (m["x"], m["y"])
