@@ -302,9 +302,9 @@ class VehicleLink:
         """SET_ATTITUDE_TARGET with body rates (FRD, rad/s) and normalised thrust; attitude ignored."""
         link = self.link
         r = rates_frd_rad_s.tolist() if isinstance(rates_frd_rad_s, np.ndarray) else list(rates_frd_rad_s)
-        link.send(link.mav.set_attitude_target_encode(
-            int(t_ap_s * 1000), link.target_system, link.target_component,
-            mavlink.ATTITUDE_TARGET_TYPEMASK_ATTITUDE_IGNORE, [1.0, 0, 0, 0], *r, thrust_norm))
+        link.send_fields(mavlink.MAVLink_set_attitude_target_message,
+                         int(t_ap_s * 1000), link.target_system, link.target_component,
+                         mavlink.ATTITUDE_TARGET_TYPEMASK_ATTITUDE_IGNORE, [1.0, 0.0, 0.0, 0.0], *r, thrust_norm)
 
     def send_attitude(self, t_ap_s: float, q_wxyz: np.ndarray, thrust_norm: float) -> None:
         """SET_ATTITUDE_TARGET with an attitude (w, x, y, z, NED to FRD) and normalised thrust;
@@ -313,6 +313,6 @@ class VehicleLink:
         ignore_rates = (mavlink.ATTITUDE_TARGET_TYPEMASK_BODY_ROLL_RATE_IGNORE
                         | mavlink.ATTITUDE_TARGET_TYPEMASK_BODY_PITCH_RATE_IGNORE
                         | mavlink.ATTITUDE_TARGET_TYPEMASK_BODY_YAW_RATE_IGNORE)
-        link.send(link.mav.set_attitude_target_encode(
-            int(t_ap_s * 1000), link.target_system, link.target_component, ignore_rates,
-            q_wxyz.tolist(), 0.0, 0.0, 0.0, thrust_norm))
+        link.send_fields(mavlink.MAVLink_set_attitude_target_message,
+                         int(t_ap_s * 1000), link.target_system, link.target_component, ignore_rates,
+                         q_wxyz.tolist(), 0.0, 0.0, 0.0, thrust_norm)

@@ -556,7 +556,7 @@ def onboard_budget_figures() -> dict:
 def onboard_quota_figures() -> dict:
     """The companion alone in a kernel CPU quota (100 / 50 / 25 / 12 % of a core per 4 ms) on
     real-firmware short missions, the before-arming check off and on
-    (:mod:`scripts.onboard_quota`; ``--quick``: PX4 at 100 and 25 %, and the check at 12 %).
+    (:mod:`scripts.onboard_quota`; ``--quick``: PX4 at 100 and 25 %, and the check at 40 and 12 %).
     Skipped, saying why, without root or the firmware."""
     from scripts.onboard_quota import run
 

@@ -7,12 +7,18 @@ Two kinds of row per firmware:
 - **raw**: the before-arming check off, the loop flown at 250 Hz whatever it keeps: the loop
   rate, period p99 / max, stale cycles, compute p50 / p99, the companion's CPU share, the
   kernel's throttled periods and the ANNB X / Y RMSE on the truth log;
-- **checked**: the check on with the onboard configs' fallback (125 Hz): what the companion
-  decides before arming (fits, falls back, refuses) and how the flight it then flies holds.
+- **checked**: the check on with the onboard configs' fallback (125 Hz) and load limit (80 %),
+  at 40, 25 and 12 %: what the companion decides before arming (fits, falls back, refuses) and
+  how the flight it then flies holds.
+
+The README gets PX4's checked rows (what the product does onboard; each guarded by
+tests/sim_bridge/firmware/test_onboard_quota.py); docs/performance.md gets the whole table. The
+raw rows depend on the host's speed and load: a starved loop's rate and hold are this
+machine's, measured, not a property to guard.
 
     python -m scripts.onboard_quota [--quick] [--docs] [--out DIR]
 
-Prints one JSON object (``scripts/bench onboard_quota`` is this); ``--docs`` writes the table
+Prints one JSON object (``scripts/bench onboard_quota`` is this); ``--docs`` writes the tables
 into docs/performance.md and the README between their markers. Needs root for the cgroup (it
 says so and skips otherwise) and the firmware binaries (``FIRMWARE_DIR``).
 """
@@ -33,10 +39,10 @@ MISSION = ROOT / "configs/missions/paper_sim_short.yaml"
 VEHICLE = {"px4": "paper_quad.yaml", "arducopter": "paper_hexa.yaml"}
 FW_NAME = {"px4": "PX4 quad", "arducopter": "ArduCopter hexa"}
 SHARES = (1.0, 0.5, 0.25, 0.12)
-CHECKED_SHARES = (0.25, 0.12)
+CHECKED_SHARES = (0.4, 0.25, 0.12)
 FALLBACK_HZ = 125
 BEGIN, END = "<!-- onboard-quota:begin -->", "<!-- onboard-quota:end -->"
-DOCS = (ROOT / "docs/performance.md", ROOT / "README.md")
+FULL_DOC, README = ROOT / "docs/performance.md", ROOT / "README.md"
 
 
 def _xy_mm(out: Path) -> tuple[float | None, float | None]:
@@ -115,8 +121,13 @@ def _decided(r: dict) -> str:
     return f"fits at {r['control_rate_hz']:g} Hz" if r.get("control_rate_hz") else "-"
 
 
-def write_docs(text: str) -> None:
-    for p in DOCS:
+def readme_rows(rows: list[dict]) -> list[dict]:
+    """The README's rows: PX4 with the check on."""
+    return [r for r in rows if r["firmware"] == FW_NAME["px4"] and r["check"] == "on"]
+
+
+def write_docs(rows: list[dict]) -> None:
+    for p, text in ((FULL_DOC, table(rows)), (README, table(readme_rows(rows)))):
         doc = p.read_text()
         if BEGIN not in doc:
             raise SystemExit(f"{p}: no {BEGIN} marker")
@@ -126,7 +137,7 @@ def write_docs(text: str) -> None:
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="scripts/onboard_quota", description=__doc__.split("\n\n")[0])
-    ap.add_argument("--quick", action="store_true", help="PX4 only, 100 and 25 %% raw and 12 %% checked")
+    ap.add_argument("--quick", action="store_true", help="PX4 only: 100 and 25 %% raw, 40 and 12 %% checked")
     ap.add_argument("--docs", action="store_true", help="write the table into docs/performance.md and the README")
     ap.add_argument("--out", default=str(ROOT / "results/onboard_quota"), help="flight folders (replaced)")
     args = ap.parse_args(argv)
@@ -145,7 +156,7 @@ def run(quick: bool, out: Path, docs: bool = False) -> dict:
         fw_dir = find_firmware_dir(os.environ.get("FIRMWARE_DIR"))
     except FirmwareError as exc:
         return {"skipped": str(exc)}
-    plan = ([("px4", 1.0, False), ("px4", 0.25, False), ("px4", 0.12, True)] if quick else
+    plan = ([("px4", 1.0, False), ("px4", 0.25, False), ("px4", 0.4, True), ("px4", 0.12, True)] if quick else
             [(fw, s, False) for fw in VEHICLE for s in SHARES] + [(fw, s, True) for fw in VEHICLE for s in CHECKED_SHARES])
     rows = []
     for k, (fw, share, checked) in enumerate(plan):
@@ -153,10 +164,9 @@ def run(quick: bool, out: Path, docs: bool = False) -> dict:
               f"{'on' if checked else 'off'}", file=sys.stderr, flush=True)
         rows.append(fly_row(fw, share, checked, out / f"{fw}_{round(share * 100)}_{'on' if checked else 'off'}",
                             fw_dir, instance=5))
-    text = table(rows)
     if docs:
-        write_docs(text)
-    return {"rows": rows, "table_md": text,
+        write_docs(rows)
+    return {"rows": rows, "table_md": table(rows),
             "targets": {"quota_25_loop_rate_hz_min": 245, "quota_25_period_ms_p99_max": 8.0,
                         "quota_25_stale_pct_max": 0.5}}
 

@@ -25,6 +25,7 @@ os.environ.setdefault("MAVLINK20", "1")  # MAVLink 2 framing, before pymavlink i
 from pymavlink import mavutil  # noqa: E402
 from pymavlink.dialects.v20 import common as mavlink  # noqa: E402
 
+from companion.link.codec import FrameDecoder, frame_v2, wire_values  # noqa: E402
 from companion.link.framing import split  # noqa: E402
 
 log = logging.getLogger(__name__)
@@ -100,6 +101,7 @@ class MavLink:
         self.accept_ids = accept_ids
         self._rx = bytearray()  # a stream's bytes not yet split into frames
         self._crc_table: dict[int, int] | None = None
+        self._decoder: FrameDecoder | None = None
         self.target_system, self.target_component = target_system, target_component
         self.param_bytewise = False  # set from the heartbeat: how integer parameters are encoded
         self.clock = clock
@@ -225,8 +227,13 @@ class MavLink:
                 self._count_seq(seq)
             self.stats.skipped += sp.skipped
             self.stats.bad_data += sp.bad
-            for m in conn.mav.parse_buffer(b"".join(sp.frames)) or ():
-                self._file(m)
+            if self._signing_key is None:  # checked frames, decoded once (companion.link.codec)
+                decode = self._frame_decoder().decode
+                for f in sp.frames:
+                    self._file(decode(f))
+            else:  # pymavlink checks each frame's signature
+                for m in conn.mav.parse_buffer(b"".join(sp.frames)) or ():
+                    self._file(m)
 
     def _crc_extra(self) -> dict[int, int]:
         """CRC_EXTRA per message id of the dialect the connection parses (mavutil's: all)."""
@@ -236,6 +243,14 @@ class MavLink:
             mav_map = sys.modules[type(self.conn.mav).__module__].mavlink_map
             self._crc_table = {mid: cls.crc_extra for mid, cls in mav_map.items()}
         return self._crc_table
+
+    def _frame_decoder(self) -> FrameDecoder:
+        if self._decoder is None:
+            import sys
+
+            dialect = sys.modules[type(self.conn.mav).__module__]
+            self._decoder = FrameDecoder(dialect.mavlink_map, dialect.MAVLink_header, dialect.MAVLink_unknown)
+        return self._decoder
 
     def _count_seq(self, seq: int) -> None:
         if self._last_seq is not None:
@@ -292,6 +307,24 @@ class MavLink:
     def send(self, msg) -> None:
         try:
             self.conn.mav.send(msg)
+            self.stats.sent += 1
+        except OSError as exc:
+            log.debug("mavlink send: %s", exc)
+
+    def send_fields(self, cls, *args) -> None:
+        """Send one message of pymavlink class ``cls`` built from ``args`` (the order of its
+        ``*_encode``), packed straight into a frame with no message object: the per-cycle
+        setpoint's path. Bytes equal to ``send(cls(*args))`` (tests/companion/link/test_codec.py);
+        a signing link goes through pymavlink, which signs."""
+        mav = self.conn.mav
+        if mav.signing.sign_outgoing:
+            self.send(cls(*args))
+            return
+        try:
+            self.conn.write(frame_v2(cls.id, cls.crc_extra, cls.unpacker.pack(*wire_values(cls, args)), mav.seq,
+                                     mav.srcSystem, mav.srcComponent))
+            mav.seq = (mav.seq + 1) % 256
+            mav.total_packets_sent += 1
             self.stats.sent += 1
         except OSError as exc:
             log.debug("mavlink send: %s", exc)

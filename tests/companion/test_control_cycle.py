@@ -61,7 +61,8 @@ def test_the_cycle_is_pure():
     assert a.thrust_norm == b.thrust_norm and a.events == b.events
     assert_array_equal(mem_a.rate_loop.integ, mem_b.rate_loop.integ)
     # nothing it was given changed; the memory it returns is new
-    assert_array_equal(inp.meas.pos_ned_m, before[0]) and assert_array_equal(inp.joints.q_rad, before[1])
+    assert_array_equal(inp.meas.pos_ned_m, before[0])
+    assert_array_equal(inp.joints.q_rad, before[1])
     assert mem.hover.hover_norm == before[2]
     assert_array_equal(mem.torque_id.gain, before[3])
     assert mem_a is not mem and mem_a.supervised is not mem.supervised

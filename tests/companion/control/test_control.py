@@ -67,10 +67,12 @@ def test_weight_projection_bounds_the_norm_under_any_error():
 
 def test_controller_files_load_with_the_papers_gains():
     a = load_controller_params(ROOT / "configs/controllers/annb.yaml")
-    assert_allclose(a.k_pos, [2.0, 2.0, 2.5]) and assert_allclose(a.k_rate, [2.5, 2.5, 3.56])
+    assert_allclose(a.k_pos, [2.0, 2.0, 2.5])
+    assert_allclose(a.k_rate, [2.5, 2.5, 3.56])
     assert_allclose(a.eta, [0.006, 0.006, 0.04, 0.03, 0.03, 0.03])
     p = load_controller_params(ROOT / "configs/controllers/pid.yaml")
-    assert_allclose(p.kd_vel, [1.0, 1.0, 1.0]) and assert_allclose(p.kd_rate, [0.03, 0.03, 0.02])
+    assert_allclose(p.kd_vel, [1.0, 1.0, 1.0])
+    assert_allclose(p.kd_rate, [0.03, 0.03, 0.02])
     assert p.coupling_model == "none"
     assert load_controller_params(ROOT / "configs/controllers/pid_ff.yaml").coupling_model == "paper"
 

@@ -111,7 +111,8 @@ def test_plan_timeline_and_reference(tmp_path, model):
     assert_allclose(np.linalg.norm(mid.vel_ned_m_s), 0.5, rtol=1e-9)  # peak speed = speed_m_s
     assert_allclose(mid.yaw_rad, 0.25)
     s = plan_reference(plan, aj.t0_s + 0.5)  # a quarter period: q1 = base + A
-    assert_allclose(s.q_rad[0], 0.3, atol=1e-12) and assert_allclose(s.dq_rad_s[0], 0.0, atol=1e-12)
+    assert_allclose(s.q_rad[0], 0.3, atol=1e-12)
+    assert_allclose(s.dq_rad_s[0], 0.0, atol=1e-12)
     assert plan_reference(plan, gr.t0_s + 0.1).payload_kg == 0.2
     assert plan_reference(plan, aj.t0_s + 0.1).payload_kg == 0.0
 

@@ -34,8 +34,10 @@ def test_sqrt_controller_linear_then_square_root_and_its_inverse():
 
 def test_default_parameters_are_the_firmwares():
     g = _gains()
-    assert_allclose(g.kp, [0.135, 0.135, 0.18]) and assert_allclose(g.ki, [0.135, 0.135, 0.018])
-    assert_allclose(g.filt_t_hz, [20, 20, 20]) and assert_allclose(g.filt_e_hz, [0, 0, 2.5])
+    assert_allclose(g.kp, [0.135, 0.135, 0.18])
+    assert_allclose(g.ki, [0.135, 0.135, 0.018])
+    assert_allclose(g.filt_t_hz, [20, 20, 20])
+    assert_allclose(g.filt_e_hz, [0, 0, 2.5])
     assert g.loop_hz == 400 and g.gyro_filter_hz == 20 and g.yaw_headroom == pytest.approx(0.2)
     # 110000 / 27000 cdeg/s^2
     assert_allclose(g.accel_max_rad_s2, np.radians([1100.0, 1100.0, 270.0]))
@@ -176,4 +178,5 @@ def test_attitude_target_telemetry_is_the_target_not_the_vehicle():
     assert yaw_target == pytest.approx(0.4 * 39 * 0.0025, rel=1e-6)  # integrated, one loop behind
     assert_allclose(ap.last_rates_sp, [0.0, 0.0, 0.4])
     msg = br._telemetry("ATTITUDE_TARGET")
-    assert_allclose(msg.q, ap.last_q_sp, atol=1e-7) and msg.body_yaw_rate == pytest.approx(0.4)
+    assert_allclose(msg.q, ap.last_q_sp, atol=1e-7)
+    assert msg.body_yaw_rate == pytest.approx(0.4)

@@ -103,7 +103,8 @@ faults:
     assert bus.servos[12].get("hardware_error_status") == 0x20 and not bus.servos[12].torque_on  # shutdown
     vm = VehicleMeasurement(1.5, np.zeros(3), np.zeros(3), np.zeros(3), np.zeros(3), np.array([0, 0, -9.81]))
     out = fi.imu(1.5, vm)
-    assert_allclose(out.rates_frd_rad_s, [0.1, 0, 0]) and assert_allclose(out.specific_force_frd_m_s2, [0, 0, -9.31])
+    assert_allclose(out.rates_frd_rad_s, [0.1, 0, 0])
+    assert_allclose(out.specific_force_frd_m_s2, [0, 0, -9.31])
     assert fi.imu(0.5, vm) is vm
     assert_allclose(fi.rotor_speed_scale(1.5), [1, 0.8, 1, 1, 1, 1])  # sqrt(0.64): thrust x 0.64
     d = fi.disturbances()
