@@ -59,6 +59,7 @@ from companion.flight_record import (
     flight_metadata,
     log_row,
 )
+from companion.heap import frozen_heap
 from companion.headroom import (
     Headroom,
     ProbeMemory,
@@ -283,6 +284,8 @@ class OffboardApp:
                              vehicle_clock=lambda: vl.assembler.vehicle_time_s(self.clock(),
                                                                                1.0 / self.cfg.control_rate_hz))
             await arm.open(stack)
+            heap = stack.enter_context(frozen_heap())
+            self._event(f"heap frozen before the flight: {heap.objects} objects")
             self._available = available_cpu_share(self.cpu_clock) if self.cfg.budget.enabled else None
             while True:
                 self.summary.control_rate_hz = self.cfg.control_rate_hz
@@ -292,6 +295,7 @@ class OffboardApp:
                 except RateDoesNotFit as exc:  # before arming: nothing taken, nothing to land
                     await self._fall_back(vl, arm, exc.headroom)
             self.summary.counters.update(arm.counters())
+            self.summary.counters.update({f"gc_{k}_collections": n for k, n in heap.collections_since().items()})
 
     async def _fall_back(self, vl: VehicleLink, arm: ArmService, h: Headroom) -> None:
         """The loop did not fit at the configured rate: fly the budget's fallback rate (its

@@ -5,8 +5,8 @@ operation timed in the same run on the same machine, just before the figure's gr
 (``references``, printed as ``reference_us`` beside each figure): a loaded or slower
 machine moves the figure and its reference together, so the verdict ``met`` (ratio against
 ``target_ratio``) holds on a noisy shared box where the microseconds do not. The targets are
-issue 19's, in microseconds on the machine they were set on; ``target_ratio`` is that target
-over the reference as measured there (``BASELINE_REF_US``, quiet machine, session 10).
+in microseconds on the machine they were set on; ``target_ratio`` is that target over the
+reference as measured there (``BASELINE_REF_US``, quiet machine).
 
 ``--quick`` runs fewer repeats and shorter flights (CI's smoke run of this script).
 """
@@ -26,7 +26,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 
 #: the references on the machine the targets were set on (x86_64, 2 cores, Python 3.11.7;
-#: quiet, session 10, ``./scripts/bench`` references section): us per operation
+#: quiet, ``./scripts/bench`` references section): us per operation
 BASELINE_REF_US = {"numpy_matmul3": 1.30, "pin_rnea_10dof": 1.40, "asyncio_iteration": 3.56}
 QUICK = False
 
@@ -560,7 +560,7 @@ def onboard_quota_figures() -> dict:
     Skipped, saying why, without root or the firmware."""
     from scripts.onboard_quota import run
 
-    return run(QUICK, ROOT / "results/bench_onboard_quota")
+    return run(QUICK, ROOT / "results/bench_onboard_quota", repeat=1 if QUICK else 3)
 
 
 def physics_figures(j: Judge, frames: int = 2000) -> dict:

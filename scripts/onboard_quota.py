@@ -9,14 +9,15 @@ Two kinds of row per firmware:
   kernel's throttled periods and the ANNB X / Y RMSE on the truth log;
 - **checked**: the check on with the onboard configs' fallback (125 Hz) and load limit (80 %),
   at 40, 25 and 12 %: what the companion decides before arming (fits, falls back, refuses) and
-  how the flight it then flies holds.
+  how the flight it then flies holds, each flown ``--repeat`` times (3): near a loop's need the
+  verdict depends on the machine's moment, and one flight's hold is one sample.
 
 The README gets PX4's checked rows (what the product does onboard; each guarded by
 tests/sim_bridge/firmware/test_onboard_quota.py); docs/performance.md gets the whole table. The
 raw rows depend on the host's speed and load: a starved loop's rate and hold are this
 machine's, measured, not a property to guard.
 
-    python -m scripts.onboard_quota [--quick] [--docs] [--out DIR]
+    python -m scripts.onboard_quota [--quick] [--repeat N] [--docs] [--out DIR]
 
 Prints one JSON object (``scripts/bench onboard_quota`` is this); ``--docs`` writes the tables
 into docs/performance.md and the README between their markers. Needs root for the cgroup (it
@@ -139,13 +140,17 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="scripts/onboard_quota", description=__doc__.split("\n\n")[0])
     ap.add_argument("--quick", action="store_true", help="PX4 only: 100 and 25 %% raw, 40 and 12 %% checked")
     ap.add_argument("--docs", action="store_true", help="write the table into docs/performance.md and the README")
+    ap.add_argument("--repeat", type=int, default=None, help="flights per checked row (default 3; --quick: 1)")
     ap.add_argument("--out", default=str(ROOT / "results/onboard_quota"), help="flight folders (replaced)")
     args = ap.parse_args(argv)
-    print(json.dumps(run(args.quick, Path(args.out), args.docs), indent=2))
+    repeat = args.repeat if args.repeat is not None else (1 if args.quick else 3)
+    if repeat < 1:
+        ap.error(f"--repeat {repeat}: at least 1")
+    print(json.dumps(run(args.quick, Path(args.out), args.docs, repeat), indent=2))
     return 0
 
 
-def run(quick: bool, out: Path, docs: bool = False) -> dict:
+def run(quick: bool, out: Path, docs: bool = False, repeat: int = 1) -> dict:
     from sim_bridge.firmware.cpu_quota import available
     from sim_bridge.firmware.sitl import FirmwareError, find_firmware_dir
 
@@ -158,12 +163,13 @@ def run(quick: bool, out: Path, docs: bool = False) -> dict:
         return {"skipped": str(exc)}
     plan = ([("px4", 1.0, False), ("px4", 0.25, False), ("px4", 0.4, True), ("px4", 0.12, True)] if quick else
             [(fw, s, False) for fw in VEHICLE for s in SHARES] + [(fw, s, True) for fw in VEHICLE for s in CHECKED_SHARES])
+    flights = [(fw, share, checked, k) for fw, share, checked in plan for k in range(repeat if checked else 1)]
     rows = []
-    for k, (fw, share, checked) in enumerate(plan):
-        print(f"[onboard_quota] {k + 1}/{len(plan)}: {fw} in {share * 100:.0f} % of a core, check "
+    for n, (fw, share, checked, k) in enumerate(flights):
+        print(f"[onboard_quota] {n + 1}/{len(flights)}: {fw} in {share * 100:.0f} % of a core, check "
               f"{'on' if checked else 'off'}", file=sys.stderr, flush=True)
-        rows.append(fly_row(fw, share, checked, out / f"{fw}_{round(share * 100)}_{'on' if checked else 'off'}",
-                            fw_dir, instance=5))
+        name = f"{fw}_{round(share * 100)}_{'on' if checked else 'off'}" + (f"_{k + 1}" if k else "")
+        rows.append(fly_row(fw, share, checked, out / name, fw_dir, instance=5))
     if docs:
         write_docs(rows)
     return {"rows": rows, "table_md": table(rows),

@@ -1,7 +1,7 @@
 """No twins: one copy of each piece of logic the product and the simulator both need.
 
 A generic check (no two functions or methods with the same body, four statements or more,
-docstrings aside) and the named twins a review found (issue 18): the quaternion product, the
+docstrings aside) and the named twins a review found: the quaternion product, the
 PX4 ``custom_mode`` packing and the mode numbers, the arm / disarm rule of the emulated
 autopilots, the force-disarm magic, the CLI's signal handling, and ``results.json`` written once
 per flight. Checked on the source's syntax trees, so a copy under a new name is still found."""

@@ -163,7 +163,7 @@ class Px4HilServer:
             raise ValueError(f"speed must be >= 0 (0: as fast as PX4 answers), got {speed}")
         #: simulated seconds per wall second in lockstep; 0 = unpaced. PX4's lockstep runs as
         #: fast as the simulator answers, so an unpaced server runs PX4 at 2-3x real time and
-        #: leaves a companion outside the lockstep behind (issue 15 finding 3).
+        #: leaves a companion outside the lockstep behind (seen on real PX4).
         self.speed = speed
         self.core, self.host, self.port = core, host, port
         self.dt_s = 1.0 / rate_hz

@@ -1,4 +1,4 @@
-"""The flight log must never stall the control loop (issue 15 finding 5: the first row-group
+"""The flight log must never stall the control loop (seen: the first row-group
 flush blocked the asyncio loop 350-520 ms, and real PX4 flew the last saturated setpoint
 meanwhile). Measured in a fresh interpreter, where pyarrow's first-call costs are still due."""
 

@@ -216,7 +216,7 @@ def test_operator_mode_switch_is_respected_at_once(tmp_path):
 
 
 def test_a_land_that_never_disarms_ends_in_the_companions_own_disarm(tmp_path):
-    """Issue 15 finding 8: after a crash real ArduCopter's LAND never disarmed and the companion
+    """After a crash real ArduCopter's LAND never disarmed and the companion
     waited 120 s. Here the emulated PX4's auto-disarm is off (COM_DISARM_LAND -1): the companion
     disarms itself once the vehicle has stood still on the ground for 5 s, and says why."""
     _, flight, _ = _fly(tmp_path, "px4", "pid", ("--param", "COM_DISARM_LAND=-1"))

@@ -106,8 +106,8 @@ async def test_mavsdk_flies_the_emulated_px4():
             while not await tel.armed():
                 assert time.monotonic() - t0 < 5
                 await asyncio.sleep(0.05)
-            # exactly as MAVSDK's own examples: one setpoint, then start at once (issue 17: the
-            # emulator wanted 3 in the last second; PX4's offboardCheck needs one newer than
+            # exactly as MAVSDK's own examples: one setpoint, then start at once (the
+            # emulator once wanted 3 in the last second; PX4's offboardCheck needs one newer than
             # COM_OF_LOSS_T)
             await off.set_attitude(Attitude(0.0, 0.0, 0.0, 0.5))  # hover is ~0.45
             await off.start()
@@ -139,7 +139,7 @@ async def _sim_wait(br, seconds: float, cond=None) -> None:
 
 
 async def test_mavsdk_offboard_position_velocity_takeoff_and_telemetry():
-    """The other MAVSDK flows a user tries on PX4 (issue 17): ``action.takeoff`` to
+    """The other MAVSDK flows a user tries on PX4: ``action.takeoff`` to
     MIS_TAKEOFF_ALT, offboard ``set_position_ned`` and ``set_velocity_ned`` (PX4's
     SET_POSITION_TARGET_LOCAL_NED), ``action.land``; telemetry subscriptions (flight mode,
     landed state, position, battery) give what the plant does."""

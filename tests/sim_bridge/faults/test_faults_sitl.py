@@ -126,7 +126,7 @@ def test_a_100_ms_stall_is_ridden_through_without_a_command_spike(flights):
 
 
 def test_a_whole_flight_over_a_signed_serial_link(flights):
-    """Issue 17: the onboard link end to end. MAVLink 2, signed both ways, over a serial device
+    """The onboard link end to end. MAVLink 2, signed both ways, over a serial device
     pair at 921600 baud (two ptys joined like a UART null-modem, with its wire time), as a
     flight controller's TELEM port: the short mission flown, nothing rejected, the loop at its
     rate. The round trip is reported beside the UDP flight's (docs/sitl_bridge.md)."""

@@ -1,10 +1,9 @@
 """The companion in a slower computer's CPU on real PX4 SITL: alone inside a kernel CPU quota
 (``sim-bridge firmware-flight --companion-cpu PCT``), with its before-arming check on and the
-onboard configs' 125 Hz fallback. In 12 % of a core neither 250 nor 125 Hz keeps its rate and
-it refuses before arming, naming what it measured. In 30 % the 250 Hz loop cannot keep its rate
-(it needs 34-44 % of this machine's core) and the 125 Hz one can (20-25 %); with the whole
-quota its to use (``--max-load 1``) it flies the fallback and holds. The full table, both firmwares and the loop without the check:
-``python -m scripts.onboard_quota`` (docs/performance.md)."""
+onboard configs' 125 Hz fallback and load limit: the README's quota table. In 12 % and 25 % of
+a core neither 250 nor 125 Hz fits and it refuses before arming, naming what it measured; in
+40 % it flies the fallback and holds. The full table, both firmwares and the loop without the
+check: ``python -m scripts.onboard_quota`` (docs/performance.md)."""
 
 from __future__ import annotations
 
@@ -58,45 +57,62 @@ def test_in_12_percent_of_a_core_the_companion_refuses_before_arming(tmp_path):
     assert rec["cpu_quota"]["throttled_periods"] > 0 and rec["cpu_quota"]["period_us"] > 4000  # 1 ms in 8.3 ms
 
 
-def test_in_40_percent_of_a_core_the_companion_flies_the_rate_its_check_found_to_fit(tmp_path):
-    """Near the 250 Hz loop's need (34-44 % of this core) the verdict depends on the machine's
-    moment: whichever it is, each verdict follows its rule, the flight flies the rate of the
-    verdict that fitted (250 Hz, or the 125 Hz fallback) and keeps it, and holds; a refusal never
-    arms. (Quiet, 45 % has flown the fallback; beside two CPU hogs, 250 Hz.)"""
-    r, out = _quota_flight(tmp_path, 40, 5, "--max-load", "1")
-    tail = "\n".join((r.stdout + r.stderr).splitlines()[-20:])
-    flight = json.loads((out / "flight" / "flight.json").read_text())
+def _verdicts_follow_their_rule(flight: dict) -> list[dict]:
     verdicts = flight["headroom"]
     assert verdicts and [v["configured_rate_hz"] for v in verdicts] == [250, 125][:len(verdicts)], verdicts
     for v in verdicts:
         kept = v["rate_hz"] >= 0.95 * v["configured_rate_hz"] and v["cpu_share"] <= v["max_load"] * v["available_share"]
         assert v["fits"] == kept, v
+    return verdicts
+
+
+def _refused_never_armed(r, out: Path, flight: dict, tail: str) -> None:
+    assert r.returncode == 5 and flight["cycles"] == 0, tail
+    assert flight["outcome"].startswith("refused before arming: the control loop does not fit this computer")
+    with open(out / "truth.csv") as f:
+        z = [float(row["z_ned_m"]) for row in csv.DictReader(f)]
+    assert z[0] - min(z) < 0.05
+
+
+#: the README's quota table (PX4 quad, check on; ``python -m scripts.onboard_quota --docs``): in
+#: 40 % of a core the 125 Hz fallback flew, ANNB X / Y README_40_X_M / README_40_Y_M; bounded at
+#: twice the figure. In 25 % it refused.
+README_40_X_M, README_40_Y_M = 0.0115, 0.0063
+
+
+def test_in_40_percent_of_a_core_the_companion_flies_the_rate_its_check_found_to_fit(tmp_path):
+    """The onboard configs' rule (80 % of the CPU available): in 40 % of a core the 250 Hz loop
+    (34-44 % of this core) does not fit and the 125 Hz fallback does. Whatever the verdicts on
+    another machine, each follows its rule, the flight flies the rate of the verdict that fitted
+    and keeps it, and holds within twice the README's figure; a refusal never arms."""
+    r, out = _quota_flight(tmp_path, 40, 5)
+    tail = "\n".join((r.stdout + r.stderr).splitlines()[-20:])
+    flight = json.loads((out / "flight" / "flight.json").read_text())
+    verdicts = _verdicts_follow_their_rule(flight)
     if not verdicts[-1]["fits"]:
-        assert r.returncode == 5 and flight["cycles"] == 0, tail
+        _refused_never_armed(r, out, flight, tail)
         return
     assert r.returncode == 0, tail
     rate = verdicts[-1]["configured_rate_hz"]
     assert flight["control_rate_hz"] == rate and flight["outcome"] == "landed and disarmed"
     assert flight["loop_rate_hz_mean"] >= 0.9 * rate, flight["loop_rate_hz_mean"]
     m = json.loads((out / "flight" / "results.json").read_text())["controllers"]["annb"]["metrics"]["arm_motion"]
-    assert m["x"]["rmse"] <= FALLBACK_XY_M and m["y"]["rmse"] <= FALLBACK_XY_M, (m["x"], m["y"])
+    assert m["x"]["rmse"] <= 2 * README_40_X_M and m["y"]["rmse"] <= 2 * README_40_Y_M, (m["x"], m["y"], flight["loop_rate_hz_mean"])
+    assert m["x"]["rmse"] <= FALLBACK_XY_M and m["y"]["rmse"] <= FALLBACK_XY_M
 
 
-#: the README's quota table, PX4 quad in 25 % with the check off (`python -m scripts.onboard_quota`):
-#: 146.9 Hz, ANNB X / Y 7.2 / 7.0 mm; bounded at twice the figure
-QUOTA25_RATE_HZ, QUOTA25_X_M, QUOTA25_Y_M = 146.9, 0.0072, 0.0070
-
-
-def test_in_25_percent_of_a_core_without_the_check_the_loop_slows_and_holds_as_the_readme_says(tmp_path):
-    _need("px4")
-    out = tmp_path / "q25off"
-    cmd = [str(Path(sys.executable).parent / "sim-bridge"), "firmware-flight", "px4",
-           str(ROOT / "configs/vehicles/paper_quad.yaml"), "annb", str(MISSION), str(out), "--firmware-dir", str(FW),
-           "--instance", "5", "--timeout", "400", "--companion-cpu", "25"]
-    r = subprocess.run(cmd, capture_output=True, text=True, timeout=500, cwd=ROOT)
-    assert r.returncode == 0, "\n".join((r.stdout + r.stderr).splitlines()[-20:])
+def test_in_25_percent_of_a_core_neither_rate_fits_and_it_refuses(tmp_path):
+    """The README's 25 % row: the 125 Hz loop needs more than 80 % of a quarter of this core.
+    A faster machine may find that it fits: then it flies 125 Hz and holds."""
+    r, out = _quota_flight(tmp_path, 25, 5)
+    tail = "\n".join((r.stdout + r.stderr).splitlines()[-20:])
     flight = json.loads((out / "flight" / "flight.json").read_text())
-    assert flight["outcome"] == "landed and disarmed" and flight["headroom"] == []
-    assert flight["loop_rate_hz_mean"] >= QUOTA25_RATE_HZ / 2, flight["loop_rate_hz_mean"]
+    verdicts = _verdicts_follow_their_rule(flight)
+    assert not verdicts[0]["fits"], verdicts[0]  # 250 Hz in a quarter of a core: never
+    if not verdicts[-1]["fits"]:
+        _refused_never_armed(r, out, flight, tail)
+        assert "25 % of a core available" in flight["outcome"], flight["outcome"]
+        return
+    assert r.returncode == 0 and flight["control_rate_hz"] == 125, tail
     m = json.loads((out / "flight" / "results.json").read_text())["controllers"]["annb"]["metrics"]["arm_motion"]
-    assert m["x"]["rmse"] <= 2 * QUOTA25_X_M and m["y"]["rmse"] <= 2 * QUOTA25_Y_M, (m["x"], m["y"])
+    assert m["x"]["rmse"] <= FALLBACK_XY_M and m["y"]["rmse"] <= FALLBACK_XY_M, (m["x"], m["y"])

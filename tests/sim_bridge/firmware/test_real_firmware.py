@@ -7,7 +7,7 @@ within a bound that the torque-path work tightens.
 The binaries are found through ``FIRMWARE_DIR`` or the shared folder beside the project; where
 they are absent every test here skips with a message saying so.
 
-Findings each flight guards (issue 15): ArduCopter holds its motors off for 2 s after arming
+Findings each flight guards: ArduCopter holds its motors off for 2 s after arming
 (an ANNB flown from arming flipped on spool-up), PX4's validators refuse exactly constant
 sensors, PX4's lockstep runs ahead of a companion outside it unless paced, and the first
 Parquet flush blocked the loop 350-520 ms (real PX4 then flew a stale saturated setpoint).
@@ -33,7 +33,7 @@ PERIOD_MS = 4.0  # companion control period (250 Hz)
 #: X / Y RMSE bound over the arm motion (m); measured 0.016-0.062 m on these flights
 XY_RMSE_BOUND_M = 0.10
 #: closed-loop replay of an excited real-PX4 flight (roll, pitch): body-rate and torque RMS
-#: error relative to the real signal; issue 16 asks 10 % (measured: see the test)
+#: error relative to the real signal; the aim is 10 % (measured: see the test)
 CLOSED_LOOP_RATE_BOUND = 0.15
 CLOSED_LOOP_TORQUE_BOUND = 0.20
 
@@ -86,7 +86,7 @@ def _check_flight(out: Path, flight: dict, controller: str, fw: str) -> dict:
     est = res["estimate_error"]["arm_motion"]
     assert est["x"]["rmse"] < 0.02 and est["y"]["rmse"] < 0.02, est
     sp = res["setpoints"]["arm_motion"]
-    assert all(sp[a]["at_limit_fraction"] <= 0.02 for a in ("p", "q", "r")), sp  # issue 16: <= 2 % at a limit
+    assert all(sp[a]["at_limit_fraction"] <= 0.02 for a in ("p", "q", "r")), sp  # <= 2 % of the cycles at a limit
     logs = list((out / "firmware_log").iterdir())
     assert logs and logs[0].suffix.lower() in (".ulg", ".bin") and logs[0].stat().st_size > 10_000
     rec = json.loads((out / "firmware_flight.json").read_text())
@@ -152,7 +152,7 @@ def test_px4_quad_real_firmware_short_flight(tmp_path, controller):
 
 
 def test_px4_closed_loop_conformance_on_an_excited_flight(tmp_path):
-    """Issue 16 item 3: the setpoints of a real-PX4 flight whose inner loop is excited (torque
+    """The setpoints of a real-PX4 flight whose inner loop is excited (torque
     chirps and doublets on roll and pitch while the arm moves) flown again through the
     emulator's rate loop and the truth plant, from the real state every 2 s: the body rates and
     the rotor torque agree with the real firmware's. Measured on the 34 s excitation mission
@@ -176,8 +176,8 @@ def test_px4_closed_loop_conformance_on_an_excited_flight(tmp_path):
 def test_arducopter_hexa_real_firmware_short_flight(tmp_path, controller):
     # half real time (ArduCopter's --speedup 0.5), as PX4 above: ArduCopter does not wait for the
     # companion, and beside two CPU hogs at real time its period p99 reached 25 ms and the
-    # torque fit of the firmware's log R2 0.72 (session-9 code as well: gain 1.27, 328 stale
-    # cycles); the demo flies 1x
+    # torque fit of the firmware's log R2 0.72 (an older
+    # companion as well: gain 1.27, 328 stale cycles); the demo flies 1x
     out, flight = _fly(tmp_path, "arducopter", "paper_hexa.yaml", controller, instance=3, speed=0.5)
     _check_flight(out, flight, controller, "arducopter")
     fw = flight["firmware"]
