@@ -59,7 +59,6 @@ from companion.flight_record import (
     flight_metadata,
     log_row,
 )
-from companion.heap import frozen_heap
 from companion.headroom import (
     Headroom,
     ProbeMemory,
@@ -68,6 +67,7 @@ from companion.headroom import (
     probe_done,
     probe_step,
 )
+from companion.heap import frozen_heap
 from companion.link.mav import CommandRefused, LinkError, MavLink, mavlink
 from companion.link.state import StaleState
 from companion.link_service import FLIGHT_MSG_IDS, VehicleLink

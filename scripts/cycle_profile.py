@@ -49,6 +49,9 @@ PIECES = (
     ("companion.arm_service", "ArmService.step", "arm service (post goal, take results)"),
     ("companion.link.state", "StateAssembler.on_message", "state assembler, per message"),
     ("companion.link.mav", "MavLink._file", "MAVLink filing, per message"),
+    ("companion.link.mav", "MavLink._drain", "MAVLink drain, per wake (reads, split, decode, filing)"),
+    ("companion.link.mav", "split", "MAVLink framing, per datagram or read"),
+    ("companion.link.codec", "FrameDecoder.decode", "MAVLink decode, per message"),
 )
 
 

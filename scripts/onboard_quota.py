@@ -132,7 +132,8 @@ def write_docs(rows: list[dict]) -> None:
         doc = p.read_text()
         if BEGIN not in doc:
             raise SystemExit(f"{p}: no {BEGIN} marker")
-        new = re.sub(re.escape(BEGIN) + ".*?" + re.escape(END), lambda _: f"{BEGIN}\n{text}\n{END}", doc, flags=re.S)
+        block = f"{BEGIN}\n{text}\n{END}"
+        new = re.sub(re.escape(BEGIN) + ".*?" + re.escape(END), lambda _, b=block: b, doc, flags=re.S)
         p.write_text(new)
 
 

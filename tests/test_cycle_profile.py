@@ -32,3 +32,5 @@ def test_cycle_profile_times_every_piece_of_a_flight():
     inner = sum(pieces[f"ANNB: {k}"]["p50_us"] for k in ("coupling feed-forward (VIP + paper wrench)",
                                                          "RBF basis + output", "RBF update + weight norms"))
     assert inner <= pieces["ANNB step"]["p50_us"]
+    per_msg = pieces["MAVLink decode, per message"]["calls"]
+    assert per_msg == pieces["MAVLink filing, per message"]["calls"]  # every decoded frame is filed

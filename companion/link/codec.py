@@ -20,9 +20,17 @@ import struct
 from collections.abc import Callable
 from dataclasses import dataclass
 
-from companion.link.framing import IFLAG_SIGNED, SIGNATURE_LEN, V1_HEADER, V1_MAGIC, V2_HEADER, V2_MAGIC, mcrf4xx
+from companion.link.framing import (
+    IFLAG_SIGNED,
+    SIGNATURE_LEN,
+    V1_HEADER,
+    V1_MAGIC,
+    V2_HEADER,
+    V2_MAGIC,
+    mcrf4xx,
+)
 
-_V2_HEAD = struct.Struct("<BBBBBBBHB")
+_V2_HEAD = struct.Struct("<BBBBBBB")  # magic, length, flags, seq, system, component; the 3-byte id follows
 
 
 @dataclass(frozen=True)
@@ -70,7 +78,7 @@ class FrameDecoder:
         if frame[0] == V2_MAGIC:
             hl, iflags, cflags = V2_HEADER, frame[2], frame[3]
             seq, src, comp = frame[4], frame[5], frame[6]
-            msgid = frame[7] | frame[8] << 8 | frame[9] << 16
+            msgid = int.from_bytes(frame[7:10], "little")
         elif frame[0] == V1_MAGIC:
             hl, iflags, cflags = V1_HEADER, 0, 0
             seq, src, comp, msgid = frame[2], frame[3], frame[4], frame[5]
@@ -104,7 +112,7 @@ def frame_v2(msgid: int, crc_extra: int, payload: bytes, seq: int, src: int, com
     plen = len(payload)
     while plen > 1 and payload[plen - 1] == 0:
         plen -= 1
-    body = _V2_HEAD.pack(V2_MAGIC, plen, 0, 0, seq, src, comp, msgid & 0xFFFF, msgid >> 16) + payload[:plen]
+    body = _V2_HEAD.pack(V2_MAGIC, plen, 0, 0, seq, src, comp) + msgid.to_bytes(3, "little") + payload[:plen]
     crc = mcrf4xx(bytes((crc_extra,)), mcrf4xx(memoryview(body)[1:], 0xFFFF))
     return body + crc.to_bytes(2, "little")
 
