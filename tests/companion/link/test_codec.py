@@ -14,21 +14,14 @@ from pymavlink.dialects.v20 import all as mavlink  # noqa: E402
 from companion.link.codec import FrameDecoder, frame_v2, wire_values  # noqa: E402
 from companion.link.framing import split  # noqa: E402
 from companion.link_service import FLIGHT_MSG_IDS  # noqa: E402
+from tests.companion.link.messages import FrameSink  # noqa: E402
 
 CRC = {mid: cls.crc_extra for mid, cls in mavlink.mavlink_map.items()}
 
 
-class _Buf:
-    def __init__(self):
-        self.parts: list[bytes] = []
-
-    def write(self, b):
-        self.parts.append(bytes(b))
-
-
 def _sent(build, v1: bool = False) -> list[bytes]:
     """The frames pymavlink writes for ``build(mav)`` (which calls its ``*_send`` methods)."""
-    buf = _Buf()
+    buf = FrameSink()
     mav = mavlink.MAVLink(buf, srcSystem=1, srcComponent=1)
     build(mav, v1)
     return buf.parts
@@ -103,7 +96,7 @@ def test_the_setpoint_frame_is_pymavlinks_byte_for_byte():
                                (128, [0.9, 0.1, -0.2, 0.3], [0.0, 0.0, 0.0]),
                                (7, [1.0, 0.0, 0.0, 0.0], [0.0, 0.0, 0.0])):
             args = (rng.randrange(1 << 31), 1, 1, mask, q, *rates, rng.random() * (seq > 0))
-            buf = _Buf()
+            buf = FrameSink()
             mav = mavlink.MAVLink(buf, srcSystem=1, srcComponent=191)
             mav.seq = seq
             mav.send(cls(*args))

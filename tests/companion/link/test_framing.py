@@ -10,20 +10,13 @@ os.environ.setdefault("MAVLINK20", "1")
 from pymavlink.dialects.v20 import ardupilotmega as mavlink  # noqa: E402
 
 from companion.link.framing import split  # noqa: E402
+from tests.companion.link.messages import FrameSink  # noqa: E402
 
 CRC = {mid: cls.crc_extra for mid, cls in mavlink.mavlink_map.items()}
 
 
-class _Buf:
-    def __init__(self):
-        self.parts: list[bytes] = []
-
-    def write(self, b):
-        self.parts.append(bytes(b))
-
-
 def _frames(n: int, seed: int = 3, signed: bool = False) -> tuple[list[bytes], list[int]]:
-    buf = _Buf()
+    buf = FrameSink()
     ap = mavlink.MAVLink(buf, srcSystem=1, srcComponent=1)
     if signed:
         ap.signing.secret_key = bytes(range(32))

@@ -13,21 +13,14 @@ os.environ.setdefault("MAVLINK20", "1")
 from pymavlink.dialects.v20 import common as mavlink  # noqa: E402
 
 from companion.link.mav import MavLink  # noqa: E402
+from tests.companion.link.messages import FrameSink  # noqa: E402
 
 pytestmark = pytest.mark.asyncio
 
 
-class _Buf:
-    def __init__(self):
-        self.parts: list[bytes] = []
-
-    def write(self, b):
-        self.parts.append(bytes(b))
-
-
 async def test_reader_files_every_message_and_counts_sequence_gaps():
     port = random.randint(41000, 44000)
-    ap_buf, other_buf = _Buf(), _Buf()
+    ap_buf, other_buf = FrameSink(), FrameSink()
     ap = mavlink.MAVLink(ap_buf, srcSystem=1, srcComponent=1)
     other = mavlink.MAVLink(other_buf, srcSystem=7, srcComponent=1)
     tx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
@@ -72,7 +65,7 @@ async def test_reader_with_accept_ids_files_only_those_and_still_counts_every_ga
     skipped by their headers, unparsed, but their sequence numbers still count, so the losses
     are those of the whole stream. A torn frame is noise, and the frame after it is found."""
     port = random.randint(44001, 47000)
-    buf = _Buf()
+    buf = FrameSink()
     ap = mavlink.MAVLink(buf, srcSystem=1, srcComponent=1)
     tx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     seen = []
