@@ -108,6 +108,11 @@ def rpy_from_quat_wxyz(q_wxyz) -> np.ndarray:
     return np.array([phi, theta, psi])
 
 
+def wrap_pi(a):
+    """Angles (rad; a float or an array of any shape) wrapped into [-pi, pi)."""
+    return (a + math.pi) % (2.0 * math.pi) - math.pi
+
+
 def tilt_rad(rpy_rad: np.ndarray) -> float:
     """Angle (rad) between body down (FRD z) and NED down for Z-Y-X Euler ``rpy_rad`` (3,):
     acos(cos(roll) cos(pitch)), heading-independent."""

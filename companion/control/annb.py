@@ -38,7 +38,7 @@ from functools import cached_property
 
 import numpy as np
 
-from aerial_common.frames import R_frd2ned
+from aerial_common.frames import R_frd2ned, wrap_pi
 from companion.control.rbfnn import RbfLayout, rbf_eval, rbf_step, rbf_weight_norms
 from companion.control.shaping import (
     CommandFilterParams,
@@ -112,7 +112,7 @@ def annb_step(state: VehicleState, ref: Reference, p: AnnbParams, model: Vehicle
     dalpha = [-kp[i] * (V[i] - RV[i]) + RA[i] for i in range(3)]
 
     # --- attitude errors need phi_c from the previous filter state ------------------------
-    yaw_err = (rpy[2] - ref.yaw_rad + math.pi) % (2.0 * math.pi) - math.pi
+    yaw_err = wrap_pi(rpy[2] - ref.yaw_rad)
     if not mem.started:
         mem = replace(mem, att_c=state.rpy_rad[:2].copy(), started=True)
     (c0, c1), (dc0, dc1) = mem.att_c.tolist(), mem.datt_c.tolist()

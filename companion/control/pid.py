@@ -27,14 +27,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from aerial_common.frames import R_frd2ned
+from aerial_common.frames import R_frd2ned, wrap_pi
 from aerial_common.linalg import solve3
 from companion.control.shaping import (
     coupling_feedforward,
     lpf_gain,
     realised_acc_ned,
     thrust_and_tilt,
-    wrap_pi,
 )
 from companion.control.types import ControllerFault, ControlOutput, Reference, VehicleState
 from companion.model.arm import VehicleModel

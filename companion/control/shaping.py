@@ -21,10 +21,6 @@ from companion.model.inertia import variable_inertia_parameters
 COUPLING_MODELS = ("paper", "exact", "static", "none")
 
 
-def wrap_pi(a: np.ndarray) -> np.ndarray:
-    return (np.asarray(a) + math.pi) % (2.0 * math.pi) - math.pi
-
-
 def thrust_and_tilt(u_ned_n: np.ndarray, yaw_rad: float, max_tilt_rad: float) -> tuple[float, float, float]:
     """Paper equation desired_thrust_pitch_roll: ``u_m = |u|``,
     ``phi_d = asin((u_y cos psi - u_x sin psi) / u_m)``,

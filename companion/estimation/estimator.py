@@ -15,7 +15,7 @@
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -29,7 +29,8 @@ from companion.control.types import VehicleState
 @dataclass(frozen=True)
 class EstimatorParams:
     """mode: 'ideal' passes ideal sensors' extra truth (angular and joint acceleration)
-    through; 'filtered' derives everything from real-sensor channels."""
+    through; 'filtered' derives everything from real-sensor channels. ``gravity_m_s2``: the
+    vehicle file's, always given (no default to differ from it silently)."""
 
     mode: str = "ideal"
     accel_cutoff_hz: float = 0.0  # 0 = unfiltered
@@ -37,7 +38,7 @@ class EstimatorParams:
     accel_bias_cutoff_hz: float = 0.0
     gyro_diff_cutoff_hz: float = 20.0
     joint_bandwidth_rad_s: float = 40.0
-    gravity_m_s2: float = 9.81
+    gravity_m_s2: float = field(kw_only=True)
 
     def __post_init__(self):
         if self.mode not in ("ideal", "filtered"):

@@ -210,7 +210,7 @@ def pos_memory() -> PosMemory:
 
 def position_control(pos_sp: np.ndarray | None, vel_sp_ff: np.ndarray, pos: np.ndarray,
                      vel: np.ndarray, yaw_sp: float, g: PosGains, mem: PosMemory, dt_s: float,
-                     gravity: float = 9.81) -> tuple[np.ndarray, float, PosMemory]:
+                     gravity: float) -> tuple[np.ndarray, float, PosMemory]:
     """PX4-shaped position hold. ``pos_sp`` None (per axis NaN) = velocity control only.
     Returns (q_sp (4,), thrust_norm, memory)."""
     vel_sp = vel_sp_ff.copy()

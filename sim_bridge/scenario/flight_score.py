@@ -14,6 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
+from aerial_common.frames import wrap_pi
 from companion.flight_log import columns_of_table, read_flight_log
 from companion.results_table import AXES, table_md
 
@@ -85,7 +86,7 @@ def flight_metrics(truth_csv: Path, flight_dir: Path, windows: dict[str, tuple[f
         windows = {"all": (0.0, float(fl["t_mission_s"][-1]))}
     att_d = np.stack([fl["roll_d_rad"][k], fl["pitch_d_rad"][k], fl["yaw_d_rad"][k]], axis=1)
     att = np.stack([tr["roll_rad"], tr["pitch_rad"], tr["yaw_rad"]], axis=1)
-    e = np.hstack((pos - ref, (att - att_d + np.pi) % (2 * np.pi) - np.pi))
+    e = np.hstack((pos - ref, wrap_pi(att - att_d)))
     # the autopilot's estimate (what the companion flew on) against the truth: a truth error
     # that the estimate does not see is the estimator's, not the controller's
     est = np.stack([fl[c][k] for c in ("x_m", "y_m", "z_m", "vx_m_s", "vy_m_s", "vz_m_s")], axis=1)

@@ -13,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
+from aerial_common.frames import wrap_pi
 from companion.paper_tables import PAPER_MAPE_PERCENT, PAPER_SIM_TABLE  # noqa: F401 (re-exported)
 from sim_bridge.scenario.runner import RunResult
 
@@ -24,7 +25,7 @@ def errors(log: dict[str, np.ndarray]) -> np.ndarray:
     """(rows, 6) errors x, y, z (m), phi, theta, psi (rad)."""
     e_pos = log["pos_ned_m"] - log["ref_pos_ned_m"]
     e_att = log["rpy_rad"] - log["rpy_desired_rad"]
-    e_att = (e_att + np.pi) % (2 * np.pi) - np.pi
+    e_att = wrap_pi(e_att)
     return np.hstack((e_pos, e_att))
 
 

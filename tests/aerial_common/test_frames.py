@@ -14,6 +14,7 @@ from aerial_common.frames import (
     rpy_from_R,
     skew,
     tilt_rad,
+    wrap_pi,
 )
 
 angle = st.floats(-math.pi, math.pi, allow_nan=False)
@@ -81,3 +82,16 @@ def test_the_quaternion_product_composes_rotations_as_scipy_does():
         ab = quat_mul_wxyz(a, b)
         assert_allclose(Rotation.from_quat(np.roll(ab, -1)).as_matrix(), (ra * rb).as_matrix(), atol=1e-12)
         assert_allclose(quat_mul_wxyz(a, quat_conj_wxyz(a)), (1.0, 0.0, 0.0, 0.0), atol=1e-12)
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.floats(-50.0, 50.0, allow_nan=False))
+def test_wrap_pi_is_the_same_angle_in_minus_pi_to_pi(a):
+    w = wrap_pi(a)
+    assert -math.pi <= w < math.pi
+    # the same direction: a whole number of turns from the input, the same cosine and sine
+    assert abs(math.remainder(w - a, 2.0 * math.pi)) < 1e-9
+    assert math.isclose(math.cos(w), math.cos(a), abs_tol=1e-9) and math.isclose(math.sin(w), math.sin(a), abs_tol=1e-9)
+    arr = np.array([a, -a, 0.0])
+    assert_allclose(wrap_pi(arr), [wrap_pi(a), wrap_pi(-a), 0.0])
+    assert_allclose(np.cos(wrap_pi(arr)), np.cos(arr), atol=1e-9)

@@ -18,7 +18,7 @@ def _vm(t, vel=None, f=None):
 
 
 def test_joint_observer_recovers_velocity_and_acceleration_of_a_quantised_sine():
-    p = EstimatorParams(mode="filtered", joint_bandwidth_rad_s=30.0)
+    p = EstimatorParams(mode="filtered", joint_bandwidth_rad_s=30.0, gravity_m_s2=9.81)
     mem = estimator_initial_memory(4)
     dt = 0.004
     A, w = math.pi / 3, 2 * math.pi / 15  # the paper's q2
@@ -38,7 +38,7 @@ def test_joint_observer_recovers_velocity_and_acceleration_of_a_quantised_sine()
 
 
 def test_accelerometer_bias_is_estimated_from_velocity():
-    p = EstimatorParams(mode="filtered", accel_bias_cutoff_hz=0.05)
+    p = EstimatorParams(mode="filtered", accel_bias_cutoff_hz=0.05, gravity_m_s2=9.81)
     mem = estimator_initial_memory(4)
     rng = np.random.default_rng(0)
     dt = 0.004
