@@ -37,5 +37,4 @@ _.pytestmark  # module-level marks
 _.quad_path  # a fixture, requested by name
 _.v_b  # reference_newton_euler.coupling_wrench takes the UAV velocity to show the wrench ignores it
 _._signed, _._msgbuf, _._crc  # codec.FrameDecoder: the header fields pymavlink's own decode sets on a message
-_.total_packets_sent  # pymavlink's send counter, kept when MavLink.send_fields writes past it
 _.me  # tests/companion/test_heap.py: a reference cycle

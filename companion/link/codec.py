@@ -45,15 +45,17 @@ class _Plan:
 
 def _plan_of(cls) -> _Plan:
     """Field order and arrays as pymavlink's ``decode`` takes them from ``orders`` / ``lengths``."""
-    lengths, picks = cls.lengths, []
-    for order in cls.orders:
-        tip, n = sum(lengths[:order]), lengths[order]
-        picks.append((tip, n))
+    lengths = cls.lengths
     zero = cls.unpacker.unpack(bytes(cls.unpacker.size))
-    # a char array unpacks as one bytes object (struct 's'), never as a list
-    strings = tuple(k for k, (tip, _) in enumerate(picks) if isinstance(zero[tip], bytes))
-    picks = [(tip, 1 if isinstance(zero[tip], bytes) else n) for tip, n in picks]
-    return _Plan(cls, cls.unpacker.size, tuple(picks), strings)
+    picks, strings = [], []
+    for k, order in enumerate(cls.orders):
+        tip = sum(lengths[:order])
+        if isinstance(zero[tip], bytes):  # a char array unpacks as one bytes object (struct 's')
+            picks.append((tip, 1))
+            strings.append(k)
+        else:
+            picks.append((tip, lengths[order]))
+    return _Plan(cls, cls.unpacker.size, tuple(picks), tuple(strings))
 
 
 class FrameDecoder:

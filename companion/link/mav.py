@@ -16,6 +16,7 @@ import logging
 import math
 import os
 import struct
+import sys
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -100,7 +101,9 @@ class MavLink:
         #: message ids filed (None: all); the others are skipped unparsed (:meth:`_drain`)
         self.accept_ids = accept_ids
         self._rx = bytearray()  # a stream's bytes not yet split into frames
-        self._crc_table: dict[int, int] | None = None
+        #: the connection's dialect (mavutil's: all), from :meth:`__aenter__`: CRC_EXTRA per message
+        #: id for the framing, and the decoder of the frames it checked
+        self._crc_table: dict[int, int] = {}
         self._decoder: FrameDecoder | None = None
         self.target_system, self.target_component = target_system, target_component
         self.param_bytewise = False  # set from the heartbeat: how integer parameters are encoded
@@ -129,6 +132,9 @@ class MavLink:
                                                    source_component=COMPANION_COMPID, autoreconnect=True, **kw)
         except (OSError, OverflowError, ValueError) as exc:
             raise LinkError(f"cannot open MAVLink endpoint {self.url!r}: {exc}") from exc
+        dialect = sys.modules[type(self.conn.mav).__module__]
+        self._crc_table = {mid: cls.crc_extra for mid, cls in dialect.mavlink_map.items()}
+        self._decoder = FrameDecoder(dialect.mavlink_map, dialect.MAVLink_header, dialect.MAVLink_unknown)
         if self._signing_key is not None:
             from aerial_common.signing import enable_signing
 
@@ -219,7 +225,7 @@ class MavLink:
             else:
                 self._rx += data
                 buf = self._rx
-            sp = split(buf, self.accept_ids, self._crc_extra(), (self.target_system, self.target_component),
+            sp = split(buf, self.accept_ids, self._crc_table, (self.target_system, self.target_component),
                        final=udp)  # a datagram ends with its last frame; a stream goes on
             if not udp:
                 del self._rx[:sp.consumed]
@@ -228,29 +234,12 @@ class MavLink:
             self.stats.skipped += sp.skipped
             self.stats.bad_data += sp.bad
             if self._signing_key is None:  # checked frames, decoded once (companion.link.codec)
-                decode = self._frame_decoder().decode
+                decode = self._decoder.decode
                 for f in sp.frames:
                     self._file(decode(f))
             else:  # pymavlink checks each frame's signature
                 for m in conn.mav.parse_buffer(b"".join(sp.frames)) or ():
                     self._file(m)
-
-    def _crc_extra(self) -> dict[int, int]:
-        """CRC_EXTRA per message id of the dialect the connection parses (mavutil's: all)."""
-        if self._crc_table is None:
-            import sys
-
-            mav_map = sys.modules[type(self.conn.mav).__module__].mavlink_map
-            self._crc_table = {mid: cls.crc_extra for mid, cls in mav_map.items()}
-        return self._crc_table
-
-    def _frame_decoder(self) -> FrameDecoder:
-        if self._decoder is None:
-            import sys
-
-            dialect = sys.modules[type(self.conn.mav).__module__]
-            self._decoder = FrameDecoder(dialect.mavlink_map, dialect.MAVLink_header, dialect.MAVLink_unknown)
-        return self._decoder
 
     def _count_seq(self, seq: int) -> None:
         if self._last_seq is not None:
@@ -324,7 +313,6 @@ class MavLink:
             self.conn.write(frame_v2(cls.id, cls.crc_extra, cls.unpacker.pack(*wire_values(cls, args)), mav.seq,
                                      mav.srcSystem, mav.srcComponent))
             mav.seq = (mav.seq + 1) % 256
-            mav.total_packets_sent += 1
             self.stats.sent += 1
         except OSError as exc:
             log.debug("mavlink send: %s", exc)

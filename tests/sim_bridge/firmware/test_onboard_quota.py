@@ -2,7 +2,7 @@
 (``sim-bridge firmware-flight --companion-cpu PCT``), with its before-arming check on and the
 onboard configs' 125 Hz fallback and load limit: the README's quota table. In 12 % and 25 % of
 a core neither 250 nor 125 Hz fits and it refuses before arming, naming what it measured; in
-40 % it flies the fallback and holds. The full table, both firmwares and the loop without the
+40 % it flies the rate that fitted (250 Hz or the fallback) and holds. The full table, both firmwares and the loop without the
 check: ``python -m scripts.onboard_quota`` (docs/performance.md)."""
 
 from __future__ import annotations
@@ -22,37 +22,14 @@ pytestmark = [pytest.mark.sitl, pytest.mark.firmware,
               pytest.mark.skipif(available() is not None, reason=f"no CPU quota here: {available()}")]
 
 
-def _quota_flight(tmp_path: Path, pct: float, instance: int, *extra: str) -> tuple[subprocess.CompletedProcess, Path]:
+def _quota_flight(tmp_path: Path, pct: float, instance: int) -> tuple[subprocess.CompletedProcess, Path]:
     _need("px4")
     out = tmp_path / f"q{pct:g}"
     cmd = [str(Path(sys.executable).parent / "sim-bridge"), "firmware-flight", "px4",
            str(ROOT / "configs/vehicles/paper_quad.yaml"), "annb", str(MISSION), str(out), "--firmware-dir", str(FW),
            "--instance", str(instance), "--timeout", "400", "--companion-cpu", f"{pct:g}", "--budget", "on",
-           "--fallback-rate-hz", "125", *extra]
+           "--fallback-rate-hz", "125"]
     return subprocess.run(cmd, capture_output=True, text=True, timeout=500, cwd=ROOT), out
-
-
-def test_in_12_percent_of_a_core_the_companion_refuses_before_arming(tmp_path):
-    from companion.fly_cli import FlyExit
-
-    r, out = _quota_flight(tmp_path, 12, instance=5)
-    tail = "\n".join((r.stdout + r.stderr).splitlines()[-20:])
-    flight = json.loads((out / "flight" / "flight.json").read_text())
-    assert flight["outcome"].startswith("refused before arming: the control loop does not fit this computer"), tail
-    assert "at 125 Hz" in flight["outcome"] and "12 % of a core available" in flight["outcome"], flight["outcome"]
-    assert r.returncode == FlyExit.REFUSED, tail
-    rates = [h["configured_rate_hz"] for h in flight["headroom"]]
-    assert rates == [250, 125] and not any(h["fits"] for h in flight["headroom"]), flight["headroom"]
-    for h in flight["headroom"]:  # judged by its own rule on what it measured
-        assert h["available_share"] < 0.2
-        assert h["rate_hz"] < 0.95 * h["configured_rate_hz"] or h["cpu_share"] > h["max_load"] * h["available_share"]
-    assert flight["mission_start_autopilot_s"] is None and flight["cycles"] == 0
-    with open(out / "truth.csv") as f:  # never left the ground: the vehicle was not armed
-        z = [float(row["z_ned_m"]) for row in csv.DictReader(f)]
-    up = z[0] - min(z)  # NED: up is z falling
-    assert up < 0.05, up
-    rec = json.loads((out / "firmware_flight.json").read_text())
-    assert rec["cpu_quota"]["throttled_periods"] > 0 and rec["cpu_quota"]["period_us"] > 4000  # 1 ms in 8.3 ms
 
 
 def _verdicts_follow_their_rule(flight: dict) -> list[dict]:
@@ -66,10 +43,27 @@ def _verdicts_follow_their_rule(flight: dict) -> list[dict]:
 
 def _refused_never_armed(r, out: Path, flight: dict, tail: str) -> None:
     assert r.returncode == 5 and flight["cycles"] == 0, tail
-    assert flight["outcome"].startswith("refused before arming: the control loop does not fit this computer")
-    with open(out / "truth.csv") as f:
+    assert flight["outcome"].startswith("refused before arming: the control loop does not fit this computer"), tail
+    with open(out / "truth.csv") as f:  # never left the ground: the vehicle was not armed
         z = [float(row["z_ned_m"]) for row in csv.DictReader(f)]
-    assert z[0] - min(z) < 0.05
+    assert z[0] - min(z) < 0.05, z[0] - min(z)  # NED: up is z falling
+
+
+def test_in_12_percent_of_a_core_the_companion_refuses_before_arming(tmp_path):
+    from companion.fly_cli import FlyExit
+
+    r, out = _quota_flight(tmp_path, 12, instance=5)
+    tail = "\n".join((r.stdout + r.stderr).splitlines()[-20:])
+    flight = json.loads((out / "flight" / "flight.json").read_text())
+    _refused_never_armed(r, out, flight, tail)
+    assert "at 125 Hz" in flight["outcome"] and "12 % of a core available" in flight["outcome"], flight["outcome"]
+    assert r.returncode == FlyExit.REFUSED, tail
+    verdicts = _verdicts_follow_their_rule(flight)  # judged by its own rule on what it measured
+    assert [h["configured_rate_hz"] for h in verdicts] == [250, 125] and not any(h["fits"] for h in verdicts), verdicts
+    assert all(h["available_share"] < 0.2 for h in verdicts), verdicts
+    assert flight["mission_start_autopilot_s"] is None
+    rec = json.loads((out / "firmware_flight.json").read_text())
+    assert rec["cpu_quota"]["throttled_periods"] > 0 and rec["cpu_quota"]["period_us"] > 4000  # 1 ms in 8.3 ms
 
 
 #: the README's quota table (PX4 quad, check on; ``python -m scripts.onboard_quota --docs``): in
