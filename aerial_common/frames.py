@@ -128,3 +128,51 @@ def rotvec_from_R(R: np.ndarray) -> np.ndarray:
     if s < 1e-9:  # identity (a half turn does not occur between an attitude and its target)
         return 0.5 * v
     return v * (angle / (2.0 * s))
+
+
+#: a motion-capture lab's axes -> NED, for a lab whose X axis points north: NED vector =
+#: ``LAB_AXES_TO_NED[axes] @ lab vector``. The same matrix takes a rigid body's axes as the lab
+#: defines them (forward, left, up for ``z_up``; forward, up, right for ``y_up``) to FRD.
+#: ``z_up``: Qualisys QTM's and Vicon's default global frame (X, Y on the floor, Z up);
+#: ``y_up``: OptiTrack Motive's default (X, Z on the floor, Y up, right-handed: Z = X x Y).
+LAB_AXES_TO_NED = {
+    "z_up": np.array([[1.0, 0.0, 0.0], [0.0, -1.0, 0.0], [0.0, 0.0, -1.0]]),
+    "y_up": np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, -1.0, 0.0]]),
+}
+
+
+def pose_ned_from_lab(axes: str, lab_heading_rad: float, pos_lab_m: np.ndarray,
+                      R_lab_body: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """A rigid body's pose in a mocap lab -> (position NED m (3,), rotation body FRD -> NED (3, 3)).
+
+    ``axes``: a key of :data:`LAB_AXES_TO_NED`; ``lab_heading_rad``: the heading of the lab's X
+    axis from north (clockwise seen from above, as yaw); ``R_lab_body``: body -> lab in the
+    lab's body axes (what the lab's 6-DOF stream reports)."""
+    B = LAB_AXES_TO_NED[axes]
+    c, s = math.cos(lab_heading_rad), math.sin(lab_heading_rad)
+    C = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]) @ B
+    return C @ np.asarray(pos_lab_m, dtype=float), C @ np.asarray(R_lab_body, dtype=float) @ B.T
+
+
+def quat_wxyz_from_R(R: np.ndarray) -> np.ndarray:
+    """Rotation (3, 3) -> unit quaternion (w, x, y, z) with w >= 0 (Shepperd's method: the
+    largest of the four squares first, so no division by a small number)."""
+    m = np.asarray(R, dtype=float)
+    tr = float(m[0, 0] + m[1, 1] + m[2, 2])
+    cands = (tr, float(m[0, 0]), float(m[1, 1]), float(m[2, 2]))
+    k = int(np.argmax(cands))
+    if k == 0:
+        w = 0.5 * math.sqrt(max(1.0 + tr, 0.0))
+        q = (w, (m[2, 1] - m[1, 2]) / (4 * w), (m[0, 2] - m[2, 0]) / (4 * w), (m[1, 0] - m[0, 1]) / (4 * w))
+    elif k == 1:
+        x = 0.5 * math.sqrt(max(1.0 + 2 * m[0, 0] - tr, 0.0))
+        q = ((m[2, 1] - m[1, 2]) / (4 * x), x, (m[0, 1] + m[1, 0]) / (4 * x), (m[0, 2] + m[2, 0]) / (4 * x))
+    elif k == 2:
+        y = 0.5 * math.sqrt(max(1.0 + 2 * m[1, 1] - tr, 0.0))
+        q = ((m[0, 2] - m[2, 0]) / (4 * y), (m[0, 1] + m[1, 0]) / (4 * y), y, (m[1, 2] + m[2, 1]) / (4 * y))
+    else:
+        z = 0.5 * math.sqrt(max(1.0 + 2 * m[2, 2] - tr, 0.0))
+        q = ((m[1, 0] - m[0, 1]) / (4 * z), (m[0, 2] + m[2, 0]) / (4 * z), (m[1, 2] + m[2, 1]) / (4 * z), z)
+    out = np.array(q, dtype=float)
+    out /= np.linalg.norm(out)
+    return -out if out[0] < 0 else out

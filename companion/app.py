@@ -72,6 +72,8 @@ from companion.link.mav import CommandRefused, LinkError, MavLink, mavlink
 from companion.link.state import StaleState
 from companion.link_service import FLIGHT_MSG_IDS, VehicleLink
 from companion.mission.payload import with_payload
+from companion.mocap.forward import global_origin, pose_covariance, vision_position_estimate
+from companion.mocap.service import MocapError, MocapService
 from companion.mission.plan import MissionPlan, RunnerState, runner_step
 from companion.model.arm import build_vehicle_model
 from companion.phases import WAIT_PROGRESS_S, FlightAborted, Phase, PhaseMemory
@@ -80,6 +82,20 @@ from companion.supervisor import SupervisedMemory, Supervisor
 log = logging.getLogger(__name__)
 
 AUTOPILOT_BASELINE = "autopilot"
+#: SET_GPS_GLOBAL_ORIGIN sent this many times, once a second (the EKF takes it once it is ready)
+ORIGIN_REPEATS = 30
+
+
+async def _repeat(fn, period_s: float, times: int) -> None:
+    for _ in range(times):
+        fn()
+        await asyncio.sleep(period_s)
+
+
+async def _cancelled(task: asyncio.Task) -> None:
+    task.cancel()
+    with contextlib.suppress(asyncio.CancelledError):
+        await task
 
 
 class RateDoesNotFit(FlightAborted):
@@ -175,6 +191,7 @@ class OffboardApp:
         self._drills_done: set[int] = set()
         self._frame: MissionFrame | None = None
         self._t_took_over = math.inf  # wall time the mode and arming were accepted
+        self.mocap: MocapService | None = None  # the lab's motion capture, when the config has one
 
     # ------------------------------------------------------------------ reports
     def _event(self, text: str) -> None:
@@ -251,6 +268,9 @@ class OffboardApp:
         finally:
             rejected = dict(self.vlink.assembler.rejected) if self.vlink is not None else None
             self.vlink = None
+            if self.mocap is not None:
+                self.summary.counters.update({f"mocap_{k}": v for k, v in self.mocap.summary().items()
+                                              if isinstance(v, int | float)})
             if self.log is not None:
                 self.summary.log_rows = self.log.rows_written
                 self.summary.counters["log_rows_dropped"] = self.log.rows_dropped
@@ -271,9 +291,34 @@ class OffboardApp:
 
     async def _fly(self, vl: VehicleLink) -> None:
         hb = await vl.link.wait_heartbeat()
-        if hb.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED:
-            await self._hands_off(vl)
-            return
+        async with contextlib.AsyncExitStack() as lab:
+            if self.cfg.mocap is not None:  # before anything else: the firmware navigates on it, armed or not
+                await self._open_mocap(vl, lab)
+            if hb.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED:
+                await self._hands_off(vl)
+                return
+            await self._fly_disarmed(vl)
+
+    async def _open_mocap(self, vl: VehicleLink, lab: contextlib.AsyncExitStack) -> None:
+        """The lab's motion capture forwarded to the autopilot for as long as the flight runs
+        (:mod:`companion.mocap.service`); ArduPilot also told where the lab is (its EKF3 has no
+        origin without GNSS)."""
+        p, link = self.cfg.mocap, vl.link
+        cov = pose_covariance(p.position_std_m, p.rotation_std_rad)
+        svc = MocapService(p, lambda fix, rc: link.send(vision_position_estimate(link.mav, fix, rc, cov)),
+                           self.clock, self._event)
+        try:
+            self.mocap = await lab.enter_async_context(svc)
+        except MocapError as exc:
+            raise FlightAborted(str(exc)) from exc
+        self._event(f"mocap: streaming body {p.body!r} from {p.host}:{p.port} ({p.lab_axes}, lab X at "
+                    f"{p.lab_heading_deg:g} deg), forwarding at {p.track.forward_rate_hz:g} Hz")
+        if self.cfg.dialect == "ardupilot" and p.origin_lat_lon_alt is not None:
+            origin = global_origin(link.mav, self.cfg.target_system, *p.origin_lat_lon_alt)
+            task = asyncio.create_task(_repeat(lambda: link.send(origin), 1.0, ORIGIN_REPEATS), name="mocap-origin")
+            lab.push_async_callback(_cancelled, task)
+
+    async def _fly_disarmed(self, vl: VehicleLink) -> None:
         await vl.configure()
         tp = await self._torque_path(vl.link)
         if self.cfg.dialect == "ardupilot" and self.cfg.set_guided_options:

@@ -14,6 +14,8 @@ from companion.control.pid import PidParams
 from companion.control.torque_id import TorqueIdConfigError, TorqueIdParams
 from companion.estimation.estimator import EstimatorParams
 from companion.headroom import BudgetParams
+from companion.mocap.service import MocapParams
+from companion.mocap.track import TrackParams
 from companion.supervisor import ON_ARM_FAULT, ON_HAND_OVER, SafetyConfig
 
 DIALECTS = ("px4", "ardupilot")
@@ -41,6 +43,8 @@ class CompanionConfig:
     torque_scale: dict = field(default_factory=dict)
     #: does the loop fit this computer, measured before arming (companion/headroom.py)
     budget: BudgetParams = BudgetParams()
+    #: the lab's motion capture forwarded to the autopilot (companion/mocap/); None: no mocap
+    mocap: MocapParams | None = None
 
     def torque_scale_for(self, controller: str) -> float:
         return self.torque_scale.get(controller, 1.0)
@@ -53,7 +57,8 @@ def load_companion_config(path: str | Path) -> CompanionConfig:
         raise doc.error((), "expected a mapping at the top level")
     r.unknown_keys((), ("dialect", "mavlink", "arm_port", "vehicle", "controller", "controllers",
                         "control_rate_hz", "state_timeout_s", "estimator", "set_guided_options",
-                        "setpoint_mode", "safety", "target_system", "torque_id", "torque_scale", "budget"))
+                        "setpoint_mode", "safety", "target_system", "torque_id", "torque_scale", "budget",
+                        "mocap"))
     base = Path(path).resolve().parent
     controllers = {n: load_controller_params(base / r.string(("controllers", n)))
                    for n in r.mapping(("controllers",))}
@@ -87,7 +92,51 @@ def load_companion_config(path: str | Path) -> CompanionConfig:
         torque_id=torque_id,
         torque_scale=_read_torque_scale(r, tuple(controllers)),
         budget=_read_budget(r, rate),
+        mocap=_read_mocap(r, ("mocap",)) if r.has(("mocap",)) and r.get(("mocap",)) is not None else None,
     )
+
+
+def load_mocap_params(path: str | Path) -> MocapParams:
+    """A lab's motion-capture set-up on its own (``configs/labs/*.yaml``, the keys of a companion
+    config's ``mocap`` section at the top level): ``companion fly --mocap FILE``."""
+    doc = load_yaml(path)
+    if not isinstance(doc.data, dict):
+        raise doc.error((), "expected a mapping at the top level")
+    return _read_mocap(Reader(doc), ())
+
+
+_MOCAP_KEYS = ("system", "host", "port", "body", "lab_axes", "lab_heading_deg", "position_std_m", "rotation_std_rad",
+               "connect_timeout_s", "forward_rate_hz", "lost_after_s", "stale_after_s", "jump_m", "max_speed_m_s",
+               "origin_lat_lon_alt")
+
+
+def _read_mocap(r: Reader, k: tuple) -> MocapParams:
+    """A ``mocap`` section (companion/mocap/) at key path ``k``; every key is required, so a
+    lab's set-up is written out whole."""
+    r.unknown_keys(k, _MOCAP_KEYS)
+    for name in _MOCAP_KEYS:
+        r.get(k + (name,))
+    origin = r.get(k + ("origin_lat_lon_alt",))
+    if origin is not None:
+        o = r.array(k + ("origin_lat_lon_alt",), (3,))
+        if not (-90 <= o[0] <= 90 and -180 <= o[1] <= 180):
+            raise r.doc.error(k + ("origin_lat_lon_alt",), f"latitude / longitude out of range: {o.tolist()}")
+        origin = (float(o[0]), float(o[1]), float(o[2]))
+    port = r.integer(k + ("port",), minimum=1)
+    if port > 65535:
+        raise r.doc.error(k + ("port",), f"must be <= 65535, got {port}")
+    track = TrackParams(forward_rate_hz=r.number(k + ("forward_rate_hz",), positive=True, maximum=1000.0),
+                        lost_after_s=r.number(k + ("lost_after_s",), positive=True),
+                        stale_after_s=r.number(k + ("stale_after_s",), positive=True),
+                        jump_m=r.number(k + ("jump_m",), positive=True),
+                        max_speed_m_s=r.number(k + ("max_speed_m_s",), positive=True))
+    return MocapParams(system=r.string(k + ("system",), choices=("qtm",)), host=r.string(k + ("host",)), port=port,
+                       body=r.string(k + ("body",)), lab_axes=r.string(k + ("lab_axes",), choices=("z_up", "y_up")),
+                       lab_heading_deg=r.number(k + ("lab_heading_deg",), minimum=-180.0, maximum=360.0),
+                       position_std_m=r.number(k + ("position_std_m",), positive=True),
+                       rotation_std_rad=r.number(k + ("rotation_std_rad",), positive=True),
+                       connect_timeout_s=r.number(k + ("connect_timeout_s",), positive=True, maximum=60.0),
+                       track=track, origin_lat_lon_alt=origin)
 
 
 def _read_budget(r: Reader, rate_hz: float) -> BudgetParams:

@@ -44,6 +44,11 @@ def add_fly_parser(sub) -> None:
                    help="the autopilot's MAVLink system id (default: the config's target_system, else 1; "
                         "PX4 SITL instance N has N + 1)")
     p.add_argument("--no-arm", action="store_true", help="fly without the arm bus")
+    p.add_argument("--mocap", default=None, metavar="FILE",
+                   help="forward the lab's motion capture to the autopilot's estimator: configs/labs/*.yaml "
+                        "(replaces the config's mocap section)")
+    p.add_argument("--mocap-address", default=None, metavar="HOST:PORT",
+                   help="the lab's mocap server, overriding the lab file's host and port")
     p.add_argument("--signing-key", default=None, metavar="FILE",
                    help="MAVLink 2 signing key file (mode 0600; 32 raw bytes or 64 hex characters), in place of "
                         "the config's safety.signing_key_file")
@@ -78,7 +83,7 @@ def _fly(args: argparse.Namespace) -> int:
     from aerial_common.vehicle import load_vehicle
     from aerial_common.yamlio import ConfigError
     from companion.app import OffboardApp
-    from companion.app_config import load_companion_config
+    from companion.app_config import load_companion_config, load_mocap_params
     from companion.mission.plan import load_plan
     from companion.model.arm import build_vehicle_model
 
@@ -96,6 +101,8 @@ def _fly(args: argparse.Namespace) -> int:
         if args.vehicle:
             cfg = dataclasses.replace(cfg, vehicle=load_vehicle(args.vehicle))
         mission = load_plan(args.mission, build_vehicle_model(cfg.vehicle))
+        if args.mocap:
+            cfg = dataclasses.replace(cfg, mocap=load_mocap_params(args.mocap))
     except ConfigError as exc:  # names the file, the line and the key
         print(f"error: {exc}", file=sys.stderr)
         return 2
@@ -112,6 +119,13 @@ def _fly(args: argparse.Namespace) -> int:
     if args.no_arm:
         changes["arm_port"] = None
     cfg = dataclasses.replace(cfg, **changes)
+    if args.mocap_address:
+        host, _, port = args.mocap_address.rpartition(":")
+        if cfg.mocap is None or not host or not port.isdigit() or not 0 < int(port) < 65536:
+            print(f"error: --mocap-address {args.mocap_address!r}: expected HOST:PORT, with a mocap set-up "
+                  "(--mocap FILE or the config's mocap section)", file=sys.stderr)
+            return FlyExit.USAGE
+        cfg = dataclasses.replace(cfg, mocap=dataclasses.replace(cfg.mocap, host=host, port=int(port)))
     if args.signing_key:
         cfg = dataclasses.replace(cfg, safety=dataclasses.replace(cfg.safety, signing_key_file=args.signing_key))
     budget = _budget(args, cfg)

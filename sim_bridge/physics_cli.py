@@ -50,10 +50,31 @@ def add_physics_parser(sub) -> None:
     p.add_argument("--pwm-max", type=float, default=2000.0, help="ardupilot-json: PWM of full throttle, us")
     p.add_argument("--duration", type=float, default=None, help="stop after this simulated time (s)")
     p.add_argument("--faults-start", choices=("0", "signal"), default="0",
-                   help="when the fault schedule's clock starts: at physics time 0 (default), or on SIGUSR1 "
-                        "(`firmware-flight --fault plant:NAME` sends it at the mission's start, which a real "
-                        "firmware reaches after a boot of unknown length)")
+                   help="when the fault schedule's and the mocap outages' clock starts: at physics time 0 "
+                        "(default), or on SIGUSR1 (`firmware-flight` sends it at the mission's start, which a "
+                        "real firmware reaches after a boot of unknown length)")
+    p.add_argument("--mocap", default=None,
+                   help="serve the lab's motion capture of the plant, configs/mocap/*.yaml (Qualisys QTM's "
+                        "real-time protocol, read by the qtm-rt client)")
+    p.add_argument("--mocap-host", default="127.0.0.1", help="address the mocap server listens on")
+    p.add_argument("--mocap-port", type=int, default=22223, help="TCP port of the mocap server (QTM's: 22223)")
+    p.add_argument("--no-gps", action="store_true",
+                   help="px4-hil: send no GNSS fix (a lab flown on motion capture alone); ArduPilot's own "
+                        "simulated GNSS is switched off by its parameters (GPS1_TYPE 0)")
     p.set_defaults(func=_run)
+
+
+async def _serve_mocap(stack: contextlib.AsyncExitStack, core, profile, args):
+    """The lab's cameras on the plant and their QTM RT server, fed after every physics frame."""
+    from sim_bridge.mocap.camera import MocapCamera
+    from sim_bridge.mocap.qtm_server import QtmRtServer
+
+    camera = MocapCamera(profile)
+    server = await stack.enter_async_context(QtmRtServer(profile, args.mocap_host, args.mocap_port))
+    core.observers.append(lambda st: server.publish(camera.observe(st.t_s, st.rigid.pos_ned_m, st.R_frd2ned)))
+    print(f"sim-bridge physics: mocap ({profile.source}: {profile.rate_hz:g} Hz, {1000 * profile.latency_s:g} ms) "
+          f"on QTM RT TCP {args.mocap_host}:{server.port}", flush=True)
+    return camera, server
 
 
 def _run(args: argparse.Namespace) -> int:
@@ -61,6 +82,7 @@ def _run(args: argparse.Namespace) -> int:
     from aerial_common.yamlio import ConfigError
     from sim_bridge.armed_plant import TruthLog
     from sim_bridge.faults.schedule import load_faults
+    from sim_bridge.mocap.profile import load_mocap_profile
     from sim_bridge.physics.airframes import AirframeError
     from sim_bridge.physics.core import FIRMWARE_SENSORS, PhysicsConfig, PhysicsCore
     from sim_bridge.physics.servers import ArduPilotJsonServer, Px4HilServer
@@ -79,11 +101,14 @@ def _run(args: argparse.Namespace) -> int:
             if args.sensors in ("firmware", "ideal") else load_sensors(args.sensors)
         sensors = reseeded(sensors, args.sensor_seed)
         faults = load_faults(args.faults) if args.faults else None
+        mocap = load_mocap_profile(args.mocap) if args.mocap else None
         if args.faults_start == "signal":
             timed = sorted({f.kind for f in (faults.faults if faults else ())} & TIMED_BY_PLANT)
-            if faults is None or timed:
-                raise ValueError("--faults-start signal: needs --faults, and moves Dynamixel, IMU and rotor faults "
-                                 f"only (the plant times {timed or 'gusts and payloads'} itself)")
+            if (faults is None and mocap is None) or timed:
+                raise ValueError("--faults-start signal: needs --faults or --mocap, and moves Dynamixel, IMU and "
+                                 f"rotor faults only (the plant times {timed or 'gusts and payloads'} itself)")
+        if args.no_gps and args.backend != "px4-hil":
+            raise ValueError("--no-gps: px4-hil only (ArduPilot simulates its own GNSS: set GPS1_TYPE 0)")
         firmware = "ardupilot" if args.backend == "ardupilot-json" else "px4"
         core = PhysicsCore(PhysicsConfig(load_vehicle(args.vehicle), firmware, sensors=sensors, faults=faults))
     except (ValueError, ConfigError, AirframeError) as exc:
@@ -103,8 +128,11 @@ def _run(args: argparse.Namespace) -> int:
                                              pwm_min_us=args.pwm_min, pwm_max_us=args.pwm_max)
             else:
                 server = Px4HilServer(core, args.host, port, rate_hz=args.rate, truth_log=tlog,
-                                      speed=args.speed)
+                                      speed=args.speed, gps_rate_hz=None if args.no_gps else 10.0)
             await stack.enter_async_context(server)
+            camera = None
+            if mocap is not None:
+                camera, mocap_server = await _serve_mocap(stack, core, mocap, args)
             proto = "UDP" if args.backend == "ardupilot-json" else "TCP"
             print(f"sim-bridge physics: {args.backend} on {proto} {args.host}:{server.port}, "
                   f"{core.plant.rotors.count} motors ({core.plant.rotors.params.frame}, {firmware} order "
@@ -113,8 +141,13 @@ def _run(args: argparse.Namespace) -> int:
             if args.faults_start == "signal":
                 core.faults_t0_s = math.inf
 
+                if camera is not None:
+                    camera.start_outages(math.inf)
+
                 def start_faults() -> None:
                     core.faults_t0_s = core.t_s
+                    if camera is not None:
+                        camera.start_outages(core.t_s)
                     print(f"sim-bridge physics: fault schedule started at t={core.t_s:.3f} s", flush=True)
 
                 call_on_signal(signal.SIGUSR1, start_faults)
@@ -128,6 +161,8 @@ def _run(args: argparse.Namespace) -> int:
             wall = time.monotonic() - wall0
             print(f"sim-bridge physics: stopped at t={core.t_s:.2f} s after {wall:.1f} s wall; {server.stats}",
                   flush=True)
+            if camera is not None:
+                print(f"sim-bridge physics: mocap {camera.stats}, {mocap_server.stats}", flush=True)
 
     try:
         asyncio.run(main())

@@ -82,6 +82,7 @@ class LinkStats:
     sent: int = 0
     retries: int = 0
     #: TIMESYNC round trips (s) and offsets (autopilot clock - ours, s), newest last
+    timesync_answered: int = 0  # the autopilot's TIMESYNC requests answered
     rtt_s: list = field(default_factory=list)
     offset_s: list = field(default_factory=list)
 
@@ -261,6 +262,11 @@ class MavLink:
         self.latest[kind] = (now, m)
         if kind == "STATUSTEXT":
             self.statustexts.append((now, m.text))
+        elif kind == "TIMESYNC" and m.tc1 == 0:
+            # the autopilot's request: answered with our clock, so that it can map the times we
+            # stamp (a vision fix's usec) onto its own (PX4's Timesync, ArduPilot's jitter filter)
+            self.send(self.conn.mav.timesync_encode(int(now * 1e9), m.ts1))
+            self.stats.timesync_answered += 1
         elif kind == "TIMESYNC" and m.tc1 != 0 and m.ts1 in self._ts_sent:
             # reply to our request: ts1 is our send time (ns), tc1 the autopilot's clock (ns)
             sent = self._ts_sent.pop(m.ts1)

@@ -33,6 +33,12 @@ ROOT = Path(__file__).resolve().parents[2]
 PARAM_FILES = {("arducopter", "quad_x"): "arducopter_quad_x.parm", ("arducopter", "hexa_x"): "arducopter_hexa_x.parm",
                ("px4", "quad_x"): "px4_quad_x.params", ("px4", "hexa_x"): "px4_hexa_x.params"}
 COMPANION_CONFIGS = {"arducopter": "sitl_ardupilot.yaml", "px4": "sitl_px4.yaml"}
+#: the firmware's parameters for navigating on the lab's motion capture alone (added after the frame's)
+MOCAP_PARAM_FILES = {"arducopter": "arducopter_mocap.parm", "px4": "px4_mocap.params"}
+#: the lab as the companion reads it (companion fly --mocap)
+MOCAP_LAB = ROOT / "configs/labs/qtm_sim.yaml"
+#: the mocap server's TCP port is this plus the instance number
+MOCAP_BASE_PORT = 22300
 
 
 @dataclass(frozen=True)
@@ -70,6 +76,9 @@ class FlightSpec:
     #: the companion (alone) inside a kernel CPU quota of this share of one core per 4 ms
     #: (:mod:`sim_bridge.firmware.cpu_quota`): a slower onboard computer; None: no quota
     companion_cpu_share: float | None = None
+    #: the lab's motion capture (configs/mocap/*.yaml): the physics serves it, the companion
+    #: forwards it, the firmware navigates on it with no GNSS (MOCAP_PARAM_FILES); None: GNSS
+    mocap: Path | None = None
 
 
 @dataclass
@@ -168,6 +177,22 @@ def _fault_rc(fault: dict) -> int:
     return 0 if fault["error"] is None and fault["disarmed"] else 1
 
 
+def _mission_signal(spec: FlightSpec, run: _Run):
+    """A mocap flight's companion lines -> SIGUSR1 to the physics at the mission's start, when the
+    lab's outage schedule starts (a fault flight's pilot does it for both)."""
+    if spec.mocap is None:
+        return None
+    sent = []
+
+    def on_line(text: str) -> None:
+        if not sent and "mission start at autopilot t" in text and run.physics is not None:
+            sent.append(True)
+            with contextlib.suppress(ProcessLookupError):
+                run.physics.send_signal(signal.SIGUSR1)
+
+    return on_line
+
+
 def _autopilot_sysid(spec: FlightSpec) -> int:
     """The firmware's MAVLink system id: PX4 SITL sets MAV_SYS_ID to instance + 1 (rcS);
     ArduCopter keeps SYSID_THISMAV 1."""
@@ -222,7 +247,7 @@ async def _fly_firmware(spec: FlightSpec, fw: FirmwareProcess, serial: SerialLin
                                                              stderr=asyncio.subprocess.STDOUT,
                                                              stdin=asyncio.subprocess.DEVNULL, env=env)
             pump = asyncio.create_task(_pump(companion.stdout, out / "fly.txt", "  companion: ",
-                                             fault.on_line if fault is not None else None))
+                                             fault.on_line if fault is not None else _mission_signal(spec, run)))
             faulting = asyncio.create_task(fault.run(companion, run.physics)) if fault is not None else None
             try:
                 left = spec.timeout_s - (time.monotonic() - t0)
@@ -269,7 +294,8 @@ async def _fly(spec: FlightSpec, quota: CpuQuota | None) -> int:
                             "MAVLink signing)")
     serial = SerialLink(spec.firmware, out, spec.serial_baud) if spec.link == "serial" else None
     params = spec.param_files or default_param_files(spec.firmware, spec.vehicle)
-    params = (*params, *(serial.param_file(out) if serial is not None else ()))
+    params = (*params, *(serial.param_file(out) if serial is not None else ()),
+              *((ROOT / "configs/firmware" / MOCAP_PARAM_FILES[spec.firmware],) if spec.mocap is not None else ()))
     cfg = spec.companion_config or ROOT / "configs/companion" / COMPANION_CONFIGS[spec.firmware]
     rec = FlightRecord(spec={k: str(v) for k, v in asdict(spec).items()})
     rec.spec["param_files"] = [str(p) for p in params]
@@ -286,6 +312,11 @@ async def _fly(spec: FlightSpec, quota: CpuQuota | None) -> int:
         phys_argv += ["--faults", str(spec.fault.plant_faults), "--faults-start", "signal"]
     if backend == "px4-hil":
         phys_argv += ["--speed", f"{spec.speed:g}"]
+    mocap_port = MOCAP_BASE_PORT + spec.instance
+    if spec.mocap is not None:
+        phys_argv += ["--mocap", str(spec.mocap), "--mocap-port", str(mocap_port),
+                      *(("--no-gps",) if backend == "px4-hil" else ()),
+                      *(("--faults-start", "signal") if "--faults-start" not in phys_argv else ())]
     mav_url = (serial.companion_url() if serial is not None else fw.ports.mavlink if spec.fault is None
                else companion_url_beside_pilot(spec.firmware, spec.instance, fw.ports.mavlink))
     fly_argv = [*(quota.prefix() if quota is not None else ()), *spec.companion_prefix,
@@ -294,6 +325,8 @@ async def _fly(spec: FlightSpec, quota: CpuQuota | None) -> int:
                 "--arm-port", str(out / "omx"), "--out", str(out / "flight"),
                 "--sysid", str(_autopilot_sysid(spec)),
                 *(("--signing-key", str(spec.signing_key)) if spec.signing_key is not None else ()),
+                *(("--mocap", str(MOCAP_LAB), "--mocap-address", f"127.0.0.1:{mocap_port}") if spec.mocap is not None
+                  else ()),
                 *spec.fly_args]  # last: they win (a test gives the companion another key)
     rec.argv = {"physics": phys_argv, "firmware": None, "companion": fly_argv}  # firmware: once laid out
     t0 = time.monotonic()

@@ -106,6 +106,9 @@ class PhysicsCore:
         self.motors: MotorMap = motor_map(cfg.firmware, self.plant.rotors)
         self.bus = VirtualDxlBus.open_manipulator_x()
         self.stats = PhysicsStats()
+        #: called with the new truth state after every frame (the mocap camera); they do no I/O
+        #: that can wait
+        self.observers: list = []
         self.reset()
 
     def reset(self) -> None:
@@ -150,6 +153,8 @@ class PhysicsCore:
         if fi is not None:
             self.measurement = fi.imu(tf, self.measurement)
         self.stats.frames += 1
+        for obs in self.observers:
+            obs(self.state)
         return self.measurement
 
     def commanded_wrench(self) -> tuple[float, np.ndarray]:

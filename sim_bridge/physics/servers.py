@@ -152,10 +152,10 @@ class HilStats:
 
 class Px4HilServer:
     def __init__(self, core: PhysicsCore, host: str = "0.0.0.0", port: int = 4560, rate_hz: float = 250.0,
-                 gps_rate_hz: float = 10.0, ground_truth_rate_hz: float = 50.0,
+                 gps_rate_hz: float | None = 10.0, ground_truth_rate_hz: float = 50.0,
                  truth_log: TruthLog | None = None, clock: Callable[[], float] = time.monotonic,
                  speed: float = 1.0):
-        for name, v in (("rate_hz", rate_hz), ("gps_rate_hz", gps_rate_hz),
+        for name, v in (("rate_hz", rate_hz), ("gps_rate_hz", 1.0 if gps_rate_hz is None else gps_rate_hz),
                         ("ground_truth_rate_hz", ground_truth_rate_hz)):
             if not v > 0:
                 raise ValueError(f"{name} must be > 0, got {v}")
@@ -167,7 +167,9 @@ class Px4HilServer:
         self.speed = speed
         self.core, self.host, self.port = core, host, port
         self.dt_s = 1.0 / rate_hz
-        self.gps_period_s, self.gt_period_s = 1.0 / gps_rate_hz, 1.0 / ground_truth_rate_hz
+        #: None: no GNSS receiver (a lab flown on motion capture alone)
+        self.gps_period_s = None if gps_rate_hz is None else 1.0 / gps_rate_hz
+        self.gt_period_s = 1.0 / ground_truth_rate_hz
         # the fix's accuracy as a receiver reports it: the position channel's own noise (a
         # noise-free fix still says 1 cm, the field's resolution)
         sens = core.cfg.sensors
@@ -213,7 +215,7 @@ class Px4HilServer:
         vm = core.measurement
         out = [px4_hil.hil_sensor(mav, t, vm, self.geo)]
         self.stats.sensors_out += 1
-        if t >= self._next_gps - 1e-9:
+        if self.gps_period_s is not None and t >= self._next_gps - 1e-9:
             out.append(px4_hil.hil_gps(mav, t, vm, self.geo, self.gps_accuracy_m))
             self._next_gps = t + self.gps_period_s
             self.stats.gps_out += 1

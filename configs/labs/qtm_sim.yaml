@@ -1,0 +1,19 @@
+# The lab the simulator serves (sim-bridge physics --mocap configs/mocap/lab_default.yaml), as the
+# companion's motion-capture service reads it: `companion fly --mocap configs/labs/qtm_sim.yaml`.
+# For a real lab: QTM's host and the rigid body's name as QTM has them, its global frame's axes
+# and where its X axis points.
+system: qtm                  # Qualisys QTM real-time protocol, read with Qualisys' qtm-rt client
+host: 127.0.0.1              # the QTM computer (firmware-flight: --mocap-address overrides host and port)
+port: 22223                  # QTM's little-endian real-time port
+body: uav                    # the vehicle's rigid body in the lab's project
+lab_axes: z_up               # QTM's default global frame (X, Y on the floor, Z up); Motive: y_up
+lab_heading_deg: 0.0         # heading of the lab's X axis from north, deg (the firmware's heading comes from the lab)
+position_std_m: 0.001        # 1 sigma of a fix (m), sent as its covariance (the firmware lower-bounds it: EKF2_EVP_NOISE, VISO_POS_M_NSE)
+rotation_std_rad: 0.002      # 1 sigma of its rotation (rad)
+connect_timeout_s: 5.0       # s to reach the lab's system before the flight is refused
+forward_rate_hz: 100         # fixes forwarded to the autopilot per second (the EKFs fuse at 100 Hz)
+lost_after_s: 0.2            # s without the body in the frames: LOST (logged; the firmware dead-reckons on its IMU)
+stale_after_s: 0.1           # s without any frame: STALE (the lab's system or its network)
+jump_m: 0.05                 # m beyond max_speed_m_s x gap between fixes: a jump, the reset counter moves
+max_speed_m_s: 3.0           # m/s the vehicle can move between two fixes
+origin_lat_lon_alt: [47.397742, 8.545594, 488.0]   # the lab on Earth (deg, deg, m AMSL): ArduPilot's EKF3 needs an origin without GNSS

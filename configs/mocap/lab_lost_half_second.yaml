@@ -1,0 +1,14 @@
+# The default lab (lab_default.yaml) with the vehicle's body lost for 0.5 s mid-mission (a
+# person walks through the volume): the firmware must keep flying on its IMU meanwhile.
+system: qtm
+lab_axes: z_up
+rate_hz: 240
+latency_s: 0.010
+position_noise_m: 0.001
+rotation_noise_rad: 0.002
+occlusion_rate_hz: 0.5
+occlusion_s: 0.05
+outages: [[10.0, 0.5]]      # 10 s after the mission starts, for 0.5 s
+seed: 7
+bodies:
+  uav: vehicle
