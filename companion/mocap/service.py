@@ -126,7 +126,8 @@ class MocapService:
         if conn is not None and conn.has_transport():
             with contextlib.suppress(Exception):
                 await asyncio.wait_for(conn.stream_frames_stop(), 1.0)
-            conn.disconnect()
+            if conn.has_transport():  # the server may have gone meanwhile
+                conn.disconnect()
 
     def _disconnected(self, exc) -> None:
         if self._closing:

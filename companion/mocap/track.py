@@ -49,7 +49,7 @@ class TrackState:
     status: MocapStatus = MocapStatus.WAITING
     last_fix: MocapFix | None = None
     last_frame_s: float = -math.inf  # companion time of the last frame of any kind
-    last_forward_s: float = -math.inf
+    next_forward_s: float = -math.inf  # the forwarding clock: a fix is sent once it is due
     missing_since_s: float = math.nan  # first frame without the body in this gap
     reset_counter: int = 0  # MAVLink's 0-255 counter: moves on a jump
     frames: int = 0
@@ -102,9 +102,13 @@ def on_frame(state: TrackState, t_rx_s: float, fix: MocapFix | None,
     if jumped:
         moved = math.dist(fix.pos_ned_m, last.pos_ned_m)
         ev = (ev + "; " if ev else "mocap: ") + f"jump of {moved:.3f} m: reset counter {state.reset_counter}"
-    if not jumped and t_rx_s - state.last_forward_s < 1.0 / params.forward_rate_hz - 1e-4:
+    if not jumped and t_rx_s < state.next_forward_s - 1e-4:
         return state, None, ev
-    return replace(state, last_forward_s=t_rx_s, forwarded=state.forwarded + 1), fix, ev
+    # the clock advances by one period (so 240 Hz frames thin to 100 Hz on average, not to every
+    # third frame), but never runs more than a period behind (no burst after a gap)
+    period = 1.0 / params.forward_rate_hz
+    due = max(state.next_forward_s + period, t_rx_s)
+    return replace(state, next_forward_s=due, forwarded=state.forwarded + 1), fix, ev
 
 
 def on_tick(state: TrackState, t_s: float, params: TrackParams) -> tuple[TrackState, str | None]:

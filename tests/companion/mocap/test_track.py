@@ -1,0 +1,87 @@
+"""The mocap stream's states, step by step, on hand-made frames."""
+
+import math
+
+import pytest
+
+from companion.mocap.track import MocapFix, MocapStatus, TrackParams, TrackState, on_frame, on_tick
+
+P = TrackParams(forward_rate_hz=100.0, lost_after_s=0.2, stale_after_s=0.1, jump_m=0.05, max_speed_m_s=3.0)
+
+
+def fix(t, x=0.0):
+    return MocapFix(t, int(t * 240), (x, 0.0, -1.0), (1.0, 0.0, 0.0, 0.0), (0.0, 0.0, 0.0), 0.0002)
+
+
+def feed(frames, state=None):
+    state = state or TrackState()
+    sent, events = [], []
+    for t, f in frames:
+        state, out, ev = on_frame(state, t, f, P)
+        sent += [out] if out is not None else []
+        events += [ev] if ev is not None else []
+    return state, sent, events
+
+
+def test_frames_at_240_hz_are_forwarded_at_100_hz_and_the_first_fix_is_logged():
+    frames = [(k / 240, fix(k / 240)) for k in range(240)]
+    state, sent, events = feed(frames)
+    assert state.status is MocapStatus.TRACKING
+    assert events == ["mocap: waiting -> tracking (first fix)"]
+    assert 99 <= len(sent) <= 101
+    gaps = [b.t_rx_s - a.t_rx_s for a, b in zip(sent, sent[1:], strict=False)]
+    assert min(gaps) >= 1 / 240 - 1e-9 and max(gaps) <= 3 / 240 + 1e-9
+    assert state.frames == state.solved == 240 and state.forwarded == len(sent)
+
+
+def test_a_short_occlusion_is_counted_not_logged_and_nothing_is_forwarded_meanwhile():
+    frames = [(k / 240, fix(k / 240) if not 10 <= k < 22 else None) for k in range(40)]
+    state, sent, events = feed(frames)
+    assert events == ["mocap: waiting -> tracking (first fix)"]
+    assert state.occlusions == 1 and state.losses == 0
+    assert not any(10 / 240 <= f.t_rx_s < 22 / 240 for f in sent)
+    assert math.isclose(state.longest_gap_s, 13 / 240, rel_tol=1e-9)
+
+
+def test_a_body_missing_past_lost_after_s_is_lost_then_back():
+    frames = [(k / 240, fix(k / 240) if not 10 <= k < 130 else None) for k in range(140)]
+    state, sent, events = feed(frames)
+    assert events[1].startswith("mocap: occluded -> lost (body not solved for 0.2")
+    assert events[2].startswith("mocap: lost -> tracking (body back after 0.5")
+    assert state.losses == 1 and state.status is MocapStatus.TRACKING
+
+
+def test_a_jump_moves_the_reset_counter_and_is_forwarded_at_once():
+    state, sent, _ = feed([(0.0, fix(0.0)), (0.02, fix(0.02))])
+    n = len(sent)
+    state, sent2, events = feed([(0.021, fix(0.021, x=0.2))], state)  # 0.2 m in 1 ms
+    assert state.reset_counter == 1 and state.jumps == 1
+    assert len(sent2) == 1 and "jump of 0.200 m: reset counter 1" in events[0]
+    assert n == 2
+
+
+def test_a_fast_but_possible_move_after_a_gap_is_not_a_jump():
+    state, _, _ = feed([(0.0, fix(0.0)), (0.5, fix(0.5, x=1.0))])  # 1 m in 0.5 s < 0.05 + 3 * 0.5
+    assert state.jumps == 0 and state.reset_counter == 0
+
+
+def test_the_reset_counter_wraps_at_256():
+    state = TrackState(status=MocapStatus.TRACKING, last_fix=fix(0.0), reset_counter=255)
+    state, _, _ = on_frame(state, 0.001, fix(0.001, x=1.0), P)
+    assert state.reset_counter == 0
+
+
+@pytest.mark.parametrize("quiet_s, stale", [(0.05, False), (0.15, True)])
+def test_a_stream_gone_quiet_is_stale(quiet_s, stale):
+    state, _, _ = feed([(0.0, fix(0.0))])
+    state, ev = on_tick(state, quiet_s, P)
+    assert (state.status is MocapStatus.STALE) is stale
+    assert (ev is not None and ev.startswith("mocap: tracking -> stale (no frame for")) is stale
+    assert state.stale_spells == int(stale)
+
+
+def test_waiting_is_never_stale_nor_occluded():
+    state, _, events = feed([(0.0, None), (0.5, None)])
+    assert state.status is MocapStatus.WAITING and events == []
+    state, ev = on_tick(state, 10.0, P)
+    assert state.status is MocapStatus.WAITING and ev is None

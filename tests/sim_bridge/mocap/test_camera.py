@@ -1,0 +1,106 @@
+"""The lab's camera model: rate, latency, noise, occlusions and outages, on the plant's truth."""
+
+import dataclasses
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+from numpy.testing import assert_allclose
+
+from aerial_common.frames import R_frd2ned
+from aerial_common.yamlio import ConfigError
+from sim_bridge.mocap.camera import MocapCamera, lab_pose
+from sim_bridge.mocap.profile import Outage, load_mocap_profile
+
+ROOT = Path(__file__).resolve().parents[3]
+LAB = load_mocap_profile(ROOT / "configs/mocap/lab_default.yaml")
+QUIET = dataclasses.replace(LAB, position_noise_m=0.0, rotation_noise_rad=0.0, occlusion_rate_hz=0.0)
+
+
+def fly(camera, seconds, dt=0.004, pos=(1.0, 2.0, -3.0), rpy=(0.1, -0.2, 0.3)):
+    R = R_frd2ned(np.array(rpy))
+    out, t = [], 0.0
+    while t <= seconds + 1e-9:
+        out += camera.observe(t, np.array(pos), R)
+        t += dt
+    return out
+
+
+def test_frames_come_at_the_rate_and_leave_latency_after_capture():
+    frames = fly(MocapCamera(QUIET), 1.0)
+    assert 230 <= len(frames) <= 240  # the last 10 ms are still held back
+    assert all(math.isclose(f.due_t_s - f.capture_t_s, 0.010) for f in frames)
+    assert_allclose(np.diff([f.capture_t_s for f in frames]), 1 / 240, atol=1e-9)
+    assert [f.frame_number for f in frames] == list(range(1, len(frames) + 1))
+
+
+def test_a_noise_free_frame_is_the_truth_in_the_lab_axes():
+    f = fly(MocapCamera(QUIET), 0.1)[-1]
+    b = f.bodies[0]
+    assert_allclose(b.pos_lab_mm, [1000.0, -2000.0, 3000.0], atol=1e-9)  # X north, Y west, Z up
+    R_lab = np.array(b.rot_lab_colmajor).reshape(3, 3, order="F")
+    M = np.diag([1.0, -1.0, -1.0])
+    assert_allclose(R_lab, M @ R_frd2ned(np.array([0.1, -0.2, 0.3])) @ M, atol=1e-12)
+
+
+def test_noise_has_the_profiles_spread():
+    frames = fly(MocapCamera(dataclasses.replace(LAB, occlusion_rate_hz=0.0)), 4.0)
+    pos = np.array([f.bodies[0].pos_lab_mm for f in frames])
+    assert_allclose(pos.std(axis=0), 1.0, rtol=0.15)  # 1 mm
+    assert_allclose(pos.mean(axis=0), [1000.0, -2000.0, 3000.0], atol=0.2)
+
+
+def test_occlusions_start_at_the_profiles_rate_and_last_their_length():
+    camera = MocapCamera(dataclasses.replace(QUIET, occlusion_rate_hz=2.0, occlusion_s=0.05))
+    frames = fly(camera, 60.0)
+    seen = np.array([math.isfinite(f.bodies[0].pos_lab_mm[0]) for f in frames])
+    starts = int(np.sum(seen[:-1] & ~seen[1:]))
+    assert 90 <= starts <= 150  # 2 per second over 60 s, Poisson
+    runs = np.diff(np.flatnonzero(np.diff(seen.astype(int)) != 0))[::2]
+    assert np.median(runs) == 12  # 50 ms at 240 Hz
+    assert camera.stats.occluded == int((~seen).sum())
+
+
+def test_an_outage_is_counted_from_its_start_signal():
+    camera = MocapCamera(dataclasses.replace(QUIET, outages=(Outage(0.2, 0.5),)), outages_t0_s=math.inf)
+    before = fly(camera, 1.0)
+    assert all(math.isfinite(f.bodies[0].pos_lab_mm[0]) for f in before)
+    camera.start_outages(1.0)
+    frames, t = [], 1.0
+    while t < 2.5:
+        frames += camera.observe(t, np.zeros(3), np.eye(3))
+        t += 0.004
+    lost = [f.capture_t_s for f in frames if not math.isfinite(f.bodies[0].pos_lab_mm[0])]
+    assert min(lost) >= 1.2 - 1e-6 and max(lost) < 1.7
+    assert math.isclose(len(lost), 0.5 * 240, abs_tol=2)
+
+
+def test_a_physics_restart_restarts_the_frames():
+    camera = MocapCamera(QUIET)
+    fly(camera, 2.0)
+    assert camera.observe(0.02, np.zeros(3), np.eye(3)) == []
+    assert len(fly(camera, 0.1)) > 10
+
+
+def test_y_up_lab_axes():
+    p, R = lab_pose("y_up", np.array([1.0, 2.0, -3.0]), np.eye(3))
+    assert_allclose(p, [1000.0, 3000.0, 2000.0])  # X north, Y up, Z east
+    assert_allclose(R, np.eye(3))
+
+
+@pytest.mark.parametrize("text, key", [
+    ("lab_axes: x_up", "lab_axes"),
+    ("outages: [[1.0, 0.0]]", "outages[0]"),
+    ("rate_hz: 0", "rate_hz"),
+    ("colour: red", "colour"),
+])
+def test_a_bad_profile_names_its_key(tmp_path, text, key):
+    lines = (ROOT / "configs/mocap/lab_default.yaml").read_text().splitlines()
+    name = text.split(":")[0]
+    lines = [ln for ln in lines if not ln.startswith(name + ":")] + [text]
+    f = tmp_path / "lab.yaml"
+    f.write_text("\n".join(lines) + "\n")
+    with pytest.raises(ConfigError) as exc:
+        load_mocap_profile(f)
+    assert exc.value.key == key and str(f) in str(exc.value)
