@@ -57,6 +57,8 @@ def add_physics_parser(sub) -> None:
                    help="serve the lab's motion capture of the plant, configs/mocap/*.yaml (Qualisys QTM's "
                         "real-time protocol, read by the qtm-rt client)")
     p.add_argument("--mocap-host", default="127.0.0.1", help="address the mocap server listens on")
+    p.add_argument("--mocap-record", default=None, metavar="FILE",
+                   help="write the mocap's counts and its outages (physics time) here as JSON at the end")
     p.add_argument("--mocap-port", type=int, default=22223, help="TCP port of the mocap server (QTM's: 22223)")
     p.add_argument("--no-gps", action="store_true",
                    help="px4-hil: send no GNSS fix (a lab flown on motion capture alone); ArduPilot's own "
@@ -68,13 +70,39 @@ async def _serve_mocap(stack: contextlib.AsyncExitStack, core, profile, args):
     """The lab's cameras on the plant and their QTM RT server, fed after every physics frame."""
     from sim_bridge.mocap.camera import MocapCamera
     from sim_bridge.mocap.qtm_server import QtmRtServer
+    from sim_bridge.plant.multibody import tool_pose_ned
 
     camera = MocapCamera(profile)
     server = await stack.enter_async_context(QtmRtServer(profile, args.mocap_host, args.mocap_port))
-    core.observers.append(lambda st: server.publish(camera.observe(st.t_s, st.rigid.pos_ned_m, st.R_frd2ned)))
+    sources = {src for _, src in profile.bodies}
+
+    def observe(st) -> None:
+        poses = {"vehicle": (st.rigid.pos_ned_m, st.R_frd2ned)}
+        if "end_effector" in sources:
+            poses["end_effector"] = tool_pose_ned(core.plant.model(st.payload_kg), st.rigid)
+        server.publish(camera.observe(st.t_s, poses))
+
+    core.observers.append(observe)
     print(f"sim-bridge physics: mocap ({profile.source}: {profile.rate_hz:g} Hz, {1000 * profile.latency_s:g} ms) "
           f"on QTM RT TCP {args.mocap_host}:{server.port}", flush=True)
     return camera, server
+
+
+def _write_mocap_record(path: str, camera, server) -> None:
+    """What the lab served: its counts and each outage's window in physics time (inf: the
+    schedule never started)."""
+    import dataclasses
+    import json
+    from pathlib import Path
+
+    t0 = camera.outages_t0_s
+    outages = [{"start_s": t0 + o.start_s, "end_s": t0 + o.start_s + o.duration_s}
+               for o in camera.profile.outages] if math.isfinite(t0) else []
+    rec = {"profile": camera.profile.source, "camera": dataclasses.asdict(camera.stats),
+           "server": dataclasses.asdict(server.stats), "outages": outages}
+    tmp = Path(path).with_suffix(".tmp")
+    tmp.write_text(json.dumps(rec, indent=2) + "\n")
+    tmp.replace(path)
 
 
 def _run(args: argparse.Namespace) -> int:
@@ -163,6 +191,8 @@ def _run(args: argparse.Namespace) -> int:
                   flush=True)
             if camera is not None:
                 print(f"sim-bridge physics: mocap {camera.stats}, {mocap_server.stats}", flush=True)
+                if args.mocap_record:
+                    _write_mocap_record(args.mocap_record, camera, mocap_server)
 
     try:
         asyncio.run(main())

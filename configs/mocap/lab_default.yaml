@@ -13,3 +13,4 @@ outages: []                 # [[start_s, duration_s], ...]: the body lost (clock
 seed: 7                     # the noise and occlusion draws
 bodies:
   uav: vehicle              # the body's name in the lab -> what it follows on the plant
+  gripper: end_effector     # the arm's tool-centre point (markers on the gripper), link 4's axes

@@ -12,3 +12,4 @@ outages: [[10.0, 0.5]]      # 10 s after the mission starts, for 0.5 s
 seed: 7
 bodies:
   uav: vehicle
+  gripper: end_effector

@@ -12,3 +12,4 @@ outages: [[10.0, 3.0]]
 seed: 7
 bodies:
   uav: vehicle
+  gripper: end_effector

@@ -21,6 +21,8 @@ import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
+import numpy as np
+
 from sim_bridge.firmware.cpu_quota import CpuQuota, QuotaUnavailable
 from sim_bridge.firmware.fault_flight import FaultRun, FirmwareFault
 from sim_bridge.firmware.pilot import Pilot, companion_url_beside_pilot, pilot_url
@@ -92,6 +94,7 @@ class FlightRecord:
     fault: dict | None = None  # fault.json, for a flight with a fault
     serial_link: dict | None = None  # bytes each way over the serial line, for a serial flight
     cpu_quota: dict | None = None  # the companion's CPU quota and how often the kernel held it
+    mocap: dict | None = None  # what the lab served and, per outage, how far the vehicle went
 
 
 def default_param_files(firmware: str, vehicle: Path) -> tuple[Path, ...]:
@@ -168,6 +171,33 @@ def _score(out: Path, rec: FlightRecord, rc: int) -> int:
         print(f"error: no results: {exc}", file=sys.stderr)
         return rc or 1
     return rc
+
+
+#: after an outage ends, the vehicle's drift is watched this much longer (s of physics time)
+OUTAGE_AFTER_S = 2.0
+
+
+def mocap_report(out: Path) -> dict | None:
+    """``mocap.json`` (what the physics served) with, per outage, the vehicle's largest
+    horizontal distance from where it was when the lab lost it, during the outage and until
+    ``OUTAGE_AFTER_S`` after (m, on the truth log). None when the physics wrote no record."""
+    from sim_bridge.scenario.flight_score import read_truth_csv
+
+    path = out / "mocap.json"
+    if not path.exists():
+        return None
+    rec = json.loads(path.read_text())
+    if rec["outages"] and (out / "truth.csv").exists():
+        tr = read_truth_csv(out / "truth.csv", ("t_s", "x_ned_m", "y_ned_m"))
+        t = np.asarray(tr["t_s"])
+        xy = np.stack((tr["x_ned_m"], tr["y_ned_m"]), axis=1)
+        for o in rec["outages"]:
+            k0, k1, k2 = np.searchsorted(t, (o["start_s"], o["end_s"], o["end_s"] + OUTAGE_AFTER_S))
+            if k0 < len(t) and k1 > k0:
+                d = np.linalg.norm(xy[k0:max(k2, k1)] - xy[k0], axis=1)
+                o["drift_during_m"] = round(float(d[:k1 - k0].max()), 4)
+                o["drift_max_m"] = round(float(d.max()), 4)
+    return rec
 
 
 def _fault_rc(fault: dict) -> int:
@@ -315,6 +345,7 @@ async def _fly(spec: FlightSpec, quota: CpuQuota | None) -> int:
     mocap_port = MOCAP_BASE_PORT + spec.instance
     if spec.mocap is not None:
         phys_argv += ["--mocap", str(spec.mocap), "--mocap-port", str(mocap_port),
+                      "--mocap-record", str(out / "mocap.json"),
                       *(("--no-gps",) if backend == "px4-hil" else ()),
                       *(("--faults-start", "signal") if "--faults-start" not in phys_argv else ())]
     mav_url = (serial.companion_url() if serial is not None else fw.ports.mavlink if spec.fault is None
@@ -366,6 +397,8 @@ async def _fly(spec: FlightSpec, quota: CpuQuota | None) -> int:
             rc = _fault_rc(rec.fault)
         if serial is not None:
             rec.serial_link = serial.stats()
+        if spec.mocap is not None:
+            rec.mocap = mocap_report(out)
         if quota is not None:
             rec.cpu_quota = {"share_of_core": quota.share, "period_us": quota.period_us, "quota_us": quota.quota_us,
                              **asdict(quota.stats())}

@@ -97,12 +97,12 @@ class MocapCamera:
             return p.occlusion_s > 0
         return False
 
-    def _sample(self, pos_ned_m: np.ndarray, R_frd2ned: np.ndarray, t_s: float) -> BodySample:
+    def _sample(self, pos_ned_m: np.ndarray, R_frd2ned: np.ndarray, t_s: float, occluded: bool) -> BodySample:
         p = self.profile
         if self._in_outage(t_s):
             self.stats.outage += 1
             return BodySample(*_NAN_POSE)
-        if self._occluded(t_s):
+        if occluded:
             self.stats.occluded += 1
             return BodySample(*_NAN_POSE)
         pos_mm, R = lab_pose(p.lab_axes, pos_ned_m, R_frd2ned)
@@ -112,16 +112,19 @@ class MocapCamera:
         residual = abs(float(self._rng.normal(0.0, 1000.0 * p.position_noise_m))) if p.position_noise_m else 0.0
         return BodySample(tuple(float(v) for v in pos_mm), tuple(float(v) for v in R.flatten(order="F")), residual)
 
-    def observe(self, t_s: float, pos_ned_m: np.ndarray, R_frd2ned: np.ndarray) -> list[MocapFrame]:
+    def observe(self, t_s: float, poses: dict[str, tuple[np.ndarray, np.ndarray]]) -> list[MocapFrame]:
         """The plant at physics time ``t_s`` -> the frames due on the wire by then, oldest first.
-        Every capture instant passed since the last call is a frame of this pose (physics
-        frames are 1-4 ms, capture periods 3-10 ms)."""
+        ``poses``: per body source of the profile (``vehicle``, ``end_effector``), its position
+        NED (m) and its rotation to NED. Every capture instant passed since the last call is a
+        frame of these poses (physics frames are 1-4 ms, capture periods 3-10 ms). Short
+        occlusions hide every body at once (an arm passing in front of a camera cluster)."""
         p = self.profile
         if t_s < self._next_capture_s - 2 * self.period_s:  # the physics went back to 0 (a reboot)
             self.restart(t_s)
         while self._next_capture_s <= t_s + 1e-9:
             tc = self._next_capture_s
-            bodies = tuple(self._sample(pos_ned_m, R_frd2ned, tc) for _ in p.bodies)
+            occluded = self._occluded(tc)
+            bodies = tuple(self._sample(*poses[src], tc, occluded) for _, src in p.bodies)
             self.stats.frames += 1
             self._queue.append(MocapFrame(self.stats.frames, tc, tc + p.latency_s, bodies))
             self._next_capture_s = tc + self.period_s

@@ -15,14 +15,15 @@ from aerial_common.yamlio import Reader, load_yaml
 LAB_AXES = ("z_up", "y_up")
 _KEYS = ("system", "lab_axes", "rate_hz", "latency_s", "position_noise_m", "rotation_noise_rad",
          "occlusion_rate_hz", "occlusion_s", "outages", "seed", "bodies")
-#: what a body of the profile follows on the plant
-BODY_SOURCES = ("vehicle",)
+#: what a body of the profile follows on the plant: the vehicle's body frame (FRD at its
+#: centroid), or the arm's tool-centre point with link 4's axes
+BODY_SOURCES = ("vehicle", "end_effector")
 
 
 @dataclass(frozen=True)
 class Outage:
-    """The body is not seen at all from ``start_s`` for ``duration_s`` (s, on the outage clock:
-    physics time from the schedule's start)."""
+    """No body is seen from ``start_s`` for ``duration_s`` (s, on the outage clock: physics
+    time from the schedule's start): someone walked through the volume."""
 
     start_s: float
     duration_s: float

@@ -220,6 +220,13 @@ class Accelerations:
         return Accelerations(((0.0, 0.0, 0.0), (0.0, 0.0, 0.0), f, t), self.dv)
 
 
+def tool_pose_ned(tm: TruthModel, s: RigidState) -> tuple[np.ndarray, np.ndarray]:
+    """The arm's tool-centre point: position NED (m) (3,) and link 4's axes -> NED (3, 3)."""
+    pin.forwardKinematics(tm.model, tm.data, s.q_pin)
+    M = tm.data.oMi[tm.arm_joint_ids[-1]]
+    return M.translation + M.rotation @ TOOL_POINT_LINK4_M, M.rotation.copy()
+
+
 def accelerations(
     tm: TruthModel,
     s: RigidState,

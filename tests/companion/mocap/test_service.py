@@ -45,7 +45,8 @@ class Lab:
     async def _feed(self):
         while True:
             t = time.monotonic() - self.t0
-            self.server.publish(self.camera.observe(t, POS, R_frd2ned(RPY)))
+            self.server.publish(self.camera.observe(t, {"vehicle": (POS, R_frd2ned(RPY)),
+                                                        "end_effector": (POS + 0.2, R_frd2ned(RPY))}))
             await asyncio.sleep(0.004)
 
     async def __aexit__(self, *exc):
@@ -118,7 +119,7 @@ async def test_no_server_and_an_unknown_body_are_refused_with_their_reason():
         async with service(1, [], [], connect_timeout_s=1.0):
             pass
     async with Lab() as lab:
-        with pytest.raises(MocapError, match=r"the lab has no body 'drone' \(it has \['uav'\]\)"):
+        with pytest.raises(MocapError, match=r"the lab has no body 'drone' \(it has \['uav', 'gripper'\]\)"):
             async with service(lab.server.port, [], [], body="drone"):
                 pass
 

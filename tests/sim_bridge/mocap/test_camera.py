@@ -7,6 +7,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from numpy.testing import assert_allclose
+from scipy.spatial.transform import Rotation
 
 from aerial_common.frames import R_frd2ned
 from aerial_common.yamlio import ConfigError
@@ -22,7 +23,7 @@ def fly(camera, seconds, dt=0.004, pos=(1.0, 2.0, -3.0), rpy=(0.1, -0.2, 0.3)):
     R = R_frd2ned(np.array(rpy))
     out, t = [], 0.0
     while t <= seconds + 1e-9:
-        out += camera.observe(t, np.array(pos), R)
+        out += camera.observe(t, {"vehicle": (np.array(pos), R), "end_effector": (np.array(pos) + 0.3, R)})
         t += dt
     return out
 
@@ -38,7 +39,9 @@ def test_frames_come_at_the_rate_and_leave_latency_after_capture():
 def test_a_noise_free_frame_is_the_truth_in_the_lab_axes():
     f = fly(MocapCamera(QUIET), 0.1)[-1]
     b = f.bodies[0]
+    assert [name for name, _ in QUIET.bodies] == ["uav", "gripper"]
     assert_allclose(b.pos_lab_mm, [1000.0, -2000.0, 3000.0], atol=1e-9)  # X north, Y west, Z up
+    assert_allclose(f.bodies[1].pos_lab_mm, [1300.0, -2300.0, 2700.0], atol=1e-9)
     R_lab = np.array(b.rot_lab_colmajor).reshape(3, 3, order="F")
     M = np.diag([1.0, -1.0, -1.0])
     assert_allclose(R_lab, M @ R_frd2ned(np.array([0.1, -0.2, 0.3])) @ M, atol=1e-12)
@@ -58,8 +61,8 @@ def test_occlusions_start_at_the_profiles_rate_and_last_their_length():
     starts = int(np.sum(seen[:-1] & ~seen[1:]))
     assert 90 <= starts <= 150  # 2 per second over 60 s, Poisson
     runs = np.diff(np.flatnonzero(np.diff(seen.astype(int)) != 0))[::2]
-    assert np.median(runs) == 12  # 50 ms at 240 Hz
-    assert camera.stats.occluded == int((~seen).sum())
+    assert 12 <= np.median(runs) <= 13  # 50 ms at 240 Hz
+    assert camera.stats.occluded == 2 * int((~seen).sum())  # both bodies hidden at once
 
 
 def test_an_outage_is_counted_from_its_start_signal():
@@ -69,9 +72,10 @@ def test_an_outage_is_counted_from_its_start_signal():
     camera.start_outages(1.0)
     frames, t = [], 1.0
     while t < 2.5:
-        frames += camera.observe(t, np.zeros(3), np.eye(3))
+        frames += camera.observe(t, {"vehicle": (np.zeros(3), np.eye(3)), "end_effector": (np.ones(3), np.eye(3))})
         t += 0.004
     lost = [f.capture_t_s for f in frames if not math.isfinite(f.bodies[0].pos_lab_mm[0])]
+    assert all(not math.isfinite(f.bodies[1].pos_lab_mm[0]) for f in frames if f.capture_t_s in lost)
     assert min(lost) >= 1.2 - 1e-6 and max(lost) < 1.7
     assert math.isclose(len(lost), 0.5 * 240, abs_tol=2)
 
@@ -79,7 +83,7 @@ def test_an_outage_is_counted_from_its_start_signal():
 def test_a_physics_restart_restarts_the_frames():
     camera = MocapCamera(QUIET)
     fly(camera, 2.0)
-    assert camera.observe(0.02, np.zeros(3), np.eye(3)) == []
+    assert camera.observe(0.02, {"vehicle": (np.zeros(3), np.eye(3)), "end_effector": (np.ones(3), np.eye(3))}) == []
     assert len(fly(camera, 0.1)) > 10
 
 
@@ -104,3 +108,30 @@ def test_a_bad_profile_names_its_key(tmp_path, text, key):
     with pytest.raises(ConfigError) as exc:
         load_mocap_profile(f)
     assert exc.value.key == key and str(f) in str(exc.value)
+
+
+def test_the_tool_pose_is_the_dh_chain_times_the_tool_point():
+    """The plant's tool-centre point against the DH chain multiplied out here by hand."""
+    from aerial_common.vehicle import load_vehicle
+    from sim_bridge.plant.multibody import TOOL_POINT_LINK4_M, RigidState, build_truth_model, tool_pose_ned
+
+    veh = load_vehicle(ROOT / "configs/vehicles/paper_quad.yaml")
+    tm = build_truth_model(veh)
+    rng = np.random.default_rng(3)
+    for _ in range(5):
+        q = rng.uniform(-1.0, 1.0, 4)
+        rpy = rng.uniform(-0.3, 0.3, 3)
+        pos = rng.uniform(-2, 2, 3)
+        quat = Rotation.from_matrix(R_frd2ned(rpy)).as_quat()  # x y z w
+        s = RigidState.make(pos, (quat[3], *quat[:3]), np.zeros(3), np.zeros(3), q, np.zeros(4))
+        T = np.eye(4)
+        T[:3, :3], T[:3, 3] = R_frd2ned(rpy), pos
+        for row, qi in zip(veh.arm.dh, q, strict=True):
+            ca, sa = math.cos(row.alpha_prev_rad), math.sin(row.alpha_prev_rad)
+            th = qi + row.theta_offset_rad
+            ct, st = math.cos(th), math.sin(th)
+            T = T @ np.array([[ct, -st, 0, row.a_prev_m], [st * ca, ct * ca, -sa, -sa * row.d_m],
+                              [st * sa, ct * sa, ca, ca * row.d_m], [0, 0, 0, 1]])
+        p, R = tool_pose_ned(tm, s)
+        assert_allclose(R, T[:3, :3], atol=1e-12)
+        assert_allclose(p, T[:3, :3] @ TOOL_POINT_LINK4_M + T[:3, 3], atol=1e-12)

@@ -24,13 +24,14 @@ ROOT = Path(__file__).resolve().parents[3]
 LAB = dataclasses.replace(load_mocap_profile(ROOT / "configs/mocap/lab_default.yaml"), position_noise_m=0.0,
                           rotation_noise_rad=0.0, occlusion_rate_hz=0.0,
                           bodies=(("uav", "vehicle"), ("spare", "vehicle")))
+POSES = {"vehicle": (np.zeros(3), np.eye(3))}
 RPY = np.array([0.05, -0.1, 0.7])
 
 
 async def _feed(server, camera, stop: asyncio.Event, pos=(1.0, 2.0, -3.0)):
     t = 0.0
     while not stop.is_set():
-        server.publish(camera.observe(t, np.array(pos), R_frd2ned(RPY)))
+        server.publish(camera.observe(t, {"vehicle": (np.array(pos), R_frd2ned(RPY))}))
         t += 0.004
         await asyncio.sleep(0.004)
 
@@ -122,7 +123,7 @@ async def test_a_client_that_does_not_read_loses_frames_and_the_server_does_not_
         cmd = b"StreamFrames AllFrames 6DRes\0"
         writer.write(struct.pack("<II", 8 + len(cmd), 1) + cmd)
         await asyncio.sleep(0.05)
-        frame = MocapCamera(LAB).observe(1.0, np.zeros(3), np.eye(3))[:1]
+        frame = MocapCamera(LAB).observe(1.0, POSES)[:1]
         for _ in range(100_000):  # 7 minutes of frames at once (15 MB), never read
             server.publish(frame)
         assert server.stats.frames_dropped > 0
