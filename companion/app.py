@@ -617,6 +617,10 @@ class OffboardApp:
                                        f"controller {before} -> {cmem.supervised.active}")
                 if sf.on_arm_fault == "land":
                     land_now = "arm fault"
+            if self.mocap is not None and not land_now:
+                lost = self.mocap.lost_for_s(now)
+                if lost > cfg.mocap.land_after_lost_s:
+                    land_now = f"mocap {self.mocap.status.value} for {lost:.1f} s"
             jm = joint_measurement(arm.health, meas.t_s, goal_q, goal_dq, arm.present)
             # ---- estimate, control, map
             dt = period if t_prev_cycle is None else max(1e-4, min(0.05, meas.t_s - t_prev_cycle))

@@ -107,7 +107,8 @@ def load_mocap_params(path: str | Path) -> MocapParams:
 
 _MOCAP_KEYS = ("system", "host", "port", "body", "lab_axes", "lab_heading_deg", "position_std_m", "rotation_std_rad",
                "connect_timeout_s", "forward_rate_hz", "lost_after_s", "stale_after_s", "jump_m", "max_speed_m_s",
-               "origin_lat_lon_alt")
+               "min_rate_hz",
+               "land_after_lost_s", "origin_lat_lon_alt")
 
 
 def _read_mocap(r: Reader, k: tuple) -> MocapParams:
@@ -129,13 +130,15 @@ def _read_mocap(r: Reader, k: tuple) -> MocapParams:
                         lost_after_s=r.number(k + ("lost_after_s",), positive=True),
                         stale_after_s=r.number(k + ("stale_after_s",), positive=True),
                         jump_m=r.number(k + ("jump_m",), positive=True),
-                        max_speed_m_s=r.number(k + ("max_speed_m_s",), positive=True))
+                        max_speed_m_s=r.number(k + ("max_speed_m_s",), positive=True),
+                        min_rate_hz=r.number(k + ("min_rate_hz",), positive=True))
     return MocapParams(system=r.string(k + ("system",), choices=("qtm",)), host=r.string(k + ("host",)), port=port,
                        body=r.string(k + ("body",)), lab_axes=r.string(k + ("lab_axes",), choices=("z_up", "y_up")),
                        lab_heading_deg=r.number(k + ("lab_heading_deg",), minimum=-180.0, maximum=360.0),
                        position_std_m=r.number(k + ("position_std_m",), positive=True),
                        rotation_std_rad=r.number(k + ("rotation_std_rad",), positive=True),
                        connect_timeout_s=r.number(k + ("connect_timeout_s",), positive=True, maximum=60.0),
+                       land_after_lost_s=r.number(k + ("land_after_lost_s",), positive=True),
                        track=track, origin_lat_lon_alt=origin)
 
 

@@ -46,6 +46,10 @@ class MocapParams:
     position_std_m: float = 0.001  # the fix's 1-sigma noise, sent as its covariance
     rotation_std_rad: float = 0.002
     connect_timeout_s: float = 5.0
+    #: the body lost (or the stream stale) this long during the mission: the companion lands.
+    #: Neither firmware fails safe on its own here: with attitude setpoints it needs no position,
+    #: and it dead-reckons on its IMU meanwhile (docs/mocap.md)
+    land_after_lost_s: float = 1.0
     track: TrackParams = field(default_factory=TrackParams)
     #: where the lab is on Earth (ArduPilot's EKF3 needs an origin without GNSS); None: not sent
     origin_lat_lon_alt: tuple[float, float, float] | None = None
@@ -169,9 +173,17 @@ class MocapService:
     def status(self) -> MocapStatus:
         return self.state.status
 
+    def lost_for_s(self, now_s: float) -> float:
+        """How long the body has been LOST or the stream STALE (s; 0 while tracked or occluded)."""
+        s = self.state
+        if s.status not in (MocapStatus.LOST, MocapStatus.STALE) or s.last_fix is None:
+            return 0.0
+        return now_s - s.last_fix.t_rx_s
+
     def summary(self) -> dict:
         s = self.state
         return {"status": s.status.value, "connections": self.connections,
                 **{k: v for k, v in asdict(s).items() if k in ("frames", "solved", "forwarded", "jumps", "losses",
-                                                               "stale_spells", "reset_counter")},
+                                                               "stale_spells", "slow_spells", "occlusions",
+                                                               "reset_counter")},
                 "longest_gap_s": round(s.longest_gap_s, 4)}

@@ -19,6 +19,7 @@ class MocapStatus(Enum):
     OCCLUDED = "occluded"  # frames arrive, the body is not in them (for less than lost_after_s)
     LOST = "lost"  # the body not solved for lost_after_s or more
     STALE = "stale"  # no frame at all for stale_after_s (the lab's system or its network)
+    SLOW = "slow"  # tracked, but solved frames come slower than min_rate_hz (a camera dropped out)
 
 
 @dataclass(frozen=True)
@@ -42,6 +43,7 @@ class TrackParams:
     #: (a marker swap or a re-solved body): the reset counter moves so the estimator resets
     jump_m: float = 0.05
     max_speed_m_s: float = 3.0
+    min_rate_hz: float = 60.0  # solved frames per second below this (over RATE_WINDOW_S): SLOW
 
 
 @dataclass(frozen=True)
@@ -60,10 +62,16 @@ class TrackState:
     losses: int = 0  # times the body was LOST
     stale_spells: int = 0  # times the stream went STALE
     longest_gap_s: float = 0.0  # longest time without a solved frame
+    slow_spells: int = 0  # times the frame rate fell below min_rate_hz
+    window_t0_s: float = math.nan  # the frame-rate window: its start and the solved count then
+    window_solved0: int = 0
+    rate_hz: float = math.nan  # solved frames per second over the last window
 
 
 #: changes of status not worth a log line each (a short occlusion and its end): counted only
 _QUIET = {(MocapStatus.TRACKING, MocapStatus.OCCLUDED), (MocapStatus.OCCLUDED, MocapStatus.TRACKING)}
+#: the frame rate is judged over this long (s)
+RATE_WINDOW_S = 0.5
 
 
 def _to(state: TrackState, status: MocapStatus, t_s: float, why: str) -> tuple[TrackState, str | None]:
@@ -72,6 +80,7 @@ def _to(state: TrackState, status: MocapStatus, t_s: float, why: str) -> tuple[T
         return state, None
     state = replace(state, status=status, losses=state.losses + (status is MocapStatus.LOST),
                     stale_spells=state.stale_spells + (status is MocapStatus.STALE),
+                    slow_spells=state.slow_spells + (status is MocapStatus.SLOW),
                     occlusions=state.occlusions + (status is MocapStatus.OCCLUDED))
     return state, None if (was, status) in _QUIET else f"mocap: {was.value} -> {status.value} ({why})"
 
@@ -98,7 +107,7 @@ def on_frame(state: TrackState, t_rx_s: float, fix: MocapFix | None,
                     reset_counter=(state.reset_counter + jumped) % 256, jumps=state.jumps + jumped,
                     longest_gap_s=max(state.longest_gap_s, gap))
     why = "first fix" if was is MocapStatus.WAITING else f"body back after {gap:.2f} s"
-    state, ev = _to(state, MocapStatus.TRACKING, t_rx_s, why)
+    state, ev = (state, None) if was is MocapStatus.SLOW else _to(state, MocapStatus.TRACKING, t_rx_s, why)
     if jumped:
         moved = math.dist(fix.pos_ned_m, last.pos_ned_m)
         ev = (ev + "; " if ev else "mocap: ") + f"jump of {moved:.3f} m: reset counter {state.reset_counter}"
@@ -115,4 +124,15 @@ def on_tick(state: TrackState, t_s: float, params: TrackParams) -> tuple[TrackSt
     quiet = t_s - state.last_frame_s
     if state.status is not MocapStatus.WAITING and quiet >= params.stale_after_s:
         return _to(state, MocapStatus.STALE, t_s, f"no frame for {quiet:.2f} s")
+    if math.isnan(state.window_t0_s):
+        return replace(state, window_t0_s=t_s, window_solved0=state.solved), None
+    span = t_s - state.window_t0_s
+    if span < RATE_WINDOW_S:
+        return state, None
+    rate = (state.solved - state.window_solved0) / span
+    state = replace(state, window_t0_s=t_s, window_solved0=state.solved, rate_hz=rate)
+    if state.status is MocapStatus.TRACKING and rate < params.min_rate_hz:
+        return _to(state, MocapStatus.SLOW, t_s, f"{rate:.0f} solved frames/s, below {params.min_rate_hz:g}")
+    if state.status is MocapStatus.SLOW and rate >= params.min_rate_hz:
+        return _to(state, MocapStatus.TRACKING, t_s, f"{rate:.0f} solved frames/s again")
     return state, None

@@ -64,7 +64,7 @@ async def test_fixes_arrive_in_ned_at_the_forwarding_rate():
     sent, events = [], []
     async with Lab() as lab, service(lab.server.port, sent, events) as mocap:
         await asyncio.sleep(1.0)
-        summary = mocap.summary()
+        summary, n_sent = mocap.summary(), len(sent)  # at the same moment (frames are callbacks)
     assert events[0] == "mocap: waiting -> tracking (first fix)"
     fix, rc = sent[-1]
     assert rc == 0
@@ -72,7 +72,7 @@ async def test_fixes_arrive_in_ned_at_the_forwarding_rate():
     assert_allclose(R_from_quat_wxyz(np.array(fix.quat_wxyz)), R_frd2ned(RPY), atol=1e-6)
     assert_allclose(fix.rpy_rad, RPY, atol=1e-6)
     assert 80 <= len(sent) <= 105  # 100 Hz over ~1 s (the first frame after connecting)
-    assert summary["frames"] >= 200 and summary["forwarded"] == len(sent) and summary["status"] == "tracking"
+    assert summary["frames"] >= 200 and summary["forwarded"] == n_sent and summary["status"] == "tracking"
 
 
 @pytest.mark.asyncio

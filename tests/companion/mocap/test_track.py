@@ -85,3 +85,28 @@ def test_waiting_is_never_stale_nor_occluded():
     assert state.status is MocapStatus.WAITING and events == []
     state, ev = on_tick(state, 10.0, P)
     assert state.status is MocapStatus.WAITING and ev is None
+
+
+def tick_through(state, frames, t_end, dt=0.05):
+    """Frames and 20 Hz ticks interleaved in time order -> the state and the events."""
+    events, k, t = [], 0, 0.0
+    while t <= t_end + 1e-9:
+        while k < len(frames) and frames[k][0] <= t:
+            state, _, ev = on_frame(state, frames[k][0], frames[k][1], P)
+            events += [ev] if ev else []
+            k += 1
+        state, ev = on_tick(state, t, P)
+        events += [ev] if ev else []
+        t += dt
+    return state, events
+
+
+def test_a_frame_rate_that_falls_is_slow_and_recovers():
+    # 240 Hz for 1 s, 30 Hz for 1.5 s, 240 Hz again
+    times = [k / 240 for k in range(240)] + [1 + k / 30 for k in range(45)] + [2.5 + k / 240 for k in range(480)]
+    state, events = tick_through(TrackState(), [(t, fix(t)) for t in times], 4.5)
+    slow = [e for e in events if "slow" in e]
+    assert slow[0].startswith("mocap: tracking -> slow (") and "below 60" in slow[0]
+    assert slow[1].startswith("mocap: slow -> tracking (") and slow[1].endswith("solved frames/s again)")
+    assert state.slow_spells == 1 and state.status is MocapStatus.TRACKING
+    assert 200 < state.rate_hz < 250
