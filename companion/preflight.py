@@ -17,7 +17,10 @@ Checks, in order (each independent; one failing does not hide the others):
   verify;
 * the arm: every servo answers with the right model, operating mode, return delay, no
   hardware error; the USB adapter's latency timer is 1 ms;
-* disk: room for the flight logs (>= 200 MB free where they are written).
+* disk: room for the flight logs (>= 200 MB free where they are written);
+* with a lab (the config's ``mocap`` section or ``--mocap FILE``): the lab streams the body,
+  the firmware's external-vision parameters, and the firmware's estimate following the lab's
+  pose (:mod:`companion.mocap.preflight`).
 """
 
 from __future__ import annotations
@@ -148,12 +151,25 @@ async def _link_checks(cfg: CompanionConfig, timeout_s: float) -> list[Check]:
                 out.append(Check("time sync", ts["rtt_ms_max"] < MAX_RTT_MS,
                                  f"RTT p50 {ts['rtt_ms_p50']:.2f} ms, max {ts['rtt_ms_max']:.2f} ms "
                                  f"(want < {MAX_RTT_MS:.0f} ms), {ts['samples']} samples"))
+            if cfg.mocap is not None:
+                out += await _mocap_checks(cfg, link, param)
             if key is not None:
                 ok = link.stats.signing_rejects == 0 and link.stats.received > 0
                 out.append(Check("signed link", ok, f"{link.stats.received} verified, "
                                                     f"{link.stats.signing_rejects} rejected"))
     except LinkError as exc:
         out.append(Check("link", False, str(exc)))
+    return out
+
+
+async def _mocap_checks(cfg: CompanionConfig, link, param) -> list[Check]:
+    from companion.mocap import preflight as mp
+
+    names = mp.PX4_PARAMS if cfg.dialect == "px4" else mp.ARDUPILOT_PARAMS
+    out = [mp.parameter_check(cfg.dialect, {n: await param(n) for n in names}),
+           await mp.stream_check(cfg.mocap)]
+    if out[-1].ok:
+        out.append(await mp.fused_check(cfg.mocap, link))
     return out
 
 

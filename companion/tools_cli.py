@@ -29,6 +29,10 @@ def add_tools_parsers(sub) -> None:
     f.add_argument("--arm-port", default=None, help="override the config's arm port")
     f.add_argument("--log-dir", default=".", help="where flight logs are written (disk-space check)")
     f.add_argument("--timeout", type=float, default=10.0, help="s to wait for the heartbeat")
+    f.add_argument("--mocap", default=None, metavar="FILE",
+                   help="the lab's motion capture (configs/labs/*.yaml): its stream, the firmware's vision "
+                        "parameters, and the firmware fusing it")
+    f.add_argument("--mocap-address", default=None, metavar="HOST:PORT", help="override the lab file's host:port")
     f.set_defaults(func=_preflight)
 
     r = sub.add_parser("report", help="a self-contained HTML report of a flight (companion fly --out DIR)")
@@ -79,12 +83,17 @@ def _mission_plot(args) -> int:
 def _preflight(args) -> int:
     import dataclasses
 
-    from companion.app_config import load_companion_config
+    from companion.app_config import load_companion_config, load_mocap_params
     from companion.preflight import preflight, table
 
     cfg = load_companion_config(args.config)
     changes = {k: v for k, v in (("mavlink", args.mavlink), ("arm_port", args.arm_port)) if v}
+    if args.mocap:
+        changes["mocap"] = load_mocap_params(args.mocap)
     cfg = dataclasses.replace(cfg, **changes)
+    if args.mocap_address and cfg.mocap is not None:
+        host, _, port = args.mocap_address.rpartition(":")
+        cfg = dataclasses.replace(cfg, mocap=dataclasses.replace(cfg.mocap, host=host, port=int(port)))
     checks = asyncio.run(preflight(cfg, Path(args.log_dir), args.timeout))
     print(table(checks))
     return 0 if all(c.ok for c in checks) else 1
