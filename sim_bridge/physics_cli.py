@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import asyncio
 import contextlib
+import dataclasses
 import math
 import signal
 import sys
@@ -60,6 +61,9 @@ def add_physics_parser(sub) -> None:
     p.add_argument("--mocap-record", default=None, metavar="FILE",
                    help="write the mocap's counts and its outages (physics time) here as JSON at the end")
     p.add_argument("--mocap-port", type=int, default=22223, help="TCP port of the mocap server (QTM's: 22223)")
+    p.add_argument("--gnss", default=None, metavar="FILE",
+                   help="a GNSS receiver profile, configs/gnss/*.yaml: its noise on the position channel; px4-hil: "
+                        "its rate and latency on HIL_GPS (ArduPilot's SITL receiver takes them as parameters)")
     p.add_argument("--no-gps", action="store_true",
                    help="px4-hil: send no GNSS fix (a lab flown on motion capture alone); ArduPilot's own "
                         "simulated GNSS is switched off by its parameters (GPS1_TYPE 0)")
@@ -111,6 +115,7 @@ def _run(args: argparse.Namespace) -> int:
     from sim_bridge.armed_plant import TruthLog
     from sim_bridge.faults.schedule import load_faults
     from sim_bridge.mocap.profile import load_mocap_profile
+    from sim_bridge.physics.gnss import load_gnss_profile
     from sim_bridge.physics.airframes import AirframeError
     from sim_bridge.physics.core import FIRMWARE_SENSORS, PhysicsConfig, PhysicsCore
     from sim_bridge.physics.servers import ArduPilotJsonServer, Px4HilServer
@@ -130,6 +135,11 @@ def _run(args: argparse.Namespace) -> int:
         sensors = reseeded(sensors, args.sensor_seed)
         faults = load_faults(args.faults) if args.faults else None
         mocap = load_mocap_profile(args.mocap) if args.mocap else None
+        gnss = load_gnss_profile(args.gnss) if args.gnss else None
+        if gnss is not None:  # the receiver's noise on the position channel (the baro's altitude too)
+            base = sensors or FIRMWARE_SENSORS
+            sensors = dataclasses.replace(base, position=dataclasses.replace(base.position,
+                                                                              noise_std=gnss.position_noise_m))
         if args.faults_start == "signal":
             timed = sorted({f.kind for f in (faults.faults if faults else ())} & TIMED_BY_PLANT)
             if (faults is None and mocap is None) or timed:
@@ -155,8 +165,9 @@ def _run(args: argparse.Namespace) -> int:
                 server = ArduPilotJsonServer(core, args.host, port, truth_log=tlog,
                                              pwm_min_us=args.pwm_min, pwm_max_us=args.pwm_max)
             else:
-                server = Px4HilServer(core, args.host, port, rate_hz=args.rate, truth_log=tlog,
-                                      speed=args.speed, gps_rate_hz=None if args.no_gps else 10.0)
+                server = Px4HilServer(core, args.host, port, rate_hz=args.rate, truth_log=tlog, speed=args.speed,
+                                      gps_rate_hz=None if args.no_gps else gnss.rate_hz if gnss else 10.0,
+                                      gps_delay_s=gnss.latency_s if gnss else 0.0)
             await stack.enter_async_context(server)
             camera = None
             if mocap is not None:

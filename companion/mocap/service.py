@@ -24,7 +24,7 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 
 from aerial_common.frames import LAB_AXES_TO_NED, pose_ned_from_lab, quat_wxyz_from_R, rpy_from_R
-from companion.mocap.track import MocapFix, MocapStatus, TrackParams, TrackState, on_frame, on_tick
+from companion.mocap.track import MocapFix, MocapStatus, TrackParams, TrackState, lost_for_s, on_frame, on_tick
 
 SYSTEMS = ("qtm",)
 WATCHDOG_HZ = 20.0
@@ -61,15 +61,15 @@ class MocapParams:
             raise ValueError(f"lab_axes must be one of {sorted(LAB_AXES_TO_NED)}, got {self.lab_axes!r}")
 
 
-def fix_from_body(params: MocapParams, t_rx_s: float, frame_number: int, pos_lab_mm, rot_colmajor,
-                  residual_mm: float) -> MocapFix | None:
+def fix_from_body(params: MocapParams, t_rx_s: float, t_lab_s: float, frame_number: int, pos_lab_mm,
+                  rot_colmajor, residual_mm: float) -> MocapFix | None:
     """One body of a QTM 6D frame -> a fix in NED, or None when the body was not solved (NaN)."""
     pos = np.asarray(pos_lab_mm, dtype=float) * 1e-3
     if not np.all(np.isfinite(pos)) or not all(math.isfinite(v) for v in rot_colmajor):
         return None
     R_lab = np.asarray(rot_colmajor, dtype=float).reshape(3, 3, order="F")
     p, R = pose_ned_from_lab(params.lab_axes, math.radians(params.lab_heading_deg), pos, R_lab)
-    return MocapFix(t_rx_s, int(frame_number), (float(p[0]), float(p[1]), float(p[2])),
+    return MocapFix(t_rx_s, t_lab_s, int(frame_number), (float(p[0]), float(p[1]), float(p[2])),
                     tuple(float(v) for v in quat_wxyz_from_R(R)), tuple(float(v) for v in rpy_from_R(R)),
                     residual_mm * 1e-3 if math.isfinite(residual_mm) else math.nan)
 
@@ -143,12 +143,13 @@ class MocapService:
     # ------------------------------------------------------------------ frames
     def _on_packet(self, packet) -> None:
         t = self.clock()
+        t_lab = packet.timestamp * 1e-6  # the lab's capture time (QTM: microseconds)
         got = packet.get_6d_residual()
         fix = None
         if got is not None and self._index is not None and self._index < len(got[1]):
             pos, rot, res = got[1][self._index]
-            fix = fix_from_body(self.params, t, packet.framenumber, pos, rot.matrix, res.residual)
-        self.state, out, event = on_frame(self.state, t, fix, self.params.track)
+            fix = fix_from_body(self.params, t, t_lab, packet.framenumber, pos, rot.matrix, res.residual)
+        self.state, out, event = on_frame(self.state, t, t_lab, fix, self.params.track)
         if event is not None:
             self._on_event(event)
         if out is not None:
@@ -174,11 +175,8 @@ class MocapService:
         return self.state.status
 
     def lost_for_s(self, now_s: float) -> float:
-        """How long the body has been LOST or the stream STALE (s; 0 while tracked or occluded)."""
-        s = self.state
-        if s.status not in (MocapStatus.LOST, MocapStatus.STALE) or s.last_fix is None:
-            return 0.0
-        return now_s - s.last_fix.t_rx_s
+        """How long the body has been LOST or the stream STALE (s): :func:`.track.lost_for_s`."""
+        return lost_for_s(self.state, now_s)
 
     def summary(self) -> dict:
         s = self.state

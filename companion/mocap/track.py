@@ -1,9 +1,15 @@
 """The mocap stream's state, a pure step per frame and per watchdog tick.
 
-``on_frame(state, t_rx_s, fix, params) -> (state, forward, event)``: ``fix`` is None when the
-lab sent a frame without the body (occluded); ``forward`` is the fix to send the autopilot now
-(the stream thinned to ``forward_rate_hz``) or None; ``event`` a line for the flight's log on a
-change of status, else None. ``on_tick(state, t_s, params)`` notices a stream gone quiet.
+``on_frame(state, t_rx_s, t_lab_s, fix, params) -> (state, forward, event)``: ``fix`` is None
+when the lab sent a frame without the body (occluded); ``forward`` is the fix to send the
+autopilot now (the stream thinned to ``forward_rate_hz``) or None; ``event`` a line for the
+flight's log on a change of status, else None. ``on_tick(state, t_s, params)`` notices a stream
+gone quiet.
+
+Two clocks: ``t_rx_s`` is the companion's (when a frame arrived: forwarding, staleness, the
+frame rate), ``t_lab_s`` the lab's own capture time from the frame (how long the body was
+missing, how fast it moved). They tick together in a lab; a simulator running slower than real
+time ticks the lab's clock with its physics.
 """
 
 from __future__ import annotations
@@ -27,6 +33,7 @@ class MocapFix:
     """One solved frame of the body, in the companion's frames."""
 
     t_rx_s: float  # companion clock when the frame arrived (s)
+    t_lab_s: float  # the lab's clock when the frame was captured (s)
     frame_number: int  # the lab's frame counter
     pos_ned_m: tuple[float, float, float]
     quat_wxyz: tuple[float, float, float, float]  # body FRD -> NED
@@ -51,8 +58,9 @@ class TrackState:
     status: MocapStatus = MocapStatus.WAITING
     last_fix: MocapFix | None = None
     last_frame_s: float = -math.inf  # companion time of the last frame of any kind
+    last_frame_lab_s: float = -math.inf  # the lab's time of that frame
     next_forward_s: float = -math.inf  # the forwarding clock: a fix is sent once it is due
-    missing_since_s: float = math.nan  # first frame without the body in this gap
+    missing_since_lab_s: float = math.nan  # the lab's time of the first frame without the body in this gap
     reset_counter: int = 0  # MAVLink's 0-255 counter: moves on a jump
     frames: int = 0
     solved: int = 0
@@ -85,13 +93,13 @@ def _to(state: TrackState, status: MocapStatus, t_s: float, why: str) -> tuple[T
     return state, None if (was, status) in _QUIET else f"mocap: {was.value} -> {status.value} ({why})"
 
 
-def on_frame(state: TrackState, t_rx_s: float, fix: MocapFix | None,
+def on_frame(state: TrackState, t_rx_s: float, t_lab_s: float, fix: MocapFix | None,
              params: TrackParams) -> tuple[TrackState, MocapFix | None, str | None]:
-    state = replace(state, frames=state.frames + 1, last_frame_s=t_rx_s)
+    state = replace(state, frames=state.frames + 1, last_frame_s=t_rx_s, last_frame_lab_s=t_lab_s)
     if fix is None:
-        since = state.missing_since_s if not math.isnan(state.missing_since_s) else t_rx_s
-        state = replace(state, missing_since_s=since)
-        gone = t_rx_s - since
+        since = state.missing_since_lab_s if not math.isnan(state.missing_since_lab_s) else t_lab_s
+        state = replace(state, missing_since_lab_s=since)
+        gone = t_lab_s - since
         if state.status is MocapStatus.WAITING:
             return state, None, None
         if gone >= params.lost_after_s:
@@ -100,10 +108,10 @@ def on_frame(state: TrackState, t_rx_s: float, fix: MocapFix | None,
             state, ev = _to(state, MocapStatus.OCCLUDED, t_rx_s, "body not in the frame")
         return state, None, ev
     last = state.last_fix
-    gap = t_rx_s - last.t_rx_s if last is not None else 0.0
+    gap = fix.t_lab_s - last.t_lab_s if last is not None else 0.0
     jumped = last is not None and math.dist(fix.pos_ned_m, last.pos_ned_m) > params.jump_m + params.max_speed_m_s * gap
     was = state.status
-    state = replace(state, last_fix=fix, solved=state.solved + 1, missing_since_s=math.nan,
+    state = replace(state, last_fix=fix, solved=state.solved + 1, missing_since_lab_s=math.nan,
                     reset_counter=(state.reset_counter + jumped) % 256, jumps=state.jumps + jumped,
                     longest_gap_s=max(state.longest_gap_s, gap))
     why = "first fix" if was is MocapStatus.WAITING else f"body back after {gap:.2f} s"
@@ -118,6 +126,14 @@ def on_frame(state: TrackState, t_rx_s: float, fix: MocapFix | None,
     period = 1.0 / params.forward_rate_hz
     due = max(state.next_forward_s + period, t_rx_s)
     return replace(state, next_forward_s=due, forwarded=state.forwarded + 1), fix, ev
+
+
+def lost_for_s(state: TrackState, now_s: float) -> float:
+    """How long the body has been LOST or the stream STALE (s; 0 while tracked, occluded or
+    slow): on the lab's clock while its frames come, plus the companion's since the last one."""
+    if state.status not in (MocapStatus.LOST, MocapStatus.STALE) or state.last_fix is None:
+        return 0.0
+    return state.last_frame_lab_s - state.last_fix.t_lab_s + max(0.0, now_s - state.last_frame_s)
 
 
 def on_tick(state: TrackState, t_s: float, params: TrackParams) -> tuple[TrackState, str | None]:

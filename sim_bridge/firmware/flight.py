@@ -81,6 +81,9 @@ class FlightSpec:
     #: the lab's motion capture (configs/mocap/*.yaml): the physics serves it, the companion
     #: forwards it, the firmware navigates on it with no GNSS (MOCAP_PARAM_FILES); None: GNSS
     mocap: Path | None = None
+    #: a GNSS receiver profile (configs/gnss/*.yaml): the physics' fix noise, rate and latency, the
+    #: firmware told of them (sim_bridge.physics.gnss.firmware_params); None: the bench's default
+    gnss: Path | None = None
 
 
 @dataclass
@@ -207,6 +210,21 @@ def _fault_rc(fault: dict) -> int:
     return 0 if fault["error"] is None and fault["disarmed"] else 1
 
 
+def _gnss_param_file(spec: FlightSpec, out: Path) -> Path:
+    """The firmware's parameters for the flight's GNSS receiver, written beside the flight."""
+    from sim_bridge.physics.gnss import firmware_params, load_gnss_profile
+
+    if spec.mocap is not None:
+        raise FirmwareError("--gnss and --mocap: one sensing profile per flight")
+    try:
+        g = load_gnss_profile(spec.gnss)
+    except ValueError as exc:  # ConfigError names the file and the key
+        raise FirmwareError(str(exc)) from None
+    p = out / ("gnss.params" if spec.firmware == "px4" else "gnss.parm")
+    p.write_text(f"# the receiver of {spec.gnss}\n" + firmware_params(spec.firmware, g))
+    return p
+
+
 def _mission_signal(spec: FlightSpec, run: _Run):
     """A mocap flight's companion lines -> SIGUSR1 to the physics at the mission's start, when the
     lab's outage schedule starts (a fault flight's pilot does it for both)."""
@@ -325,7 +343,8 @@ async def _fly(spec: FlightSpec, quota: CpuQuota | None) -> int:
     serial = SerialLink(spec.firmware, out, spec.serial_baud) if spec.link == "serial" else None
     params = spec.param_files or default_param_files(spec.firmware, spec.vehicle)
     params = (*params, *(serial.param_file(out) if serial is not None else ()),
-              *((ROOT / "configs/firmware" / MOCAP_PARAM_FILES[spec.firmware],) if spec.mocap is not None else ()))
+              *((ROOT / "configs/firmware" / MOCAP_PARAM_FILES[spec.firmware],) if spec.mocap is not None else ()),
+              *((_gnss_param_file(spec, out),) if spec.gnss is not None else ()))
     cfg = spec.companion_config or ROOT / "configs/companion" / COMPANION_CONFIGS[spec.firmware]
     rec = FlightRecord(spec={k: str(v) for k, v in asdict(spec).items()})
     rec.spec["param_files"] = [str(p) for p in params]
@@ -343,6 +362,8 @@ async def _fly(spec: FlightSpec, quota: CpuQuota | None) -> int:
     if backend == "px4-hil":
         phys_argv += ["--speed", f"{spec.speed:g}"]
     mocap_port = MOCAP_BASE_PORT + spec.instance
+    if spec.gnss is not None:
+        phys_argv += ["--gnss", str(spec.gnss)]
     if spec.mocap is not None:
         phys_argv += ["--mocap", str(spec.mocap), "--mocap-port", str(mocap_port),
                       "--mocap-record", str(out / "mocap.json"),

@@ -14,6 +14,7 @@ stand-in firmware and the real one. Bad input is counted in ``stats`` and never 
 from __future__ import annotations
 
 import asyncio
+import collections
 import logging
 import time
 from collections.abc import Callable
@@ -154,7 +155,7 @@ class Px4HilServer:
     def __init__(self, core: PhysicsCore, host: str = "0.0.0.0", port: int = 4560, rate_hz: float = 250.0,
                  gps_rate_hz: float | None = 10.0, ground_truth_rate_hz: float = 50.0,
                  truth_log: TruthLog | None = None, clock: Callable[[], float] = time.monotonic,
-                 speed: float = 1.0):
+                 speed: float = 1.0, gps_delay_s: float = 0.0):
         for name, v in (("rate_hz", rate_hz), ("gps_rate_hz", 1.0 if gps_rate_hz is None else gps_rate_hz),
                         ("ground_truth_rate_hz", ground_truth_rate_hz)):
             if not v > 0:
@@ -170,6 +171,9 @@ class Px4HilServer:
         #: None: no GNSS receiver (a lab flown on motion capture alone)
         self.gps_period_s = None if gps_rate_hz is None else 1.0 / gps_rate_hz
         self.gt_period_s = 1.0 / ground_truth_rate_hz
+        #: a fix leaves this long after it was measured (s): the receiver's latency
+        self.gps_delay_s = gps_delay_s
+        self._gps_queue: collections.deque = collections.deque()  # (due physics time, HIL_GPS)
         # the fix's accuracy as a receiver reports it: the position channel's own noise (a
         # noise-free fix still says 1 cm, the field's resolution)
         sens = core.cfg.sensors
@@ -216,8 +220,13 @@ class Px4HilServer:
         out = [px4_hil.hil_sensor(mav, t, vm, self.geo)]
         self.stats.sensors_out += 1
         if self.gps_period_s is not None and t >= self._next_gps - 1e-9:
-            out.append(px4_hil.hil_gps(mav, t, vm, self.geo, self.gps_accuracy_m))
+            # the position measured now, sent and stamped when due, as a receiver's driver stamps a
+            # fix when it arrives: EKF2_GPS_DELAY must say the latency
+            self._gps_queue.append((t + self.gps_delay_s, px4_hil.hil_gps(mav, t + self.gps_delay_s, vm, self.geo,
+                                                                         self.gps_accuracy_m)))
             self._next_gps = t + self.gps_period_s
+        while self._gps_queue and self._gps_queue[0][0] <= t + 1e-9:
+            out.append(self._gps_queue.popleft()[1])
             self.stats.gps_out += 1
         if t >= self._next_gt - 1e-9:
             st = core.state

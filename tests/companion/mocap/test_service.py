@@ -130,7 +130,7 @@ def test_the_vision_message_carries_the_fix_its_covariance_and_reset_counter():
     from companion.mocap.track import MocapFix
 
     mav = mavlink.MAVLink(None)
-    fix = MocapFix(12.345678, 7, (1.0, -2.0, -0.5), (1.0, 0.0, 0.0, 0.0), (0.1, -0.2, 3.0), 0.0)
+    fix = MocapFix(12.345678, 3.0, 7, (1.0, -2.0, -0.5), (1.0, 0.0, 0.0, 0.0), (0.1, -0.2, 3.0), 0.0)
     m = vision_position_estimate(mav, fix, 3, pose_covariance(0.001, 0.002))
     assert m.usec == 12345678 and m.reset_counter == 3
     assert_allclose([m.x, m.y, m.z, m.roll, m.pitch, m.yaw], [1.0, -2.0, -0.5, 0.1, -0.2, 3.0], rtol=1e-6)

@@ -4,20 +4,20 @@ import math
 
 import pytest
 
-from companion.mocap.track import MocapFix, MocapStatus, TrackParams, TrackState, on_frame, on_tick
+from companion.mocap.track import MocapFix, MocapStatus, TrackParams, TrackState, lost_for_s, on_frame, on_tick
 
 P = TrackParams(forward_rate_hz=100.0, lost_after_s=0.2, stale_after_s=0.1, jump_m=0.05, max_speed_m_s=3.0)
 
 
 def fix(t, x=0.0):
-    return MocapFix(t, int(t * 240), (x, 0.0, -1.0), (1.0, 0.0, 0.0, 0.0), (0.0, 0.0, 0.0), 0.0002)
+    return MocapFix(t, t + 100.0, int(t * 240), (x, 0.0, -1.0), (1.0, 0.0, 0.0, 0.0), (0.0, 0.0, 0.0), 0.0002)
 
 
 def feed(frames, state=None):
     state = state or TrackState()
     sent, events = [], []
     for t, f in frames:
-        state, out, ev = on_frame(state, t, f, P)
+        state, out, ev = on_frame(state, t, t + 100.0, f, P)
         sent += [out] if out is not None else []
         events += [ev] if ev is not None else []
     return state, sent, events
@@ -67,7 +67,7 @@ def test_a_fast_but_possible_move_after_a_gap_is_not_a_jump():
 
 def test_the_reset_counter_wraps_at_256():
     state = TrackState(status=MocapStatus.TRACKING, last_fix=fix(0.0), reset_counter=255)
-    state, _, _ = on_frame(state, 0.001, fix(0.001, x=1.0), P)
+    state, _, _ = on_frame(state, 0.001, 100.001, fix(0.001, x=1.0), P)
     assert state.reset_counter == 0
 
 
@@ -92,7 +92,7 @@ def tick_through(state, frames, t_end, dt=0.05):
     events, k, t = [], 0, 0.0
     while t <= t_end + 1e-9:
         while k < len(frames) and frames[k][0] <= t:
-            state, _, ev = on_frame(state, frames[k][0], frames[k][1], P)
+            state, _, ev = on_frame(state, frames[k][0], frames[k][0] + 100.0, frames[k][1], P)
             events += [ev] if ev else []
             k += 1
         state, ev = on_tick(state, t, P)
@@ -110,3 +110,22 @@ def test_a_frame_rate_that_falls_is_slow_and_recovers():
     assert slow[1].startswith("mocap: slow -> tracking (") and slow[1].endswith("solved frames/s again)")
     assert state.slow_spells == 1 and state.status is MocapStatus.TRACKING
     assert 200 < state.rate_hz < 250
+
+
+def test_how_long_the_body_was_missing_is_on_the_labs_clock():
+    """A simulator at half speed: the lab's 0.5 s outage is 1 s of the companion's time. The
+    loss, the gap and the jump test go by the lab's clock; staleness by the companion's."""
+    P2 = TrackParams(forward_rate_hz=100.0, lost_after_s=0.2, stale_after_s=0.1, jump_m=0.05, max_speed_m_s=3.0)
+    state = TrackState()
+    for k in range(480):  # 2 s of companion time, frames captured at 120 Hz of lab time
+        t_rx, t_lab = k / 240, k / 480
+        missing = 0.1 <= t_lab < 0.6
+        state, _, _ = on_frame(state, t_rx, t_lab, None if missing else
+                               MocapFix(t_rx, t_lab, k, (0.0, 0.0, -1.0), (1, 0, 0, 0), (0, 0, 0), 0.0), P2)
+        if k == 280:  # lab time 0.583: lost for 0.48 s of the lab's, 0.97 s of ours
+            assert state.status is MocapStatus.LOST
+            assert abs(lost_for_s(state, t_rx) - 0.48) < 0.01
+    assert state.status is MocapStatus.TRACKING and abs(state.longest_gap_s - 0.5) < 0.01
+    stale, _ = on_tick(state, 2.5, P2)
+    assert stale.status is MocapStatus.STALE
+    assert abs(lost_for_s(stale, 3.0) - (3.0 - 479 / 240)) < 1e-9  # no frames: the companion's clock
