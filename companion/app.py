@@ -72,9 +72,9 @@ from companion.link.mav import CommandRefused, LinkError, MavLink, mavlink
 from companion.link.state import StaleState
 from companion.link_service import FLIGHT_MSG_IDS, VehicleLink
 from companion.mission.payload import with_payload
+from companion.mission.plan import MissionPlan, RunnerState, runner_step
 from companion.mocap.forward import global_origin, pose_covariance, vision_position_estimate
 from companion.mocap.service import MocapError, MocapService
-from companion.mission.plan import MissionPlan, RunnerState, runner_step
 from companion.model.arm import build_vehicle_model
 from companion.phases import WAIT_PROGRESS_S, FlightAborted, Phase, PhaseMemory
 from companion.supervisor import SupervisedMemory, Supervisor

@@ -183,7 +183,7 @@ def flight_json(summary: FlightSummary, link_stats=None, state_rejected: dict | 
         st = link_stats
         summary.counters["mavlink"] = {"received": st.received, "bad_data": st.bad_data, "foreign": st.foreign,
                                        "signing_rejects": st.signing_rejects, "lost": st.lost, "skipped": st.skipped, "sent": st.sent,
-                                       "retries": st.retries}
+                                       "retries": st.retries, "timesync_answered": st.timesync_answered}
     if state_rejected is not None:
         summary.counters["state_rejected"] = dict(state_rejected)
     meta = summary.as_dict()

@@ -115,9 +115,9 @@ def _run(args: argparse.Namespace) -> int:
     from sim_bridge.armed_plant import TruthLog
     from sim_bridge.faults.schedule import load_faults
     from sim_bridge.mocap.profile import load_mocap_profile
-    from sim_bridge.physics.gnss import load_gnss_profile
     from sim_bridge.physics.airframes import AirframeError
     from sim_bridge.physics.core import FIRMWARE_SENSORS, PhysicsConfig, PhysicsCore
+    from sim_bridge.physics.gnss import load_gnss_profile
     from sim_bridge.physics.servers import ArduPilotJsonServer, Px4HilServer
     from sim_bridge.plant.sensors import reseeded
     from sim_bridge.scenario.config import load_sensors

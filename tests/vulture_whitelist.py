@@ -31,6 +31,9 @@ _.cpu_quota  # FlightRecord: firmware_flight.json's CPU quota and the kernel's t
 # set for pymavlink / asyncio, which read them
 _.sign_outgoing, _.allow_unsigned_callback, _.robust_parsing, _.secret_key  # pymavlink's signing and parser
 _.datagram_received  # asyncio.DatagramProtocol callback
+_.connection_made, _.connection_lost, _.data_received  # asyncio.Protocol callbacks (the QTM RT server)
+_.commands  # ServerStats: mocap.json's count of the commands the QTM server took
+_.residual_m  # MocapFix: the lab's fit residual, for users of the fix
 _.writeable  # numpy's array flag: shared zero and bias arrays made read-only
 # pytest's own names
 _.pytestmark  # module-level marks

@@ -24,7 +24,15 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 
 from aerial_common.frames import LAB_AXES_TO_NED, pose_ned_from_lab, quat_wxyz_from_R, rpy_from_R
-from companion.mocap.track import MocapFix, MocapStatus, TrackParams, TrackState, lost_for_s, on_frame, on_tick
+from companion.mocap.track import (
+    MocapFix,
+    MocapStatus,
+    TrackParams,
+    TrackState,
+    lost_for_s,
+    on_frame,
+    on_tick,
+)
 
 SYSTEMS = ("qtm",)
 WATCHDOG_HZ = 20.0
@@ -114,7 +122,7 @@ class MocapService:
                 raise MocapError(f"mocap: the lab has no body {p.body!r} (it has {names})")
             self._index = names.index(p.body)
             await conn.stream_frames(components=["6dres"], on_packet=self._on_packet)
-        except (asyncio.TimeoutError, qtm_rt.QRTCommandException, ET.ParseError) as exc:
+        except (TimeoutError, qtm_rt.QRTCommandException, ET.ParseError) as exc:
             conn.disconnect()
             raise MocapError(f"mocap: {p.host}:{p.port} did not stream: {exc!r}") from exc
         except MocapError:

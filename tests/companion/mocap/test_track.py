@@ -4,7 +4,15 @@ import math
 
 import pytest
 
-from companion.mocap.track import MocapFix, MocapStatus, TrackParams, TrackState, lost_for_s, on_frame, on_tick
+from companion.mocap.track import (
+    MocapFix,
+    MocapStatus,
+    TrackParams,
+    TrackState,
+    lost_for_s,
+    on_frame,
+    on_tick,
+)
 
 P = TrackParams(forward_rate_hz=100.0, lost_after_s=0.2, stale_after_s=0.1, jump_m=0.05, max_speed_m_s=3.0)
 

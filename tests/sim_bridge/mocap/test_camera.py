@@ -113,7 +113,12 @@ def test_a_bad_profile_names_its_key(tmp_path, text, key):
 def test_the_tool_pose_is_the_dh_chain_times_the_tool_point():
     """The plant's tool-centre point against the DH chain multiplied out here by hand."""
     from aerial_common.vehicle import load_vehicle
-    from sim_bridge.plant.multibody import TOOL_POINT_LINK4_M, RigidState, build_truth_model, tool_pose_ned
+    from sim_bridge.plant.multibody import (
+        TOOL_POINT_LINK4_M,
+        RigidState,
+        build_truth_model,
+        tool_pose_ned,
+    )
 
     veh = load_vehicle(ROOT / "configs/vehicles/paper_quad.yaml")
     tm = build_truth_model(veh)
