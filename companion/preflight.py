@@ -92,7 +92,7 @@ async def _link_checks(cfg: CompanionConfig, timeout_s: float) -> list[Check]:
             out.append(Check("signing key", False, str(exc)))
             return out
     try:
-        async with MavLink(cfg.mavlink, signing_key=key) as link:
+        async with MavLink(cfg.mavlink, target_system=cfg.target_system, signing_key=key) as link:
             try:
                 hb = await link.wait_heartbeat(timeout_s)
             except LinkError as exc:
@@ -169,7 +169,7 @@ async def _mocap_checks(cfg: CompanionConfig, link, param) -> list[Check]:
     out = [mp.parameter_check(cfg.dialect, {n: await param(n) for n in names}),
            await mp.stream_check(cfg.mocap)]
     if out[-1].ok:
-        out.append(await mp.fused_check(cfg.mocap, link))
+        out += await mp.fused_check(cfg.mocap, link, cfg.dialect)
     return out
 
 

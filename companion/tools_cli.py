@@ -29,6 +29,7 @@ def add_tools_parsers(sub) -> None:
     f.add_argument("--arm-port", default=None, help="override the config's arm port")
     f.add_argument("--log-dir", default=".", help="where flight logs are written (disk-space check)")
     f.add_argument("--timeout", type=float, default=10.0, help="s to wait for the heartbeat")
+    f.add_argument("--sysid", type=int, default=None, help="the autopilot's MAVLink system id (default: the config's)")
     f.add_argument("--mocap", default=None, metavar="FILE",
                    help="the lab's motion capture (configs/labs/*.yaml): its stream, the firmware's vision "
                         "parameters, and the firmware fusing it")
@@ -90,6 +91,8 @@ def _preflight(args) -> int:
     changes = {k: v for k, v in (("mavlink", args.mavlink), ("arm_port", args.arm_port)) if v}
     if args.mocap:
         changes["mocap"] = load_mocap_params(args.mocap)
+    if args.sysid is not None:
+        changes["target_system"] = args.sysid
     cfg = dataclasses.replace(cfg, **changes)
     if args.mocap_address and cfg.mocap is not None:
         host, _, port = args.mocap_address.rpartition(":")

@@ -8,7 +8,10 @@ on it, and the firmware's own estimate follows it.
   and ``EK3_SRC1_POSZ`` 6 (ExternalNav). The heading source and the delay are reported;
 * ``mocap fused``: with the lab's pose forwarded for a few seconds, the firmware's
   ``LOCAL_POSITION_NED`` agrees with the lab's fix within ``MAX_FUSED_ERROR_M`` (the firmware
-  that is not fusing the stream has no local position at all, or one that wanders).
+  that is not fusing the stream has no local position at all, or one that wanders);
+* ``estimator``: the firmware's own word on it, PX4 ``ESTIMATOR_STATUS`` / ArduPilot
+  ``EKF_STATUS_REPORT``: a relative horizontal position (flag 8), not in constant-position
+  mode (flag 128), and the position innovation test ratio below 1.
 """
 
 from __future__ import annotations
@@ -23,6 +26,10 @@ from companion.mocap.service import MocapError, MocapParams, MocapService
 
 #: the firmware's local position within this of the lab's fix: it fuses the stream (m)
 MAX_FUSED_ERROR_M = 0.05
+#: MAVLink's ESTIMATOR_STATUS_FLAGS / EKF_STATUS_FLAGS (the same bits in both messages)
+POS_HORIZ_REL, CONST_POS_MODE = 8, 128
+#: PX4's ESTIMATOR_STATUS (230, common) and ArduPilot's EKF_STATUS_REPORT (193, ardupilotmega)
+STATUS_MSG = {"px4": ("ESTIMATOR_STATUS", 230), "ardupilot": ("EKF_STATUS_REPORT", 193)}
 FUSE_WAIT_S = 6.0
 EXTNAV = 6  # ArduPilot's AP_NavEKF_Source ExternalNav
 PX4_PARAMS = ("EKF2_EV_CTRL", "EKF2_HGT_REF", "EKF2_EV_DELAY", "EKF2_GPS_CTRL")
@@ -71,13 +78,32 @@ async def stream_check(params: MocapParams, seconds: float = 1.0):
                                      f"frames/s of {s.frames / seconds:.0f} (want >= {params.track.min_rate_hz:g})")
 
 
-async def fused_check(params: MocapParams, link, clock: Callable[[], float] = time.monotonic):
-    """Forward the lab's pose to the firmware and compare its LOCAL_POSITION_NED with the fix."""
+def estimator_check(dialect: str, msg):
+    """The firmware's estimator status message (None: none came) -> a Check."""
+    from companion.preflight import Check
+
+    name = STATUS_MSG[dialect][0]
+    if msg is None:
+        return Check("estimator", False, f"no {name} from the firmware")
+    flags = int(msg.flags)
+    ratio = float(msg.pos_horiz_ratio if dialect == "px4" else msg.pos_horiz_variance)
+    bad = ([] if flags & POS_HORIZ_REL else ["no relative horizontal position (flag 8 clear)"]) + \
+          (["constant-position mode (flag 128): not aiding"] if flags & CONST_POS_MODE else []) + \
+          ([f"position innovation test ratio {ratio:.2f} >= 1"] if not ratio < 1.0 else [])
+    what = "pos_horiz_ratio" if dialect == "px4" else "pos_horiz_variance"
+    return Check("estimator", not bad, "; ".join(bad) if bad else f"{name}: flags {flags:#x}, {what} {ratio:.2f}")
+
+
+async def fused_check(params: MocapParams, link, dialect: str, clock: Callable[[], float] = time.monotonic):
+    """Forward the lab's pose to the firmware and compare its LOCAL_POSITION_NED with the fix;
+    then the firmware's own estimator status. Two Checks."""
     from companion.link.mav import mavlink
     from companion.preflight import Check
 
     cov = pose_covariance(params.position_std_m, params.rotation_std_rad)
     await link.set_message_interval(mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED, 10.0)
+    status_name, status_id = STATUS_MSG[dialect]
+    await link.set_message_interval(status_id, 5.0)
     try:
         async with MocapService(params, lambda fix, rc: link.send(vision_position_estimate(link.mav, fix, rc, cov)),
                                 clock, lambda e: None) as svc:
@@ -91,11 +117,13 @@ async def fused_check(params: MocapParams, link, clock: Callable[[], float] = ti
                     err = math.dist((m.x, m.y, m.z), fix.pos_ned_m)
                     if err < MAX_FUSED_ERROR_M and clock() - t0 > 2.0:
                         break
+            status = link.latest.get(status_name)
     except MocapError as exc:
-        return Check("mocap fused", False, str(exc))
+        return [Check("mocap fused", False, str(exc))]
+    est = estimator_check(dialect, status[1] if status is not None else None)
     if not math.isfinite(err):
-        return Check("mocap fused", False, f"no LOCAL_POSITION_NED from the firmware in {FUSE_WAIT_S:g} s of the "
-                                           "lab's pose (not fusing it: see the mocap parameters)")
-    return Check("mocap fused", err < MAX_FUSED_ERROR_M,
-                 f"the firmware's local position {100 * err:.1f} cm from the lab's fix "
-                 f"(want < {100 * MAX_FUSED_ERROR_M:.0f} cm)")
+        return [Check("mocap fused", False, f"no LOCAL_POSITION_NED from the firmware in {FUSE_WAIT_S:g} s of the "
+                                            "lab's pose (not fusing it: see the mocap parameters)"), est]
+    return [Check("mocap fused", err < MAX_FUSED_ERROR_M,
+                  f"the firmware's local position {100 * err:.1f} cm from the lab's fix "
+                  f"(want < {100 * MAX_FUSED_ERROR_M:.0f} cm)"), est]

@@ -63,6 +63,9 @@ def add_firmware_parser(sub) -> None:
     p.add_argument("--gnss", default=None, metavar="FILE",
                    help="fly outdoors on a GNSS receiver profile, configs/gnss/*.yaml (e.g. rtk.yaml): its noise, "
                         "rate and latency, the firmware told of them")
+    p.add_argument("--preflight", action="store_true",
+                   help="run companion preflight (with the lab for --mocap) before companion fly; its table in "
+                        "OUT/preflight.txt")
     p.add_argument("--hold", type=float, default=8.0,
                    help="simulated s the pilot watches after the fault before landing what still flies (default 8)")
     p.set_defaults(func=_run)
@@ -156,7 +159,7 @@ def _run(args: argparse.Namespace) -> int:
                           signing_key=Path(args.signing_key) if args.signing_key else None,
                           companion_cpu_share=None if args.companion_cpu is None else args.companion_cpu / 100.0,
                           mocap=Path(args.mocap) if args.mocap else None,
-                          gnss=Path(args.gnss) if args.gnss else None,
+                          gnss=Path(args.gnss) if args.gnss else None, preflight=args.preflight,
                           fly_args=(*(("--budget", args.budget) if args.budget else ()),
                                     *(("--fallback-rate-hz", f"{args.fallback_rate_hz:g}")
                                       if args.fallback_rate_hz is not None else ()),

@@ -84,6 +84,9 @@ class FlightSpec:
     #: a GNSS receiver profile (configs/gnss/*.yaml): the physics' fix noise, rate and latency, the
     #: firmware told of them (sim_bridge.physics.gnss.firmware_params); None: the bench's default
     gnss: Path | None = None
+    #: run ``companion preflight`` (with the lab, for a mocap flight) before ``companion fly``;
+    #: its table is ``preflight.txt``, its status ``exit_codes.preflight``
+    preflight: bool = False
 
 
 @dataclass
@@ -210,6 +213,29 @@ def _fault_rc(fault: dict) -> int:
     return 0 if fault["error"] is None and fault["disarmed"] else 1
 
 
+#: the fly command's options that preflight takes too
+_PREFLIGHT_OPTIONS = ("--config", "--mavlink", "--arm-port", "--sysid", "--mocap", "--mocap-address")
+
+
+async def _preflight(spec: FlightSpec, fly_argv: list[str], env: dict, out: Path, rec: FlightRecord) -> None:
+    """``companion preflight`` on the flight's link, arm and lab, as a user runs it before flying."""
+    i = fly_argv.index("fly")
+    argv = [*fly_argv[:i], "preflight", "--log-dir", str(out)]
+    for k, a in enumerate(fly_argv):
+        if a in _PREFLIGHT_OPTIONS:
+            argv += [a, fly_argv[k + 1]]
+    p = await asyncio.create_subprocess_exec(*argv, stdout=asyncio.subprocess.PIPE, stderr=asyncio.subprocess.STDOUT,
+                                             stdin=asyncio.subprocess.DEVNULL, env=env)
+    try:
+        text, _ = await asyncio.wait_for(p.communicate(), 90.0)
+    except TimeoutError:
+        p.kill()
+        text, _ = await p.communicate()
+    (out / "preflight.txt").write_bytes(text)
+    rec.exit_codes["preflight"] = p.returncode
+    _say(f"preflight: exit {p.returncode}\n" + text.decode(errors="replace").rstrip())
+
+
 def _gnss_param_file(spec: FlightSpec, out: Path) -> Path:
     """The firmware's parameters for the flight's GNSS receiver, written beside the flight."""
     from sim_bridge.physics.gnss import firmware_params, load_gnss_profile
@@ -291,6 +317,8 @@ async def _fly_firmware(spec: FlightSpec, fw: FirmwareProcess, serial: SerialLin
                     await _wait_for(lambda: b"SERIAL1 on TCP" in (out / "firmware.txt").read_bytes(), 60.0,
                                     "ArduCopter's SERIAL1", {spec.firmware: fw.proc})
                 await fault.before_companion()
+            if spec.preflight:
+                await _preflight(spec, fly_argv, env, out, rec)
             run.companion = companion = await asyncio.create_subprocess_exec(*fly_argv, stdout=asyncio.subprocess.PIPE,
                                                              stderr=asyncio.subprocess.STDOUT,
                                                              stdin=asyncio.subprocess.DEVNULL, env=env)

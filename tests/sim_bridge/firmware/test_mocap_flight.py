@@ -55,8 +55,15 @@ def _check_mocap_flight(out: Path, flight: dict, fw: str) -> None:
 
 def test_px4_quad_flies_on_the_labs_motion_capture_alone(tmp_path):
     out, flight = _fly(tmp_path, "px4", "paper_quad.yaml", "annb", instance=5, speed=0.5,
-                       extra=("--mocap", str(LOST)))
+                       extra=("--mocap", str(LOST), "--preflight"))
     _check_mocap_flight(out, flight, "px4")
+    # companion preflight, run before the flight as a user runs it: the lab streams, PX4 is set
+    # for it, and PX4's own estimate follows the lab's pose
+    pre = (out / "preflight.txt").read_text()
+    rows = {ln.split()[0] + (" " + ln.split()[1] if ln.startswith("mocap") else ""): ln for ln in pre.splitlines()[2:]}
+    for name in ("mocap stream", "mocap parameters", "mocap fused", "estimator"):
+        assert " PASS " in rows[name], pre
+    assert json.loads((out / "firmware_flight.json").read_text())["exit_codes"]["preflight"] == 0, pre
     # no GNSS at all: the physics sent PX4 no fix
     assert re.search(r"gps_out=0\b", (out / "physics.txt").read_text())
 
