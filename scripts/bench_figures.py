@@ -268,6 +268,73 @@ def codec_figures() -> dict:
     return {"parse_packets_per_s": n / parse_s, "encode_status_us": enc_us}
 
 
+def mocap_figures(seconds: float = 3.0) -> dict:
+    """The companion's mocap service: one frame's cost (qtm-rt's packet, lab -> NED, the track)
+    in a tight loop, and the CPU share of the whole service streaming the simulator's 240 Hz
+    lab over a real socket (its process time over the wall time, beside an idle loop)."""
+    import asyncio
+    import dataclasses
+
+    import numpy as np
+    from qtm_rt.packet import QRTPacket
+
+    from companion.app_config import load_mocap_params
+    from companion.mocap.service import MocapService
+    from sim_bridge.mocap.camera import MocapCamera
+    from sim_bridge.mocap.profile import load_mocap_profile
+    from sim_bridge.mocap.qtm_server import COMPONENT_6D_RES, QtmRtServer, data_packet
+
+    prof = load_mocap_profile(ROOT / "configs/mocap/lab_default.yaml")
+    params = load_mocap_params(ROOT / "configs/labs/qtm_sim.yaml")
+    poses = {"vehicle": (np.array([1.0, 2.0, -1.0]), np.eye(3)), "end_effector": (np.zeros(3), np.eye(3))}
+    frame = MocapCamera(dataclasses.replace(prof, occlusion_rate_hz=0.0)).observe(1.0, poses)[0]
+    raw = data_packet(frame, (COMPONENT_6D_RES,))[8:]
+    svc = MocapService(params, lambda fix, rc: None, time.monotonic, lambda e: None)
+    svc._index = 0
+
+    def one():
+        svc._on_packet(QRTPacket(raw))
+
+    frame_us = median_us(one, n=2000 if not QUICK else 300, repeats=5)
+
+    async def stream():
+        camera = MocapCamera(prof)
+        async with QtmRtServer(prof, port=0) as server:
+            t0 = time.monotonic()
+
+            async def feed():
+                while True:
+                    server.publish(camera.observe(time.monotonic() - t0, poses))
+                    await asyncio.sleep(1 / 250)
+
+            feeder = asyncio.create_task(feed())
+            sent = []
+            p = dataclasses.replace(params, port=server.port)
+            async with MocapService(p, lambda fix, rc: sent.append(rc), time.monotonic, lambda e: None) as s:
+                cpu0, t1, f0 = time.process_time(), time.monotonic(), s.state.frames
+                await asyncio.sleep(seconds)
+                out = (s.state.frames - f0, len(sent), (time.process_time() - cpu0) / (time.monotonic() - t1))
+            feeder.cancel()
+            return out
+
+    async def idle() -> float:  # the same loop with no lab: what the feeder alone costs
+        camera = MocapCamera(prof)
+        cpu0, t0 = time.process_time(), time.monotonic()
+        while time.monotonic() < t0 + seconds:
+            camera.observe(time.monotonic() - t0, poses)
+            await asyncio.sleep(1 / 250)
+        return (time.process_time() - cpu0) / (time.monotonic() - t0)
+
+    base = asyncio.run(idle())
+    frames, forwarded, busy = asyncio.run(stream())
+    share = busy - base
+    return {"frame_us": frame_us, "stream_frames_per_s": round(frames / seconds, 1),
+            "forwarded_per_s": round(forwarded / seconds, 1),
+            "service_cpu_share_240hz": round(max(share, 0.0), 4),
+            "note": "service_cpu_share_240hz: the service's share of one core beyond the feeding loop's (server + "
+                    "camera in the same process here; the companion onboard runs only the service)"}
+
+
 def _annb_case(model, params):
     """An ANNB controller on a state from the paper scenario (arm moving, small errors), its
     reference and its memory after one step: (controller, state, reference, memory)."""
@@ -652,6 +719,7 @@ def main(argv: list[str] | None = None) -> int:
         "plant": lambda: plant_figures(j),
         "arm_bus_pty": arm_bus_figures,
         "codec": codec_figures,
+        "mocap": mocap_figures,
         "control_and_sim": lambda: control_figures(j),
         "wake_penalty": wake_figures,
         "bridge": lambda: bridge_figures(j),

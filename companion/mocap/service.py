@@ -30,6 +30,7 @@ from companion.mocap.track import (
     TrackParams,
     TrackState,
     lost_for_s,
+    on_fix,
     on_frame,
     on_tick,
 )
@@ -153,15 +154,21 @@ class MocapService:
         t = self.clock()
         t_lab = packet.timestamp * 1e-6  # the lab's capture time (QTM: microseconds)
         got = packet.get_6d_residual()
-        fix = None
-        if got is not None and self._index is not None and self._index < len(got[1]):
-            pos, rot, res = got[1][self._index]
-            fix = fix_from_body(self.params, t, t_lab, packet.framenumber, pos, rot.matrix, res.residual)
-        self.state, out, event = on_frame(self.state, t, t_lab, fix, self.params.track)
+        body = got[1][self._index] if got is not None and self._index is not None and self._index < len(got[1]) else None
+        # a body the lab did not solve comes as NaN; only a frame due to go out is converted
+        solved = body is not None and math.isfinite(body[0].x) and math.isfinite(body[1].matrix[0])
+        self.state, due, event = on_frame(self.state, t, t_lab, solved, self.params.track)
         if event is not None:
             self._on_event(event)
-        if out is not None:
-            self._send(out, self.state.reset_counter)
+        if due:
+            pos, rot, res = body
+            fix = fix_from_body(self.params, t, t_lab, packet.framenumber, pos, rot.matrix, res.residual)
+            if fix is None:  # NaN in the rotation alone
+                return
+            self.state, event = on_fix(self.state, fix, self.params.track)
+            if event is not None:
+                self._on_event(event)
+            self._send(fix, self.state.reset_counter)
 
     async def _watch(self) -> None:
         while True:

@@ -1,10 +1,11 @@
 """The mocap stream's state, a pure step per frame and per watchdog tick.
 
-``on_frame(state, t_rx_s, t_lab_s, fix, params) -> (state, forward, event)``: ``fix`` is None
-when the lab sent a frame without the body (occluded); ``forward`` is the fix to send the
-autopilot now (the stream thinned to ``forward_rate_hz``) or None; ``event`` a line for the
-flight's log on a change of status, else None. ``on_tick(state, t_s, params)`` notices a stream
-gone quiet.
+``on_frame(state, t_rx_s, t_lab_s, solved, params) -> (state, due, event)``: ``solved`` is
+False when the lab sent a frame without the body (occluded); ``due`` says a fix of this frame
+is to go to the autopilot now (the stream thinned to ``forward_rate_hz``), and only then is the
+frame converted, and handed to ``on_fix(state, fix, params) -> (state, event)`` (the jump test
+and the reset counter); ``event`` is a line for the flight's log on a change, else None.
+``on_tick(state, t_s, params)`` notices a stream gone quiet and judges the frame rate.
 
 Two clocks: ``t_rx_s`` is the companion's (when a frame arrived: forwarding, staleness, the
 frame rate), ``t_lab_s`` the lab's own capture time from the frame (how long the body was
@@ -59,6 +60,7 @@ class TrackState:
     last_fix: MocapFix | None = None
     last_frame_s: float = -math.inf  # companion time of the last frame of any kind
     last_frame_lab_s: float = -math.inf  # the lab's time of that frame
+    last_solved_lab_s: float = math.nan  # the lab's time of the last frame with the body
     next_forward_s: float = -math.inf  # the forwarding clock: a fix is sent once it is due
     missing_since_lab_s: float = math.nan  # the lab's time of the first frame without the body in this gap
     reset_counter: int = 0  # MAVLink's 0-255 counter: moves on a jump
@@ -82,64 +84,77 @@ _QUIET = {(MocapStatus.TRACKING, MocapStatus.OCCLUDED), (MocapStatus.OCCLUDED, M
 RATE_WINDOW_S = 0.5
 
 
-def _to(state: TrackState, status: MocapStatus, t_s: float, why: str) -> tuple[TrackState, str | None]:
+def _status(state: TrackState, status: MocapStatus, why: str) -> tuple[dict, str | None]:
+    """The fields a change of status sets (none when it stays), and its log line."""
     was = state.status
     if was is status:
-        return state, None
-    state = replace(state, status=status, losses=state.losses + (status is MocapStatus.LOST),
-                    stale_spells=state.stale_spells + (status is MocapStatus.STALE),
-                    slow_spells=state.slow_spells + (status is MocapStatus.SLOW),
-                    occlusions=state.occlusions + (status is MocapStatus.OCCLUDED))
-    return state, None if (was, status) in _QUIET else f"mocap: {was.value} -> {status.value} ({why})"
+        return {}, None
+    fields = {"status": status}
+    if status is MocapStatus.LOST:
+        fields["losses"] = state.losses + 1
+    elif status is MocapStatus.STALE:
+        fields["stale_spells"] = state.stale_spells + 1
+    elif status is MocapStatus.OCCLUDED:
+        fields["occlusions"] = state.occlusions + 1
+    elif status is MocapStatus.SLOW:
+        fields["slow_spells"] = state.slow_spells + 1
+    return fields, None if (was, status) in _QUIET else f"mocap: {was.value} -> {status.value} ({why})"
 
 
-def on_frame(state: TrackState, t_rx_s: float, t_lab_s: float, fix: MocapFix | None,
-             params: TrackParams) -> tuple[TrackState, MocapFix | None, str | None]:
-    state = replace(state, frames=state.frames + 1, last_frame_s=t_rx_s, last_frame_lab_s=t_lab_s)
-    if fix is None:
-        since = state.missing_since_lab_s if not math.isnan(state.missing_since_lab_s) else t_lab_s
-        state = replace(state, missing_since_lab_s=since)
-        gone = t_lab_s - since
-        if state.status is MocapStatus.WAITING:
-            return state, None, None
-        if gone >= params.lost_after_s:
-            state, ev = _to(state, MocapStatus.LOST, t_rx_s, f"body not solved for {gone:.2f} s")
-        else:
-            state, ev = _to(state, MocapStatus.OCCLUDED, t_rx_s, "body not in the frame")
-        return state, None, ev
-    last = state.last_fix
-    gap = fix.t_lab_s - last.t_lab_s if last is not None else 0.0
-    jumped = last is not None and math.dist(fix.pos_ned_m, last.pos_ned_m) > params.jump_m + params.max_speed_m_s * gap
+def on_frame(state: TrackState, t_rx_s: float, t_lab_s: float, solved: bool,
+             params: TrackParams) -> tuple[TrackState, bool, str | None]:
     was = state.status
-    state = replace(state, last_fix=fix, solved=state.solved + 1, missing_since_lab_s=math.nan,
-                    reset_counter=(state.reset_counter + jumped) % 256, jumps=state.jumps + jumped,
-                    longest_gap_s=max(state.longest_gap_s, gap))
+    if not solved:
+        since = t_lab_s if math.isnan(state.missing_since_lab_s) else state.missing_since_lab_s
+        gone = t_lab_s - since
+        if was is MocapStatus.WAITING:
+            fields, ev = {}, None
+        elif gone >= params.lost_after_s:
+            fields, ev = _status(state, MocapStatus.LOST, f"body not solved for {gone:.2f} s")
+        elif was is MocapStatus.LOST:
+            fields, ev = {}, None
+        else:
+            fields, ev = _status(state, MocapStatus.OCCLUDED, "body not in the frame")
+        return replace(state, frames=state.frames + 1, last_frame_s=t_rx_s, last_frame_lab_s=t_lab_s,
+                       missing_since_lab_s=since, **fields), False, ev
+    gap = 0.0 if math.isnan(state.last_solved_lab_s) else t_lab_s - state.last_solved_lab_s
     why = "first fix" if was is MocapStatus.WAITING else f"body back after {gap:.2f} s"
-    state, ev = (state, None) if was is MocapStatus.SLOW else _to(state, MocapStatus.TRACKING, t_rx_s, why)
-    if jumped:
-        moved = math.dist(fix.pos_ned_m, last.pos_ned_m)
-        ev = (ev + "; " if ev else "mocap: ") + f"jump of {moved:.3f} m: reset counter {state.reset_counter}"
-    if not jumped and t_rx_s < state.next_forward_s - 1e-4:
-        return state, None, ev
-    # the clock advances by one period (so 240 Hz frames thin to 100 Hz on average, not to every
-    # third frame), but never runs more than a period behind (no burst after a gap)
-    period = 1.0 / params.forward_rate_hz
-    due = max(state.next_forward_s + period, t_rx_s)
-    return replace(state, next_forward_s=due, forwarded=state.forwarded + 1), fix, ev
+    fields, ev = ({}, None) if was is MocapStatus.SLOW else _status(state, MocapStatus.TRACKING, why)
+    due = t_rx_s >= state.next_forward_s - 1e-4
+    # the forwarding clock advances by one period (so 240 Hz frames thin to 100 Hz on average,
+    # not to every third frame), but never runs more than a period behind (no burst after a gap)
+    nxt = max(state.next_forward_s + 1.0 / params.forward_rate_hz, t_rx_s) if due else state.next_forward_s
+    return replace(state, frames=state.frames + 1, solved=state.solved + 1, last_frame_s=t_rx_s,
+                   last_frame_lab_s=t_lab_s, last_solved_lab_s=t_lab_s, missing_since_lab_s=math.nan,
+                   longest_gap_s=max(state.longest_gap_s, gap), next_forward_s=nxt, **fields), due, ev
+
+
+def on_fix(state: TrackState, fix: MocapFix, params: TrackParams) -> tuple[TrackState, str | None]:
+    """A due frame's fix, about to be forwarded: a fix farther from the last forwarded one than
+    ``jump_m`` plus ``max_speed_m_s`` times the lab's time between them is a jump (a marker swap,
+    a body solved anew), and the reset counter moves so the firmware resets its vision states."""
+    last = state.last_fix
+    moved = math.dist(fix.pos_ned_m, last.pos_ned_m) if last is not None else 0.0
+    jumped = last is not None and moved > params.jump_m + params.max_speed_m_s * (fix.t_lab_s - last.t_lab_s)
+    rc = (state.reset_counter + jumped) % 256
+    ev = f"mocap: jump of {moved:.3f} m: reset counter {rc}" if jumped else None
+    return replace(state, last_fix=fix, forwarded=state.forwarded + 1, reset_counter=rc,
+                   jumps=state.jumps + jumped), ev
 
 
 def lost_for_s(state: TrackState, now_s: float) -> float:
     """How long the body has been LOST or the stream STALE (s; 0 while tracked, occluded or
     slow): on the lab's clock while its frames come, plus the companion's since the last one."""
-    if state.status not in (MocapStatus.LOST, MocapStatus.STALE) or state.last_fix is None:
+    if state.status not in (MocapStatus.LOST, MocapStatus.STALE) or math.isnan(state.last_solved_lab_s):
         return 0.0
-    return state.last_frame_lab_s - state.last_fix.t_lab_s + max(0.0, now_s - state.last_frame_s)
+    return state.last_frame_lab_s - state.last_solved_lab_s + max(0.0, now_s - state.last_frame_s)
 
 
 def on_tick(state: TrackState, t_s: float, params: TrackParams) -> tuple[TrackState, str | None]:
     quiet = t_s - state.last_frame_s
     if state.status is not MocapStatus.WAITING and quiet >= params.stale_after_s:
-        return _to(state, MocapStatus.STALE, t_s, f"no frame for {quiet:.2f} s")
+        fields, ev = _status(state, MocapStatus.STALE, f"no frame for {quiet:.2f} s")
+        return replace(state, **fields), ev
     if math.isnan(state.window_t0_s):
         return replace(state, window_t0_s=t_s, window_solved0=state.solved), None
     span = t_s - state.window_t0_s
@@ -148,7 +163,9 @@ def on_tick(state: TrackState, t_s: float, params: TrackParams) -> tuple[TrackSt
     rate = (state.solved - state.window_solved0) / span
     state = replace(state, window_t0_s=t_s, window_solved0=state.solved, rate_hz=rate)
     if state.status is MocapStatus.TRACKING and rate < params.min_rate_hz:
-        return _to(state, MocapStatus.SLOW, t_s, f"{rate:.0f} solved frames/s, below {params.min_rate_hz:g}")
-    if state.status is MocapStatus.SLOW and rate >= params.min_rate_hz:
-        return _to(state, MocapStatus.TRACKING, t_s, f"{rate:.0f} solved frames/s again")
-    return state, None
+        fields, ev = _status(state, MocapStatus.SLOW, f"{rate:.0f} solved frames/s, below {params.min_rate_hz:g}")
+    elif state.status is MocapStatus.SLOW and rate >= params.min_rate_hz:
+        fields, ev = _status(state, MocapStatus.TRACKING, f"{rate:.0f} solved frames/s again")
+    else:
+        return state, None
+    return replace(state, **fields), ev

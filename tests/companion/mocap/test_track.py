@@ -10,6 +10,7 @@ from companion.mocap.track import (
     TrackParams,
     TrackState,
     lost_for_s,
+    on_fix,
     on_frame,
     on_tick,
 )
@@ -21,13 +22,23 @@ def fix(t, x=0.0):
     return MocapFix(t, t + 100.0, int(t * 240), (x, 0.0, -1.0), (1.0, 0.0, 0.0, 0.0), (0.0, 0.0, 0.0), 0.0002)
 
 
+def step(state, t_rx, t_lab, f):
+    """One frame as the service handles it: the frame, then its fix if it is due."""
+    state, due, ev = on_frame(state, t_rx, t_lab, f is not None, P)
+    events = [ev] if ev is not None else []
+    if not due:
+        return state, None, events
+    state, ev = on_fix(state, f, P)
+    return state, f, events + ([ev] if ev is not None else [])
+
+
 def feed(frames, state=None):
     state = state or TrackState()
     sent, events = [], []
     for t, f in frames:
-        state, out, ev = on_frame(state, t, t + 100.0, f, P)
+        state, out, evs = step(state, t, t + 100.0, f)
         sent += [out] if out is not None else []
-        events += [ev] if ev is not None else []
+        events += evs
     return state, sent, events
 
 
@@ -59,13 +70,12 @@ def test_a_body_missing_past_lost_after_s_is_lost_then_back():
     assert state.losses == 1 and state.status is MocapStatus.TRACKING
 
 
-def test_a_jump_moves_the_reset_counter_and_is_forwarded_at_once():
+def test_a_jump_between_forwarded_fixes_moves_the_reset_counter():
     state, sent, _ = feed([(0.0, fix(0.0)), (0.02, fix(0.02))])
-    n = len(sent)
-    state, sent2, events = feed([(0.021, fix(0.021, x=0.2))], state)  # 0.2 m in 1 ms
+    assert len(sent) == 2
+    state, sent2, events = feed([(0.031, fix(0.031, x=0.2))], state)  # 0.2 m in 11 ms
     assert state.reset_counter == 1 and state.jumps == 1
-    assert len(sent2) == 1 and "jump of 0.200 m: reset counter 1" in events[0]
-    assert n == 2
+    assert len(sent2) == 1 and events == ["mocap: jump of 0.200 m: reset counter 1"]
 
 
 def test_a_fast_but_possible_move_after_a_gap_is_not_a_jump():
@@ -75,8 +85,8 @@ def test_a_fast_but_possible_move_after_a_gap_is_not_a_jump():
 
 def test_the_reset_counter_wraps_at_256():
     state = TrackState(status=MocapStatus.TRACKING, last_fix=fix(0.0), reset_counter=255)
-    state, _, _ = on_frame(state, 0.001, 100.001, fix(0.001, x=1.0), P)
-    assert state.reset_counter == 0
+    state, _ = on_fix(state, fix(0.001, x=1.0), P)
+    assert state.reset_counter == 0 and state.jumps == 1
 
 
 @pytest.mark.parametrize("quiet_s, stale", [(0.05, False), (0.15, True)])
@@ -100,8 +110,8 @@ def tick_through(state, frames, t_end, dt=0.05):
     events, k, t = [], 0, 0.0
     while t <= t_end + 1e-9:
         while k < len(frames) and frames[k][0] <= t:
-            state, _, ev = on_frame(state, frames[k][0], frames[k][0] + 100.0, frames[k][1], P)
-            events += [ev] if ev else []
+            state, _, evs = step(state, frames[k][0], frames[k][0] + 100.0, frames[k][1])
+            events += evs
             k += 1
         state, ev = on_tick(state, t, P)
         events += [ev] if ev else []
@@ -128,8 +138,7 @@ def test_how_long_the_body_was_missing_is_on_the_labs_clock():
     for k in range(480):  # 2 s of companion time, frames captured at 120 Hz of lab time
         t_rx, t_lab = k / 240, k / 480
         missing = 0.1 <= t_lab < 0.6
-        state, _, _ = on_frame(state, t_rx, t_lab, None if missing else
-                               MocapFix(t_rx, t_lab, k, (0.0, 0.0, -1.0), (1, 0, 0, 0), (0, 0, 0), 0.0), P2)
+        state, _, _ = on_frame(state, t_rx, t_lab, not missing, P2)
         if k == 280:  # lab time 0.583: lost for 0.48 s of the lab's, 0.97 s of ours
             assert state.status is MocapStatus.LOST
             assert abs(lost_for_s(state, t_rx) - 0.48) < 0.01
