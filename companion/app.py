@@ -73,7 +73,7 @@ from companion.link.state import StaleState
 from companion.link_service import FLIGHT_MSG_IDS, VehicleLink
 from companion.mission.payload import with_payload
 from companion.mission.plan import MissionPlan, RunnerState, runner_step
-from companion.mocap.forward import global_origin, pose_covariance, vision_position_estimate
+from companion.mocap.forward import global_origin, pose_covariance, vision_fields
 from companion.mocap.service import MocapError, MocapService
 from companion.model.arm import build_vehicle_model
 from companion.phases import WAIT_PROGRESS_S, FlightAborted, Phase, PhaseMemory
@@ -305,8 +305,9 @@ class OffboardApp:
         origin without GNSS)."""
         p, link = self.cfg.mocap, vl.link
         cov = pose_covariance(p.position_std_m, p.rotation_std_rad)
-        svc = MocapService(p, lambda fix, rc: link.send(vision_position_estimate(link.mav, fix, rc, cov)),
-                           self.clock, self._event)
+        cls = mavlink.MAVLink_vision_position_estimate_message
+        svc = MocapService(p, lambda fix, rc: link.send_fields(cls, *vision_fields(fix, rc, cov)), self.clock,
+                           self._event)
         try:
             self.mocap = await lab.enter_async_context(svc)
         except MocapError as exc:

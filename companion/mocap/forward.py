@@ -26,12 +26,17 @@ def pose_covariance(position_std_m: float, rotation_std_rad: float) -> list[floa
     return cov
 
 
-def vision_position_estimate(mav, fix: MocapFix, reset_counter: int, covariance: list[float]):
-    """The pymavlink message for ``fix`` (``mav``: the link's MAVLink encoder)."""
+def vision_fields(fix: MocapFix, reset_counter: int, covariance: list[float]) -> tuple:
+    """``VISION_POSITION_ESTIMATE``'s fields for ``fix``, in the order of its ``*_encode``:
+    for ``MavLink.send_fields`` (packed straight into a frame, 100 times a second)."""
     x, y, z = fix.pos_ned_m
     roll, pitch, yaw = fix.rpy_rad
-    return mav.vision_position_estimate_encode(int(fix.t_rx_s * 1e6), x, y, z, roll, pitch, yaw,
-                                               covariance, reset_counter)
+    return int(fix.t_rx_s * 1e6), x, y, z, roll, pitch, yaw, covariance, reset_counter
+
+
+def vision_position_estimate(mav, fix: MocapFix, reset_counter: int, covariance: list[float]):
+    """The pymavlink message for ``fix`` (``mav``: the link's MAVLink encoder)."""
+    return mav.vision_position_estimate_encode(*vision_fields(fix, reset_counter, covariance))
 
 
 def global_origin(mav, target_system: int, lat_deg: float, lon_deg: float, alt_m: float):

@@ -102,3 +102,19 @@ def test_the_setpoint_frame_is_pymavlinks_byte_for_byte():
             mav.send(cls(*args))
             mine = frame_v2(cls.id, cls.crc_extra, cls.unpacker.pack(*wire_values(cls, args)), seq, 1, 191)
             assert mine == buf.parts[0]
+
+
+def test_the_vision_frame_is_pymavlinks_byte_for_byte():
+    from companion.mocap.forward import pose_covariance, vision_fields
+    from companion.mocap.track import MocapFix
+
+    cls = mavlink.MAVLink_vision_position_estimate_message
+    cov = pose_covariance(0.001, 0.002)
+    for seq, rc in ((0, 0), (37, 4), (255, 255)):
+        fix = MocapFix(1234.567891, 1.0, 9, (1.5, -0.25, -1.0), (1.0, 0.0, 0.0, 0.0), (0.01, -0.02, 2.9), 0.0)
+        args = vision_fields(fix, rc, cov)
+        buf = FrameSink()
+        mav = mavlink.MAVLink(buf, srcSystem=1, srcComponent=191)
+        mav.seq = seq
+        mav.send(cls(*args))
+        assert frame_v2(cls.id, cls.crc_extra, cls.unpacker.pack(*wire_values(cls, args)), seq, 1, 191) == buf.parts[0]
