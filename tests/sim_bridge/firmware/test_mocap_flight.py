@@ -22,7 +22,7 @@ pytestmark = [pytest.mark.sitl, pytest.mark.firmware]
 LOST = ROOT / "configs/mocap/lab_lost_half_second.yaml"
 #: the README's mocap rows (paper mission, ANNB X / Y RMSE, m): the tests bound the short
 #: mission at twice them
-README_MOCAP_XY_M = {"px4": (0.0065, 0.0063), "arducopter": (0.0102, 0.0078)}
+README_MOCAP_XY_M = {"px4": (0.0062, 0.0068), "arducopter": (0.0106, 0.0079)}
 #: an outage of 0.5 s: the vehicle within this of where it was when the lab lost it (m)
 OUTAGE_DRIFT_BOUND_M = 0.05
 

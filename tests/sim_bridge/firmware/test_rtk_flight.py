@@ -14,7 +14,7 @@ from tests.sim_bridge.firmware.test_real_firmware import ROOT, _fly
 
 pytestmark = [pytest.mark.sitl, pytest.mark.firmware]
 #: the README's RTK row (PX4 quad, paper mission, ANNB X / Y RMSE, m): bound at twice it
-README_RTK_XY_M = (0.0, 0.0)
+README_RTK_XY_M = (0.0189, 0.0179)
 
 
 def test_px4_quad_holds_on_an_rtk_receiver(tmp_path):
