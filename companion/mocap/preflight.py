@@ -10,8 +10,12 @@ on it, and the firmware's own estimate follows it.
   ``LOCAL_POSITION_NED`` agrees with the lab's fix within ``MAX_FUSED_ERROR_M`` (the firmware
   that is not fusing the stream has no local position at all, or one that wanders);
 * ``estimator``: the firmware's own word on it, PX4 ``ESTIMATOR_STATUS`` / ArduPilot
-  ``EKF_STATUS_REPORT``: a relative horizontal position (flag 8), not in constant-position
-  mode (flag 128), and the position innovation test ratio below 1.
+  ``EKF_STATUS_REPORT``: a relative horizontal position (flag 8), horizontal aiding, and the
+  position innovation test ratio below 1. Horizontal aiding: PX4 sets flag 256
+  (``pred_pos_horiz_rel = isHorizontalAidingActive()``) and sets 128 whenever the vehicle is
+  at rest (``const_pos_mode = fake_pos || valid_fake_pos || vehicle_at_rest``,
+  ``ekf_helper.cpp``), so on the ground 128 means nothing there; ArduPilot's EKF3 sets 128
+  only when it is not aiding (``AID_NONE``).
 """
 
 from __future__ import annotations
@@ -27,7 +31,7 @@ from companion.mocap.service import MocapError, MocapParams, MocapService
 #: the firmware's local position within this of the lab's fix: it fuses the stream (m)
 MAX_FUSED_ERROR_M = 0.05
 #: MAVLink's ESTIMATOR_STATUS_FLAGS / EKF_STATUS_FLAGS (the same bits in both messages)
-POS_HORIZ_REL, CONST_POS_MODE = 8, 128
+POS_HORIZ_REL, CONST_POS_MODE, PRED_POS_HORIZ_REL = 8, 128, 256
 #: PX4's ESTIMATOR_STATUS (230, common) and ArduPilot's EKF_STATUS_REPORT (193, ardupilotmega)
 STATUS_MSG = {"px4": ("ESTIMATOR_STATUS", 230), "ardupilot": ("EKF_STATUS_REPORT", 193)}
 FUSE_WAIT_S = 6.0
@@ -87,11 +91,16 @@ def estimator_check(dialect: str, msg):
         return Check("estimator", False, f"no {name} from the firmware")
     flags = int(msg.flags)
     ratio = float(msg.pos_horiz_ratio if dialect == "px4" else msg.pos_horiz_variance)
-    bad = ([] if flags & POS_HORIZ_REL else ["no relative horizontal position (flag 8 clear)"]) + \
-          (["constant-position mode (flag 128): not aiding"] if flags & CONST_POS_MODE else []) + \
-          ([f"position innovation test ratio {ratio:.2f} >= 1"] if not ratio < 1.0 else [])
+    bad = [] if flags & POS_HORIZ_REL else ["no relative horizontal position (flag 8 clear)"]
+    if dialect == "px4" and not flags & PRED_POS_HORIZ_REL:
+        bad.append("no horizontal aiding (flag 256 clear)")
+    if dialect != "px4" and flags & CONST_POS_MODE:
+        bad.append("constant-position mode (flag 128): not aiding")
+    if not ratio < 1.0:
+        bad.append(f"position innovation test ratio {ratio:.2f} >= 1")
     what = "pos_horiz_ratio" if dialect == "px4" else "pos_horiz_variance"
-    return Check("estimator", not bad, "; ".join(bad) if bad else f"{name}: flags {flags:#x}, {what} {ratio:.2f}")
+    said = f"{name}: flags {flags:#x}, {what} {ratio:.2f}"
+    return Check("estimator", not bad, f"{'; '.join(bad)} ({said})" if bad else said)
 
 
 async def fused_check(params: MocapParams, link, dialect: str, clock: Callable[[], float] = time.monotonic):
@@ -108,19 +117,23 @@ async def fused_check(params: MocapParams, link, dialect: str, clock: Callable[[
         async with MocapService(params, lambda fix, rc: link.send(vision_position_estimate(link.mav, fix, rc, cov)),
                                 clock, lambda e: None) as svc:
             t0 = clock()
-            err = math.inf
+            err, status = math.inf, None
             while clock() - t0 < FUSE_WAIT_S:
                 await asyncio.sleep(0.2)
                 got, fix = link.latest.get("LOCAL_POSITION_NED"), svc.state.last_fix
                 if got is not None and fix is not None and clock() - got[0] < 0.5:
                     m = got[1]
                     err = math.dist((m.x, m.y, m.z), fix.pos_ned_m)
-                    if err < MAX_FUSED_ERROR_M and clock() - t0 > 2.0:
-                        break
-            status = link.latest.get(status_name)
+                st = link.latest.get(status_name)
+                if st is not None and clock() - st[0] < 1.0:
+                    status = st[1]
+                # both judged on what came last: done once both pass (the EKF takes a few
+                # seconds to start fusing a new source)
+                if err < MAX_FUSED_ERROR_M and status is not None and estimator_check(dialect, status).ok:
+                    break
     except MocapError as exc:
         return [Check("mocap fused", False, str(exc))]
-    est = estimator_check(dialect, status[1] if status is not None else None)
+    est = estimator_check(dialect, status)
     if not math.isfinite(err):
         return [Check("mocap fused", False, f"no LOCAL_POSITION_NED from the firmware in {FUSE_WAIT_S:g} s of the "
                                             "lab's pose (not fusing it: see the mocap parameters)"), est]

@@ -40,11 +40,13 @@ def test_a_parameter_that_could_not_be_read_fails():
 
 
 @pytest.mark.parametrize("dialect, flags, ratio, ok, said", [
-    ("px4", 0x03f, 0.1, True, "flags 0x3f"),  # attitude, velocities, relative + absolute position
-    ("px4", 0x037, 0.1, False, "no relative horizontal position"),
-    ("px4", 0x08f, 0.1, False, "constant-position mode"),
-    ("px4", 0x03f, 1.5, False, "innovation test ratio 1.50 >= 1"),
+    # PX4 on the ground with the lab (measured: 0x1af): at rest sets 128, aiding sets 256
+    ("px4", 0x1af, 0.01, True, "flags 0x1af"),
+    ("px4", 0x1a7, 0.1, False, "no relative horizontal position"),
+    ("px4", 0x0af, 0.1, False, "no horizontal aiding (flag 256 clear)"),
+    ("px4", 0x1af, 1.5, False, "innovation test ratio 1.50 >= 1"),
     ("ardupilot", 0x33f, 0.02, True, "pos_horiz_variance 0.02"),  # and the predicted positions
+    ("ardupilot", 0x0af, 0.02, False, "constant-position mode (flag 128): not aiding"),
 ])
 def test_the_estimators_own_status(dialect, flags, ratio, ok, said):
     field = "pos_horiz_ratio" if dialect == "px4" else "pos_horiz_variance"
