@@ -53,28 +53,34 @@ def _check_mocap_flight(out: Path, flight: dict, fw: str) -> None:
     assert est["x"]["rmse"] < 0.005 and est["y"]["rmse"] < 0.005, est
 
 
-def test_px4_quad_flies_on_the_labs_motion_capture_alone(tmp_path):
-    out, flight = _fly(tmp_path, "px4", "paper_quad.yaml", "annb", instance=5, speed=0.5,
-                       extra=("--mocap", str(LOST), "--preflight"))
-    _check_mocap_flight(out, flight, "px4")
-    # companion preflight, run before the flight as a user runs it: the lab streams, PX4 is set
-    # for it, and PX4's own estimate follows the lab's pose
+def _check_preflight(out: Path, allowed: tuple[str, ...]) -> None:
+    """``companion preflight``, run before the flight as a user runs it: the lab streams, the
+    firmware is set for it, and the firmware's own estimate follows the lab's pose. The other
+    failures allowed: the simulator's servos ship with the factory return delay (500 us), which
+    the companion sets when it opens the arm and preflight asks to be 0 beforehand; ArduCopter
+    SITL's TIMESYNC round trip on a busy machine (measured 11-88 ms)."""
     pre = (out / "preflight.txt").read_text()
     rows = {ln[:19].strip(): ln for ln in pre.splitlines()[2:] if ln[:19].strip() and not ln.startswith("preflight:")}
     for name in ("mocap parameters", "mocap stream", "mocap fused", "estimator"):
         assert " PASS " in rows[name], pre
-    # the one other failure: the simulator's servos ship with the factory return delay (500 us),
-    # which the companion sets when it opens the arm and preflight asks to be 0 beforehand
-    failed = [n for n, ln in rows.items() if " FAIL " in ln]
-    assert failed == ["arm servos"] and "return_delay: 500 us" in rows["arm servos"], pre
+    failed = {n for n, ln in rows.items() if " FAIL " in ln}
+    assert failed <= set(allowed) and "return_delay: 500 us" in rows["arm servos"], pre
+
+
+def test_px4_quad_flies_on_the_labs_motion_capture_alone(tmp_path):
+    out, flight = _fly(tmp_path, "px4", "paper_quad.yaml", "annb", instance=5, speed=0.5,
+                       extra=("--mocap", str(LOST), "--preflight"))
+    _check_mocap_flight(out, flight, "px4")
+    _check_preflight(out, allowed=("arm servos",))
 
 
 def test_arducopter_hexa_flies_on_the_labs_motion_capture_alone(tmp_path):
     from pymavlink import mavutil
 
     out, flight = _fly(tmp_path, "arducopter", "paper_hexa.yaml", "annb", instance=5,
-                       extra=("--mocap", str(LOST)))
+                       extra=("--mocap", str(LOST), "--preflight"))
     _check_mocap_flight(out, flight, "arducopter")
+    _check_preflight(out, allowed=("arm servos", "time sync"))
     # ArduCopter's own log: the vision fixes consumed (VISP, none ignored), the lab's origin
     # taken (ORGN), and no GNSS (GPS)
     (log,) = (out / "firmware_log").glob("*.BIN")
