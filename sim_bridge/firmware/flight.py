@@ -236,6 +236,31 @@ async def _preflight(spec: FlightSpec, fly_argv: list[str], env: dict, out: Path
     _say(f"preflight: exit {p.returncode}\n" + text.decode(errors="replace").rstrip())
 
 
+@dataclass(frozen=True)
+class _Sensing:
+    """What a flight's sensing profile adds: the firmware's parameter files, the physics' and
+    the companion's arguments."""
+
+    param_files: tuple[Path, ...] = ()
+    physics_args: tuple[str, ...] = ()
+    fly_args: tuple[str, ...] = ()
+
+
+def _sensing(spec: FlightSpec, out: Path) -> _Sensing:
+    """The lab (``--mocap``: the physics serves it, the companion forwards it, the firmware has no
+    GNSS) or a GNSS receiver (``--gnss``), or the bench's default."""
+    if spec.gnss is not None:
+        return _Sensing((_gnss_param_file(spec, out),), ("--gnss", str(spec.gnss)))
+    if spec.mocap is None:
+        return _Sensing()
+    port = MOCAP_BASE_PORT + spec.instance
+    return _Sensing((ROOT / "configs/firmware" / MOCAP_PARAM_FILES[spec.firmware],),
+                    ("--mocap", str(spec.mocap), "--mocap-port", str(port), "--mocap-record", str(out / "mocap.json"),
+                     *(("--no-gps",) if spec.firmware == "px4" else ()),
+                     *(("--faults-start", "signal") if spec.fault is None or spec.fault.plant_faults is None else ())),
+                    ("--mocap", str(MOCAP_LAB), "--mocap-address", f"127.0.0.1:{port}"))
+
+
 def _gnss_param_file(spec: FlightSpec, out: Path) -> Path:
     """The firmware's parameters for the flight's GNSS receiver, written beside the flight."""
     from sim_bridge.physics.gnss import firmware_params, load_gnss_profile
@@ -370,9 +395,8 @@ async def _fly(spec: FlightSpec, quota: CpuQuota | None) -> int:
                             "MAVLink signing)")
     serial = SerialLink(spec.firmware, out, spec.serial_baud) if spec.link == "serial" else None
     params = spec.param_files or default_param_files(spec.firmware, spec.vehicle)
-    params = (*params, *(serial.param_file(out) if serial is not None else ()),
-              *((ROOT / "configs/firmware" / MOCAP_PARAM_FILES[spec.firmware],) if spec.mocap is not None else ()),
-              *((_gnss_param_file(spec, out),) if spec.gnss is not None else ()))
+    sensing = _sensing(spec, out)
+    params = (*params, *(serial.param_file(out) if serial is not None else ()), *sensing.param_files)
     cfg = spec.companion_config or ROOT / "configs/companion" / COMPANION_CONFIGS[spec.firmware]
     rec = FlightRecord(spec={k: str(v) for k, v in asdict(spec).items()})
     rec.spec["param_files"] = [str(p) for p in params]
@@ -389,14 +413,7 @@ async def _fly(spec: FlightSpec, quota: CpuQuota | None) -> int:
         phys_argv += ["--faults", str(spec.fault.plant_faults), "--faults-start", "signal"]
     if backend == "px4-hil":
         phys_argv += ["--speed", f"{spec.speed:g}"]
-    mocap_port = MOCAP_BASE_PORT + spec.instance
-    if spec.gnss is not None:
-        phys_argv += ["--gnss", str(spec.gnss)]
-    if spec.mocap is not None:
-        phys_argv += ["--mocap", str(spec.mocap), "--mocap-port", str(mocap_port),
-                      "--mocap-record", str(out / "mocap.json"),
-                      *(("--no-gps",) if backend == "px4-hil" else ()),
-                      *(("--faults-start", "signal") if "--faults-start" not in phys_argv else ())]
+    phys_argv += sensing.physics_args
     mav_url = (serial.companion_url() if serial is not None else fw.ports.mavlink if spec.fault is None
                else companion_url_beside_pilot(spec.firmware, spec.instance, fw.ports.mavlink))
     fly_argv = [*(quota.prefix() if quota is not None else ()), *spec.companion_prefix,
@@ -405,8 +422,7 @@ async def _fly(spec: FlightSpec, quota: CpuQuota | None) -> int:
                 "--arm-port", str(out / "omx"), "--out", str(out / "flight"),
                 "--sysid", str(_autopilot_sysid(spec)),
                 *(("--signing-key", str(spec.signing_key)) if spec.signing_key is not None else ()),
-                *(("--mocap", str(MOCAP_LAB), "--mocap-address", f"127.0.0.1:{mocap_port}") if spec.mocap is not None
-                  else ()),
+                *sensing.fly_args,
                 *spec.fly_args]  # last: they win (a test gives the companion another key)
     rec.argv = {"physics": phys_argv, "firmware": None, "companion": fly_argv}  # firmware: once laid out
     t0 = time.monotonic()
