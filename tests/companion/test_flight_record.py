@@ -21,10 +21,11 @@ def test_cycles_periods_and_limits_are_counted():
 
 
 def test_flight_json_carries_the_link_counters_the_rejects_and_the_extras():
-    stats = SimpleNamespace(received=10, bad_data=1, foreign=2, signing_rejects=0, lost=3, skipped=4, sent=9, retries=1)
+    stats = SimpleNamespace(received=10, bad_data=1, foreign=2, signing_rejects=0, lost=3, skipped=4, sent=9, retries=1,
+                            timesync_answered=6)
     meta = flight_json(FlightSummary("pid", "ardupilot"), stats, {"nan": 2}, timesync={"samples": 5}, mission="m.yaml")
     assert meta["counters"]["mavlink"] == {"received": 10, "bad_data": 1, "foreign": 2, "signing_rejects": 0,
-                                           "lost": 3, "skipped": 4, "sent": 9, "retries": 1}
+                                           "lost": 3, "skipped": 4, "sent": 9, "retries": 1, "timesync_answered": 6}
     assert meta["counters"]["state_rejected"] == {"nan": 2}
     assert meta["timesync"] == {"samples": 5} and meta["mission"] == "m.yaml" and meta["controller"] == "pid"
     assert "mavlink" not in flight_json(FlightSummary("pid", "px4"))["counters"]
