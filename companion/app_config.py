@@ -108,7 +108,7 @@ def load_mocap_params(path: str | Path) -> MocapParams:
 _MOCAP_KEYS = ("system", "host", "port", "body", "lab_axes", "lab_heading_deg", "position_std_m", "rotation_std_rad",
                "connect_timeout_s", "forward_rate_hz", "lost_after_s", "stale_after_s", "jump_m", "max_speed_m_s",
                "min_rate_hz",
-               "land_after_lost_s", "origin_lat_lon_alt")
+               "land_after_lost_s", "origin_lat_lon_alt", "stream_rate_hz")
 
 
 def _read_mocap(r: Reader, k: tuple) -> MocapParams:
@@ -123,6 +123,8 @@ def _read_mocap(r: Reader, k: tuple) -> MocapParams:
         if not (-90 <= o[0] <= 90 and -180 <= o[1] <= 180):
             raise r.doc.error(k + ("origin_lat_lon_alt",), f"latitude / longitude out of range: {o.tolist()}")
         origin = (float(o[0]), float(o[1]), float(o[2]))
+    stream = r.get(k + ("stream_rate_hz",))
+    stream = None if stream is None else r.number(k + ("stream_rate_hz",), positive=True, maximum=2000.0)
     port = r.integer(k + ("port",), minimum=1)
     if port > 65535:
         raise r.doc.error(k + ("port",), f"must be <= 65535, got {port}")
@@ -138,7 +140,7 @@ def _read_mocap(r: Reader, k: tuple) -> MocapParams:
                        position_std_m=r.number(k + ("position_std_m",), positive=True),
                        rotation_std_rad=r.number(k + ("rotation_std_rad",), positive=True),
                        connect_timeout_s=r.number(k + ("connect_timeout_s",), positive=True, maximum=60.0),
-                       land_after_lost_s=r.number(k + ("land_after_lost_s",), positive=True),
+                       land_after_lost_s=r.number(k + ("land_after_lost_s",), positive=True), stream_rate_hz=stream,
                        track=track, origin_lat_lon_alt=origin)
 
 

@@ -297,7 +297,7 @@ def mocap_figures(seconds: float = 3.0) -> dict:
 
     frame_us = median_us(one, n=2000 if not QUICK else 300, repeats=5)
 
-    async def stream():
+    async def stream(rate_hz=None):
         camera = MocapCamera(prof)
         async with QtmRtServer(prof, port=0) as server:
             t0 = time.monotonic()
@@ -309,7 +309,7 @@ def mocap_figures(seconds: float = 3.0) -> dict:
 
             feeder = asyncio.create_task(feed())
             sent = []
-            p = dataclasses.replace(params, port=server.port)
+            p = dataclasses.replace(params, port=server.port, stream_rate_hz=rate_hz)
             async with MocapService(p, lambda fix, rc: sent.append(rc), time.monotonic, lambda e: None) as s:
                 cpu0, t1, f0 = time.process_time(), time.monotonic(), s.state.frames
                 await asyncio.sleep(seconds)
@@ -327,12 +327,14 @@ def mocap_figures(seconds: float = 3.0) -> dict:
 
     base = asyncio.run(idle())
     frames, forwarded, busy = asyncio.run(stream())
-    share = busy - base
+    _, _, busy_120 = asyncio.run(stream(120.0))
     return {"frame_us": frame_us, "stream_frames_per_s": round(frames / seconds, 1),
             "forwarded_per_s": round(forwarded / seconds, 1),
-            "service_cpu_share_240hz": round(max(share, 0.0), 4),
-            "note": "service_cpu_share_240hz: the service's share of one core beyond the feeding loop's (server + "
-                    "camera in the same process here; the companion onboard runs only the service)"}
+            "service_cpu_share_240hz": round(max(busy - base, 0.0), 4),
+            "service_cpu_share_120hz": round(max(busy_120 - base, 0.0), 4),
+            "note": "service_cpu_share_*: the service's share of one core beyond the feeding loop's, streaming every "
+                    "frame (240 Hz) or asking the lab for 120 (stream_rate_hz); server and camera in the same process "
+                    "here, the companion onboard runs only the service"}
 
 
 def _annb_case(model, params):

@@ -50,3 +50,14 @@ def test_bench_refuses_an_unknown_group(capsys):
     with pytest.raises(SystemExit) as e:
         B.main(["--only", "modle"])
     assert e.value.code == 2 and "unknown group(s) ['modle']" in capsys.readouterr().err
+
+
+def test_the_mocap_group_streams_the_lab_and_forwards_at_100_hz():
+    B.QUICK = True
+    try:
+        m = B.mocap_figures(seconds=1.0)
+    finally:
+        B.QUICK = False
+    assert m["frame_us"] > 0 and 200 <= m["stream_frames_per_s"] <= 245
+    assert 80 <= m["forwarded_per_s"] <= 105
+    assert {"service_cpu_share_240hz", "service_cpu_share_120hz"} <= set(m)

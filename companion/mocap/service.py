@@ -55,6 +55,9 @@ class MocapParams:
     position_std_m: float = 0.001  # the fix's 1-sigma noise, sent as its covariance
     rotation_std_rad: float = 0.002
     connect_timeout_s: float = 5.0
+    #: frames asked of the lab per second (QTM ``StreamFrames Frequency:n``); None: every frame.
+    #: Fewer frames cost the companion less (a slower onboard computer), the lab's latency stays
+    stream_rate_hz: float | None = None
     #: the body lost (or the stream stale) this long during the mission: the companion lands.
     #: Neither firmware fails safe on its own here: with attitude setpoints it needs no position,
     #: and it dead-reckons on its IMU meanwhile (docs/mocap.md)
@@ -122,7 +125,8 @@ class MocapService:
             if p.body not in names:
                 raise MocapError(f"mocap: the lab has no body {p.body!r} (it has {names})")
             self._index = names.index(p.body)
-            await conn.stream_frames(components=["6dres"], on_packet=self._on_packet)
+            frames = "allframes" if p.stream_rate_hz is None else f"frequency:{p.stream_rate_hz:g}"
+            await conn.stream_frames(frames=frames, components=["6dres"], on_packet=self._on_packet)
         except (TimeoutError, qtm_rt.QRTCommandException, ET.ParseError) as exc:
             conn.disconnect()
             raise MocapError(f"mocap: {p.host}:{p.port} did not stream: {exc!r}") from exc

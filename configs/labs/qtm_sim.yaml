@@ -11,6 +11,8 @@ lab_heading_deg: 0.0         # heading of the lab's X axis from north, deg (the 
 position_std_m: 0.001        # 1 sigma of a fix (m), sent as its covariance (the firmware lower-bounds it: EKF2_EVP_NOISE, VISO_POS_M_NSE)
 rotation_std_rad: 0.002      # 1 sigma of its rotation (rad)
 connect_timeout_s: 5.0       # s to reach the lab's system before the flight is refused
+stream_rate_hz: null         # frames/s asked of the lab (QTM StreamFrames Frequency:n); null: every frame (240 here).
+                             # 120 halves the service's cost on a slow onboard computer (docs/mocap.md)
 forward_rate_hz: 100         # fixes forwarded to the autopilot per second (the EKFs fuse at 100 Hz)
 lost_after_s: 0.2            # s without the body in the frames: LOST (logged; the firmware dead-reckons on its IMU)
 stale_after_s: 0.1           # s without any frame: STALE (the lab's system or its network)

@@ -76,6 +76,16 @@ async def test_fixes_arrive_in_ned_at_the_forwarding_rate():
 
 
 @pytest.mark.asyncio
+async def test_a_lower_stream_rate_is_asked_of_the_lab_and_the_forwarding_keeps_its_clock():
+    sent, events = [], []
+    async with Lab() as lab, service(lab.server.port, sent, events, stream_rate_hz=120.0) as mocap:
+        await asyncio.sleep(1.0)
+        frames, n_sent = mocap.state.frames, len(sent)
+    assert 100 <= frames <= 125  # every second frame of the lab's 240
+    assert 75 <= n_sent <= 105  # 100 Hz asked, from 120 Hz frames
+
+
+@pytest.mark.asyncio
 async def test_a_lost_body_is_logged_lost_and_back_and_nothing_is_sent_meanwhile():
     lab_profile = dataclasses.replace(LAB, outages=(Outage(0.6, 0.5),))
     sent, events = [], []
