@@ -75,6 +75,7 @@ from companion.mission.payload import with_payload
 from companion.mission.plan import MissionPlan, RunnerState, runner_step
 from companion.mocap.forward import global_origin, pose_covariance, vision_fields
 from companion.mocap.service import MocapError, MocapService
+from companion.mocap.track import settle_step
 from companion.model.arm import build_vehicle_model
 from companion.phases import WAIT_PROGRESS_S, FlightAborted, Phase, PhaseMemory
 from companion.supervisor import SupervisedMemory, Supervisor
@@ -117,6 +118,8 @@ HOVER_LEARN_AFTER_TAKEOFF_S = 2.0
 HELD_OFF = "held off"
 #: the outcome's first words when the before-arming probe found the loop does not fit the computer
 REFUSED = "refused before arming"
+#: s (autopilot time) the firmware's estimate may take to settle on the lab before the flight is refused
+SETTLE_TIMEOUT_S = 60.0
 #: the outcome's first words when the mode was switched away from the companion's
 HANDED_OVER = "handed over"
 #: the firmware's messages of the last this many seconds go with a hand-over (why it switched)
@@ -192,6 +195,7 @@ class OffboardApp:
         self._frame: MissionFrame | None = None
         self._t_took_over = math.inf  # wall time the mode and arming were accepted
         self.mocap: MocapService | None = None  # the lab's motion capture, when the config has one
+        self._settle_since, self._settled, self._settle_said_s, self._settle_t0_s = math.nan, False, -math.inf, math.nan
 
     # ------------------------------------------------------------------ reports
     def _event(self, text: str) -> None:
@@ -396,6 +400,29 @@ class OffboardApp:
         self._event(f"{await commander.take_over(link, self.cfg.dialect)} accepted")
         await commander.arm(link)
 
+    def _on_the_lab(self, t_s: float, pos_ned_m: np.ndarray) -> bool:
+        """Whether the firmware's estimate has settled on the lab's pose (always, with no lab):
+        the take-over waits for it (:func:`companion.mocap.track.settle_step`)."""
+        if self.mocap is None or self._settled:
+            return True
+        fix = self.mocap.state.last_fix
+        err = math.dist(pos_ned_m, fix.pos_ned_m) if fix is not None else math.nan
+        p = self.cfg.mocap.settle
+        self._settle_since, self._settled = settle_step(self._settle_since, t_s, err, p)
+        self._settle_t0_s = t_s if math.isnan(self._settle_t0_s) else self._settle_t0_s
+        if not self._settled and t_s - self._settle_t0_s > SETTLE_TIMEOUT_S:
+            raise FlightAborted(f"{REFUSED}: the firmware's estimate did not settle on the lab in {SETTLE_TIMEOUT_S:g} s "
+                                f"({100 * err:.2f} cm off the lab's fix, want {100 * p.within_m:g} cm for {p.for_s:g} s):"
+                                " check `companion preflight --mocap`")
+        if self._settled:
+            self._event(f"mocap: the firmware's estimate within {100 * p.within_m:g} cm of the lab for "
+                        f"{p.for_s:g} s ({100 * err:.2f} cm now)")
+        elif t_s - self._settle_said_s >= WAIT_PROGRESS_S:
+            self._settle_said_s = t_s
+            self._event(f"mocap: waiting for the firmware's estimate to settle on the lab: "
+                        f"{100 * err:.2f} cm off (want {100 * p.within_m:g} cm for {p.for_s:g} s)")
+        return self._settled
+
     async def _before_mission(self, vl: VehicleLink, arm: ArmService, pm: PhaseMemory, t_s: float,
                               t_stream0_s: float, spool_s: float, judged: bool) -> tuple[PhaseMemory, bool]:
         """One cycle of the phases before the mission (:mod:`companion.phases`): the idle stream,
@@ -559,7 +586,8 @@ class OffboardApp:
             if probe is not None and pm.phase == Phase.STREAM and arm.ready:
                 probe = await self._probe_cycle(probe, vl, arm, meas, cmem, cparams, t0)
             if pm.phase != Phase.MISSION:
-                pm, go = await self._before_mission(vl, arm, pm, meas.t_s, t_stream0, tp.spool_s, probe is None)
+                judged = probe is None and self._on_the_lab(meas.t_s, meas.pos_ned_m)
+                pm, go = await self._before_mission(vl, arm, pm, meas.t_s, t_stream0, tp.spool_s, judged)
                 if not go:
                     continue
             if self._frame is None:

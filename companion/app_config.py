@@ -15,7 +15,7 @@ from companion.control.torque_id import TorqueIdConfigError, TorqueIdParams
 from companion.estimation.estimator import EstimatorParams
 from companion.headroom import BudgetParams
 from companion.mocap.service import MocapParams
-from companion.mocap.track import TrackParams
+from companion.mocap.track import SettleParams, TrackParams
 from companion.supervisor import ON_ARM_FAULT, ON_HAND_OVER, SafetyConfig
 
 DIALECTS = ("px4", "ardupilot")
@@ -108,7 +108,7 @@ def load_mocap_params(path: str | Path) -> MocapParams:
 _MOCAP_KEYS = ("system", "host", "port", "body", "lab_axes", "lab_heading_deg", "position_std_m", "rotation_std_rad",
                "connect_timeout_s", "forward_rate_hz", "lost_after_s", "stale_after_s", "jump_m", "max_speed_m_s",
                "min_rate_hz",
-               "land_after_lost_s", "origin_lat_lon_alt", "stream_rate_hz")
+               "land_after_lost_s", "origin_lat_lon_alt", "stream_rate_hz", "settled_within_m", "settled_for_s")
 
 
 def _read_mocap(r: Reader, k: tuple) -> MocapParams:
@@ -141,6 +141,8 @@ def _read_mocap(r: Reader, k: tuple) -> MocapParams:
                        rotation_std_rad=r.number(k + ("rotation_std_rad",), positive=True),
                        connect_timeout_s=r.number(k + ("connect_timeout_s",), positive=True, maximum=60.0),
                        land_after_lost_s=r.number(k + ("land_after_lost_s",), positive=True), stream_rate_hz=stream,
+                       settle=SettleParams(within_m=r.number(k + ("settled_within_m",), positive=True),
+                                           for_s=r.number(k + ("settled_for_s",), nonnegative=True, maximum=60.0)),
                        track=track, origin_lat_lon_alt=origin)
 
 

@@ -27,6 +27,7 @@ from aerial_common.frames import LAB_AXES_TO_NED, pose_ned_from_lab, quat_wxyz_f
 from companion.mocap.track import (
     MocapFix,
     MocapStatus,
+    SettleParams,
     TrackParams,
     TrackState,
     lost_for_s,
@@ -63,6 +64,8 @@ class MocapParams:
     #: and it dead-reckons on its IMU meanwhile (docs/mocap.md)
     land_after_lost_s: float = 1.0
     track: TrackParams = field(default_factory=TrackParams)
+    #: the firmware's estimate on the lab before the companion takes the vehicle
+    settle: SettleParams = field(default_factory=SettleParams)
     #: where the lab is on Earth (ArduPilot's EKF3 needs an origin without GNSS); None: not sent
     origin_lat_lon_alt: tuple[float, float, float] | None = None
 

@@ -169,3 +169,23 @@ def on_tick(state: TrackState, t_s: float, params: TrackParams) -> tuple[TrackSt
     else:
         return state, None
     return replace(state, **fields), ev
+
+
+@dataclass(frozen=True)
+class SettleParams:
+    """Before the companion takes the vehicle: the firmware's estimate within ``within_m`` of the
+    lab's fix for ``for_s`` on end (a firmware that has just started fusing the lab is still
+    converging, and a take-off then starts the mission from a position it is still moving)."""
+
+    within_m: float = 0.01
+    for_s: float = 2.0
+
+
+def settle_step(since_s: float, t_s: float, error_m: float, params: SettleParams) -> tuple[float, bool]:
+    """One cycle of the settle test: ``since_s`` is when the estimate last came within
+    ``within_m`` (NaN: it is not), ``t_s`` the autopilot's time, ``error_m`` the distance from
+    the lab's latest fix (NaN: no fix). Returns the new ``since_s`` and whether it has settled."""
+    if not error_m <= params.within_m:
+        return math.nan, False
+    since = t_s if math.isnan(since_s) else since_s
+    return since, t_s - since >= params.for_s

@@ -19,6 +19,8 @@ stale_after_s: 0.1           # s without any frame: STALE (the lab's system or i
 jump_m: 0.05                 # m beyond max_speed_m_s x gap between fixes: a jump, the reset counter moves
 max_speed_m_s: 3.0           # m/s the vehicle can move between two fixes
 min_rate_hz: 60              # solved frames/s below this over 0.5 s: SLOW (logged; fixes still forwarded)
+settled_within_m: 0.01       # before taking the vehicle: the firmware's estimate within this of the lab's fix ...
+settled_for_s: 2.0           # ... for this long on end (measured: PX4 armed 1.3 s after it began fusing held 8 cm off at first)
 land_after_lost_s: 1.0       # s LOST or STALE during the mission: the companion lands (both firmwares dead-reckon on, measured
                              # drift 0.4-1.3 cm over 0.5 s, 4-12 cm over 3 s; neither fails safe with attitude setpoints)
 origin_lat_lon_alt: [47.397742, 8.545594, 488.0]   # the lab on Earth (deg, deg, m AMSL): ArduPilot's EKF3 needs an origin without GNSS

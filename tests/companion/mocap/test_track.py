@@ -146,3 +146,19 @@ def test_how_long_the_body_was_missing_is_on_the_labs_clock():
     stale, _ = on_tick(state, 2.5, P2)
     assert stale.status is MocapStatus.STALE
     assert abs(lost_for_s(stale, 3.0) - (3.0 - 479 / 240)) < 1e-9  # no frames: the companion's clock
+
+
+def test_the_estimate_settles_on_the_lab_only_after_for_s_within_m_on_end():
+    from companion.mocap.track import SettleParams, settle_step
+
+    p = SettleParams(within_m=0.01, for_s=2.0)
+    since, ok = math.nan, False
+    seen = []
+    for k in range(600):  # 100 Hz: 3 cm off for 1 s, 0.5 cm for 1.5 s, 2 cm once, then 0.5 cm
+        t = k / 100
+        err = 0.03 if t < 1.0 else 0.02 if abs(t - 2.5) < 1e-9 else 0.005
+        since, ok = settle_step(since, t, err, p)
+        seen.append(ok)
+    first = seen.index(True) / 100
+    assert abs(first - 4.51) < 0.011  # the 2 cm at 2.5 s restarted the 2 s
+    assert settle_step(1.0, 5.0, math.nan, p) == (pytest.approx(math.nan, nan_ok=True), False)  # no fix
