@@ -73,9 +73,9 @@ from companion.link.state import StaleState
 from companion.link_service import FLIGHT_MSG_IDS, VehicleLink
 from companion.mission.payload import with_payload
 from companion.mission.plan import MissionPlan, RunnerState, runner_step
-from companion.mocap.forward import global_origin, pose_covariance, vision_fields
+from companion.mocap.forward import global_origin, vision_sender
 from companion.mocap.service import MocapError, MocapService
-from companion.mocap.track import settle_step
+from companion.mocap.track import SettleState, settle_step
 from companion.model.arm import build_vehicle_model
 from companion.phases import WAIT_PROGRESS_S, FlightAborted, Phase, PhaseMemory
 from companion.supervisor import SupervisedMemory, Supervisor
@@ -195,7 +195,7 @@ class OffboardApp:
         self._frame: MissionFrame | None = None
         self._t_took_over = math.inf  # wall time the mode and arming were accepted
         self.mocap: MocapService | None = None  # the lab's motion capture, when the config has one
-        self._settle_since, self._settled, self._settle_said_s, self._settle_t0_s = math.nan, False, -math.inf, math.nan
+        self._settle, self._settle_said_s = SettleState(), -math.inf  # the estimate on the lab, before the take-over
 
     # ------------------------------------------------------------------ reports
     def _event(self, text: str) -> None:
@@ -308,10 +308,7 @@ class OffboardApp:
         (:mod:`companion.mocap.service`); ArduPilot also told where the lab is (its EKF3 has no
         origin without GNSS)."""
         p, link = self.cfg.mocap, vl.link
-        cov = pose_covariance(p.position_std_m, p.rotation_std_rad)
-        cls = mavlink.MAVLink_vision_position_estimate_message
-        svc = MocapService(p, lambda fix, rc: link.send_fields(cls, *vision_fields(fix, rc, cov)), self.clock,
-                           self._event)
+        svc = MocapService(p, vision_sender(link, p.position_std_m, p.rotation_std_rad), self.clock, self._event)
         try:
             self.mocap = await lab.enter_async_context(svc)
         except MocapError as exc:
@@ -403,25 +400,24 @@ class OffboardApp:
     def _on_the_lab(self, t_s: float, pos_ned_m: np.ndarray) -> bool:
         """Whether the firmware's estimate has settled on the lab's pose (always, with no lab):
         the take-over waits for it (:func:`companion.mocap.track.settle_step`)."""
-        if self.mocap is None or self._settled:
+        if self.mocap is None or self._settle.settled:
             return True
         fix = self.mocap.state.last_fix
         err = math.dist(pos_ned_m, fix.pos_ned_m) if fix is not None else math.nan
         p = self.cfg.mocap.settle
-        self._settle_since, self._settled = settle_step(self._settle_since, t_s, err, p)
-        self._settle_t0_s = t_s if math.isnan(self._settle_t0_s) else self._settle_t0_s
-        if not self._settled and t_s - self._settle_t0_s > SETTLE_TIMEOUT_S:
+        self._settle = settle_step(self._settle, t_s, err, p)
+        if not self._settle.settled and t_s - self._settle.first_s > SETTLE_TIMEOUT_S:
             raise FlightAborted(f"{REFUSED}: the firmware's estimate did not settle on the lab in {SETTLE_TIMEOUT_S:g} s "
                                 f"({100 * err:.2f} cm off the lab's fix, want {100 * p.within_m:g} cm for {p.for_s:g} s):"
                                 " check `companion preflight --mocap`")
-        if self._settled:
+        if self._settle.settled:
             self._event(f"mocap: the firmware's estimate within {100 * p.within_m:g} cm of the lab for "
                         f"{p.for_s:g} s ({100 * err:.2f} cm now)")
         elif t_s - self._settle_said_s >= WAIT_PROGRESS_S:
             self._settle_said_s = t_s
             self._event(f"mocap: waiting for the firmware's estimate to settle on the lab: "
                         f"{100 * err:.2f} cm off (want {100 * p.within_m:g} cm for {p.for_s:g} s)")
-        return self._settled
+        return self._settle.settled
 
     async def _before_mission(self, vl: VehicleLink, arm: ArmService, pm: PhaseMemory, t_s: float,
                               t_stream0_s: float, spool_s: float, judged: bool) -> tuple[PhaseMemory, bool]:

@@ -3,9 +3,11 @@
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from aerial_common.frames import LAB_AXES_TO_NED
 from aerial_common.vehicle import VehicleConfig, load_vehicle
 from aerial_common.yamlio import Reader, load_yaml
 from companion.control.annb import AnnbParams
@@ -14,7 +16,7 @@ from companion.control.pid import PidParams
 from companion.control.torque_id import TorqueIdConfigError, TorqueIdParams
 from companion.estimation.estimator import EstimatorParams
 from companion.headroom import BudgetParams
-from companion.mocap.service import MocapParams
+from companion.mocap.service import SYSTEMS, MocapParams
 from companion.mocap.track import SettleParams, TrackParams
 from companion.supervisor import ON_ARM_FAULT, ON_HAND_OVER, SafetyConfig
 
@@ -105,6 +107,16 @@ def load_mocap_params(path: str | Path) -> MocapParams:
     return _read_mocap(Reader(doc), ())
 
 
+def with_mocap_address(cfg: CompanionConfig, address: str) -> CompanionConfig:
+    """``cfg`` with its lab's host and port from ``HOST:PORT`` (``--mocap-address``); ValueError
+    naming the input when it is not one, or when the config has no lab."""
+    host, _, port = address.rpartition(":")
+    if cfg.mocap is None or not host or not port.isdigit() or not 0 < int(port) < 65536:
+        raise ValueError(f"--mocap-address {address!r}: expected HOST:PORT, with a mocap set-up "
+                         "(--mocap FILE or the config's mocap section)")
+    return dataclasses.replace(cfg, mocap=dataclasses.replace(cfg.mocap, host=host, port=int(port)))
+
+
 _MOCAP_KEYS = ("system", "host", "port", "body", "lab_axes", "lab_heading_deg", "position_std_m", "rotation_std_rad",
                "connect_timeout_s", "forward_rate_hz", "lost_after_s", "stale_after_s", "jump_m", "max_speed_m_s",
                "min_rate_hz",
@@ -134,8 +146,8 @@ def _read_mocap(r: Reader, k: tuple) -> MocapParams:
                         jump_m=r.number(k + ("jump_m",), positive=True),
                         max_speed_m_s=r.number(k + ("max_speed_m_s",), positive=True),
                         min_rate_hz=r.number(k + ("min_rate_hz",), positive=True))
-    return MocapParams(system=r.string(k + ("system",), choices=("qtm",)), host=r.string(k + ("host",)), port=port,
-                       body=r.string(k + ("body",)), lab_axes=r.string(k + ("lab_axes",), choices=("z_up", "y_up")),
+    return MocapParams(system=r.string(k + ("system",), choices=SYSTEMS), host=r.string(k + ("host",)), port=port,
+                       body=r.string(k + ("body",)), lab_axes=r.string(k + ("lab_axes",), choices=tuple(LAB_AXES_TO_NED)),
                        lab_heading_deg=r.number(k + ("lab_heading_deg",), minimum=-180.0, maximum=360.0),
                        position_std_m=r.number(k + ("position_std_m",), positive=True),
                        rotation_std_rad=r.number(k + ("rotation_std_rad",), positive=True),

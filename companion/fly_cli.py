@@ -83,7 +83,7 @@ def _fly(args: argparse.Namespace) -> int:
     from aerial_common.vehicle import load_vehicle
     from aerial_common.yamlio import ConfigError
     from companion.app import OffboardApp
-    from companion.app_config import load_companion_config, load_mocap_params
+    from companion.app_config import load_companion_config, load_mocap_params, with_mocap_address
     from companion.mission.plan import load_plan
     from companion.model.arm import build_vehicle_model
 
@@ -120,12 +120,11 @@ def _fly(args: argparse.Namespace) -> int:
         changes["arm_port"] = None
     cfg = dataclasses.replace(cfg, **changes)
     if args.mocap_address:
-        host, _, port = args.mocap_address.rpartition(":")
-        if cfg.mocap is None or not host or not port.isdigit() or not 0 < int(port) < 65536:
-            print(f"error: --mocap-address {args.mocap_address!r}: expected HOST:PORT, with a mocap set-up "
-                  "(--mocap FILE or the config's mocap section)", file=sys.stderr)
+        try:
+            cfg = with_mocap_address(cfg, args.mocap_address)
+        except ValueError as exc:
+            print(f"error: {exc}", file=sys.stderr)
             return FlyExit.USAGE
-        cfg = dataclasses.replace(cfg, mocap=dataclasses.replace(cfg.mocap, host=host, port=int(port)))
     if args.signing_key:
         cfg = dataclasses.replace(cfg, safety=dataclasses.replace(cfg.safety, signing_key_file=args.signing_key))
     budget = _budget(args, cfg)

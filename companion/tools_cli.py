@@ -84,7 +84,7 @@ def _mission_plot(args) -> int:
 def _preflight(args) -> int:
     import dataclasses
 
-    from companion.app_config import load_companion_config, load_mocap_params
+    from companion.app_config import load_companion_config, load_mocap_params, with_mocap_address
     from companion.preflight import preflight, table
 
     cfg = load_companion_config(args.config)
@@ -94,9 +94,12 @@ def _preflight(args) -> int:
     if args.sysid is not None:
         changes["target_system"] = args.sysid
     cfg = dataclasses.replace(cfg, **changes)
-    if args.mocap_address and cfg.mocap is not None:
-        host, _, port = args.mocap_address.rpartition(":")
-        cfg = dataclasses.replace(cfg, mocap=dataclasses.replace(cfg.mocap, host=host, port=int(port)))
+    if args.mocap_address:
+        try:
+            cfg = with_mocap_address(cfg, args.mocap_address)
+        except ValueError as exc:
+            print(f"error: {exc}", file=sys.stderr)
+            return 2
     checks = asyncio.run(preflight(cfg, Path(args.log_dir), args.timeout))
     print(table(checks))
     return 0 if all(c.ok for c in checks) else 1

@@ -81,8 +81,8 @@ class LinkStats:
     skipped: int = 0  # well-formed frames of messages the companion does not read, left unparsed
     sent: int = 0
     retries: int = 0
-    #: TIMESYNC round trips (s) and offsets (autopilot clock - ours, s), newest last
     timesync_answered: int = 0  # the autopilot's TIMESYNC requests answered
+    #: TIMESYNC round trips (s) and offsets (autopilot clock - ours, s), newest last
     rtt_s: list = field(default_factory=list)
     offset_s: list = field(default_factory=list)
 

@@ -34,9 +34,15 @@ def vision_fields(fix: MocapFix, reset_counter: int, covariance: list[float]) ->
     return int(fix.t_rx_s * 1e6), x, y, z, roll, pitch, yaw, covariance, reset_counter
 
 
-def vision_position_estimate(mav, fix: MocapFix, reset_counter: int, covariance: list[float]):
-    """The pymavlink message for ``fix`` (``mav``: the link's MAVLink encoder)."""
-    return mav.vision_position_estimate_encode(*vision_fields(fix, reset_counter, covariance))
+def vision_sender(link, position_std_m: float, rotation_std_rad: float):
+    """``send(fix, reset_counter)`` for :class:`~companion.mocap.service.MocapService`: each fix as
+    ``VISION_POSITION_ESTIMATE`` on ``link`` (a :class:`~companion.link.mav.MavLink`), packed
+    straight into its frame (``send_fields``), with the covariance of the lab's noise."""
+    from companion.link.mav import mavlink
+
+    cls = mavlink.MAVLink_vision_position_estimate_message
+    cov = pose_covariance(position_std_m, rotation_std_rad)
+    return lambda fix, rc: link.send_fields(cls, *vision_fields(fix, rc, cov))
 
 
 def global_origin(mav, target_system: int, lat_deg: float, lon_deg: float, alt_m: float):

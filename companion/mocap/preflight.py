@@ -25,7 +25,7 @@ import math
 import time
 from collections.abc import Callable
 
-from companion.mocap.forward import pose_covariance, vision_position_estimate
+from companion.mocap.forward import vision_sender
 from companion.mocap.service import MocapError, MocapParams, MocapService
 
 #: the firmware's local position within this of the lab's fix: it fuses the stream (m)
@@ -109,13 +109,12 @@ async def fused_check(params: MocapParams, link, dialect: str, clock: Callable[[
     from companion.link.mav import mavlink
     from companion.preflight import Check
 
-    cov = pose_covariance(params.position_std_m, params.rotation_std_rad)
+    send = vision_sender(link, params.position_std_m, params.rotation_std_rad)
     await link.set_message_interval(mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED, 10.0)
     status_name, status_id = STATUS_MSG[dialect]
     await link.set_message_interval(status_id, 5.0)
     try:
-        async with MocapService(params, lambda fix, rc: link.send(vision_position_estimate(link.mav, fix, rc, cov)),
-                                clock, lambda e: None) as svc:
+        async with MocapService(params, send, clock, lambda e: None) as svc:
             t0 = clock()
             err, status = math.inf, None
             while clock() - t0 < FUSE_WAIT_S:

@@ -181,11 +181,18 @@ class SettleParams:
     for_s: float = 2.0
 
 
-def settle_step(since_s: float, t_s: float, error_m: float, params: SettleParams) -> tuple[float, bool]:
-    """One cycle of the settle test: ``since_s`` is when the estimate last came within
-    ``within_m`` (NaN: it is not), ``t_s`` the autopilot's time, ``error_m`` the distance from
-    the lab's latest fix (NaN: no fix). Returns the new ``since_s`` and whether it has settled."""
+@dataclass(frozen=True)
+class SettleState:
+    first_s: float = math.nan  # autopilot time of the first test
+    since_s: float = math.nan  # since when the estimate has been within ``within_m`` (NaN: it is not)
+    settled: bool = False
+
+
+def settle_step(state: SettleState, t_s: float, error_m: float, params: SettleParams) -> SettleState:
+    """One cycle of the settle test at autopilot time ``t_s``, with ``error_m`` the estimate's
+    distance from the lab's latest fix (NaN: no fix)."""
+    first = t_s if math.isnan(state.first_s) else state.first_s
     if not error_m <= params.within_m:
-        return math.nan, False
-    since = t_s if math.isnan(since_s) else since_s
-    return since, t_s - since >= params.for_s
+        return SettleState(first, math.nan, False)
+    since = t_s if math.isnan(state.since_s) else state.since_s
+    return SettleState(first, since, t_s - since >= params.for_s)

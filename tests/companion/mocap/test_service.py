@@ -14,7 +14,7 @@ from numpy.testing import assert_allclose
 from aerial_common.frames import R_frd2ned, R_from_quat_wxyz
 from aerial_common.yamlio import ConfigError
 from companion.app_config import load_mocap_params
-from companion.mocap.forward import pose_covariance, vision_position_estimate
+from companion.mocap.forward import pose_covariance, vision_fields
 from companion.mocap.service import MocapError, MocapService
 from companion.mocap.track import MocapStatus
 from sim_bridge.mocap.camera import MocapCamera
@@ -141,7 +141,7 @@ def test_the_vision_message_carries_the_fix_its_covariance_and_reset_counter():
 
     mav = mavlink.MAVLink(None)
     fix = MocapFix(12.345678, 3.0, 7, (1.0, -2.0, -0.5), (1.0, 0.0, 0.0, 0.0), (0.1, -0.2, 3.0), 0.0)
-    m = vision_position_estimate(mav, fix, 3, pose_covariance(0.001, 0.002))
+    m = mavlink.MAVLink_vision_position_estimate_message(*vision_fields(fix, 3, pose_covariance(0.001, 0.002)))
     assert m.usec == 12345678 and m.reset_counter == 3
     assert_allclose([m.x, m.y, m.z, m.roll, m.pitch, m.yaw], [1.0, -2.0, -0.5, 0.1, -0.2, 3.0], rtol=1e-6)
     cov = np.array(m.covariance)

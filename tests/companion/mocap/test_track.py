@@ -149,16 +149,18 @@ def test_how_long_the_body_was_missing_is_on_the_labs_clock():
 
 
 def test_the_estimate_settles_on_the_lab_only_after_for_s_within_m_on_end():
-    from companion.mocap.track import SettleParams, settle_step
+    from companion.mocap.track import SettleParams, SettleState, settle_step
 
     p = SettleParams(within_m=0.01, for_s=2.0)
-    since, ok = math.nan, False
+    st = SettleState()
     seen = []
     for k in range(600):  # 100 Hz: 3 cm off for 1 s, 0.5 cm for 1.5 s, 2 cm once, then 0.5 cm
         t = k / 100
         err = 0.03 if t < 1.0 else 0.02 if abs(t - 2.5) < 1e-9 else 0.005
-        since, ok = settle_step(since, t, err, p)
-        seen.append(ok)
+        st = settle_step(st, t, err, p)
+        seen.append(st.settled)
     first = seen.index(True) / 100
     assert abs(first - 4.51) < 0.011  # the 2 cm at 2.5 s restarted the 2 s
-    assert settle_step(1.0, 5.0, math.nan, p) == (pytest.approx(math.nan, nan_ok=True), False)  # no fix
+    assert st.first_s == 0.0  # the refusal's clock runs from the first test
+    no_fix = settle_step(SettleState(0.0, 1.0, False), 5.0, math.nan, p)
+    assert math.isnan(no_fix.since_s) and not no_fix.settled  # no fix
