@@ -82,7 +82,7 @@ async def _serve_mocap(stack: contextlib.AsyncExitStack, core, profile, args):
 
     def observe(st) -> None:
         poses = {"vehicle": (st.rigid.pos_ned_m, st.R_frd2ned)}
-        if "end_effector" in sources:
+        if "end_effector" in sources and camera.capture_due(st.t_s):  # forward kinematics only for a frame
             poses["end_effector"] = tool_pose_ned(core.plant.model(st.payload_kg), st.rigid)
         server.publish(camera.observe(st.t_s, poses))
 

@@ -84,6 +84,14 @@ class MocapCamera:
         self._queue.clear()
         self._next_capture_s = t_s
 
+    def _rebooted(self, t_s: float) -> bool:
+        return t_s < self._next_capture_s - 2 * self.period_s  # the physics went back to 0
+
+    def capture_due(self, t_s: float) -> bool:
+        """Whether :meth:`observe` at ``t_s`` captures a frame (and so reads the poses): a
+        caller whose poses cost something builds them only then."""
+        return t_s >= self._next_capture_s - 1e-9 or self._rebooted(t_s)
+
     def _in_outage(self, t_s: float) -> bool:
         tau = t_s - self.outages_t0_s
         return any(o.start_s <= tau < o.start_s + o.duration_s for o in self.profile.outages)
@@ -119,7 +127,7 @@ class MocapCamera:
         frame of these poses (physics frames are 1-4 ms, capture periods 3-10 ms). Short
         occlusions hide every body at once (an arm passing in front of a camera cluster)."""
         p = self.profile
-        if t_s < self._next_capture_s - 2 * self.period_s:  # the physics went back to 0 (a reboot)
+        if self._rebooted(t_s):
             self.restart(t_s)
         while self._next_capture_s <= t_s + 1e-9:
             tc = self._next_capture_s

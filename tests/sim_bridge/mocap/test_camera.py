@@ -140,3 +140,19 @@ def test_the_tool_pose_is_the_dh_chain_times_the_tool_point():
         p, R = tool_pose_ned(tm, s)
         assert_allclose(R, T[:3, :3], atol=1e-12)
         assert_allclose(p, T[:3, :3] @ TOOL_POINT_LINK4_M + T[:3, 3], atol=1e-12)
+
+
+def test_capture_due_says_when_observe_reads_the_poses():
+    camera = MocapCamera(QUIET)
+    vehicle_only = {"vehicle": (np.zeros(3), np.eye(3))}
+    t, captures = 0.0, 0
+    while t < 0.5:
+        due = camera.capture_due(t)
+        n = camera.stats.frames
+        camera.observe(t, {**vehicle_only, "end_effector": (np.ones(3), np.eye(3))} if due else vehicle_only)
+        assert (camera.stats.frames > n) is due  # a frame was captured exactly when it was due
+        captures += due
+        t += 0.004
+    assert 115 <= captures <= 121  # 240 Hz frames over 0.5 s of 4 ms physics frames (some frames share one)
+    camera.observe(5.0, {**vehicle_only, "end_effector": (np.ones(3), np.eye(3))})
+    assert camera.capture_due(0.01)  # the physics went back to 0: due at once
