@@ -10,7 +10,7 @@ the lab lost it (during the outage / until 2 s after), and the outcome.
     python -m scripts.lab_table [--quick] [--docs] [--out DIR]
 
 Prints one JSON object; ``--docs`` writes the table into docs/mocap.md and the README's rows
-(the lab and RTK next to the bench) between their markers. ``--quick``: PX4 only. Needs the
+(the lab on both firmwares and PX4 on RTK: the rows the tests guard) between their markers. ``--quick``: PX4 only. Needs the
 firmware binaries (``FIRMWARE_DIR``); skips, saying so, without them.
 """
 
@@ -35,7 +35,9 @@ PROFILES = (("bench GNSS", "the bench's fix: 5 mm, 10 Hz (PX4) / 5 Hz (ArduCopte
             ("mocap, body lost 0.5 s", "the lab, the body lost 10 s into the mission", "lab_lost_half_second.yaml", None),
             ("mocap, body lost 3 s", "the lab, the body lost 10 s into the mission", "lab_lost_three_seconds.yaml", None),
             ("RTK GNSS", "15 mm, 5 Hz, 150 ms; the firmware's own GNSS fusion", None, "rtk.yaml"))
-README_ROWS = ("bench GNSS", "mocap lab", "RTK GNSS")
+#: the README's rows, (firmware, sensing): those a test bounds at twice their figure
+#: (tests/sim_bridge/firmware/test_mocap_flight.py, test_rtk_flight.py); docs/mocap.md has them all
+README_ROWS = {(FW_NAME["px4"], "mocap lab"), (FW_NAME["arducopter"], "mocap lab"), (FW_NAME["px4"], "RTK GNSS")}
 BEGIN, END = "<!-- lab-table:begin -->", "<!-- lab-table:end -->"
 DOC, README = ROOT / "docs/mocap.md", ROOT / "README.md"
 
@@ -87,8 +89,16 @@ def table(rows: list[dict]) -> str:
     return "\n".join(lines)
 
 
+def readme_table(rows: list[dict]) -> str:
+    """The README's rows, with the figures the tests guard: the hold and the outcome."""
+    lines = ["| firmware | sensing | ANNB X / Y RMSE (mm) | outcome |", "|---|---|---|---|"]
+    lines += [f"| {r['firmware']} | {r['sensing']} | {r['x_mm']} / {r['y_mm']} | {r['outcome']} |"
+              for r in rows if (r["firmware"], r["sensing"]) in README_ROWS and "error" not in r]
+    return "\n".join(lines)
+
+
 def write_docs(rows: list[dict]) -> None:
-    for p, text in ((DOC, table(rows)), (README, table([r for r in rows if r["sensing"] in README_ROWS]))):
+    for p, text in ((DOC, table(rows)), (README, readme_table(rows))):
         doc = p.read_text()
         if BEGIN not in doc:
             raise SystemExit(f"{p}: no {BEGIN} marker")
