@@ -67,15 +67,20 @@ def test_the_cpu_available_is_the_whole_core_when_free_and_less_beside_a_busy_pr
     if not hasattr(os, "sched_setaffinity"):
         pytest.skip("no CPU affinity on this platform")
     core = sorted(os.sched_getaffinity(0))[0]
-    hog = subprocess.Popen([sys.executable, "-c", f"import os; os.sched_setaffinity(0, {{{core}}})\nwhile 1: pass"])
+    # the hog says when it spins: the 50 ms burst must not run while the hog's interpreter is
+    # still starting (on a slow or loaded machine that takes longer than the burst)
+    spin = f"import os, sys; os.sched_setaffinity(0, {{{core}}}); print('spinning', flush=True)\nwhile 1: pass"
+    hog = subprocess.Popen([sys.executable, "-c", spin], stdout=subprocess.PIPE, text=True)
     before = os.sched_getaffinity(0)
     try:
+        assert hog.stdout.readline().strip() == "spinning"
         os.sched_setaffinity(0, {core})
         shared = available_cpu_share()
     finally:
         os.sched_setaffinity(0, before)
         hog.kill()
         hog.wait()
+        hog.stdout.close()
     assert shared < 0.75  # two busy threads on one core: about half each
 
 
