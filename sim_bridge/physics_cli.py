@@ -24,7 +24,11 @@ def add_physics_parser(sub) -> None:
     p = sub.add_parser("physics", help="be the physics engine of real ArduPilot (JSON) or PX4 (HIL) SITL",
                        description="Serve the truth plant to real autopilot firmware: ArduPilot SITL "
                                    "(--model JSON) over UDP, or PX4 SITL's simulator_mavlink over TCP.")
-    p.add_argument("--vehicle", required=True, help="configs/vehicles/*.yaml")
+    which = p.add_mutually_exclusive_group(required=True)
+    which.add_argument("--vehicle", help="configs/vehicles/*.yaml: the plant flies the file")
+    which.add_argument("--build", help="configs/builds/*.yaml: the plant flies the aircraft as built (its file's "
+                                       "masses, rotors, drag and battery off by the build's figures, and an "
+                                       "undeclared payload on the mission's clock)")
     p.add_argument("--backend", required=True, choices=BACKENDS)
     p.add_argument("--arm-pty", default=None, help="symlink path for the virtual Dynamixel bus")
     p.add_argument("--host", default="0.0.0.0", help="address to listen on (default all)")
@@ -119,6 +123,7 @@ def _run(args: argparse.Namespace) -> int:
     from sim_bridge.physics.core import FIRMWARE_SENSORS, PhysicsConfig, PhysicsCore
     from sim_bridge.physics.gnss import load_gnss_profile
     from sim_bridge.physics.servers import ArduPilotJsonServer, Px4HilServer
+    from sim_bridge.plant.build import load_build
     from sim_bridge.plant.sensors import reseeded
     from sim_bridge.scenario.config import load_sensors
 
@@ -134,6 +139,7 @@ def _run(args: argparse.Namespace) -> int:
             if args.sensors in ("firmware", "ideal") else load_sensors(args.sensors)
         sensors = reseeded(sensors, args.sensor_seed)
         faults = load_faults(args.faults) if args.faults else None
+        build = load_build(args.build) if args.build else None
         mocap = load_mocap_profile(args.mocap) if args.mocap else None
         gnss = load_gnss_profile(args.gnss) if args.gnss else None
         if gnss is not None:  # the receiver's noise on the position channel (the baro's altitude too)
@@ -142,13 +148,14 @@ def _run(args: argparse.Namespace) -> int:
                                                                               noise_std=gnss.position_noise_m))
         if args.faults_start == "signal":
             timed = sorted({f.kind for f in (faults.faults if faults else ())} & TIMED_BY_PLANT)
-            if (faults is None and mocap is None) or timed:
-                raise ValueError("--faults-start signal: needs --faults or --mocap, and moves Dynamixel, IMU and "
+            if (faults is None and mocap is None and build is None) or timed:
+                raise ValueError("--faults-start signal: needs --faults, --mocap or --build, and moves Dynamixel, IMU and "
                                  f"rotor faults only (the plant times {timed or 'gusts and payloads'} itself)")
         if args.no_gps and args.backend != "px4-hil":
             raise ValueError("--no-gps: px4-hil only (ArduPilot simulates its own GNSS: set GPS1_TYPE 0)")
         firmware = "ardupilot" if args.backend == "ardupilot-json" else "px4"
-        core = PhysicsCore(PhysicsConfig(load_vehicle(args.vehicle), firmware, sensors=sensors, faults=faults))
+        vehicle = build.vehicle if build is not None else load_vehicle(args.vehicle)
+        core = PhysicsCore(PhysicsConfig(vehicle, firmware, sensors=sensors, faults=faults, build=build))
     except (ValueError, ConfigError, AirframeError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
@@ -176,15 +183,16 @@ def _run(args: argparse.Namespace) -> int:
             print(f"sim-bridge physics: {args.backend} on {proto} {args.host}:{server.port}, "
                   f"{core.plant.rotors.count} motors ({core.plant.rotors.params.frame}, {firmware} order "
                   f"{[int(i) for i in core.motors.plant_index]} -> plant rotors)"
-                  + (f", arm on {args.arm_pty}" if args.arm_pty else ""), flush=True)
+                  + (f", arm on {args.arm_pty}" if args.arm_pty else "")
+                  + (f", built vehicle {build.name} ({build.source})" if build is not None else ""), flush=True)
             if args.faults_start == "signal":
-                core.faults_t0_s = math.inf
+                core.start_mission(math.inf)
 
                 if camera is not None:
                     camera.start_outages(math.inf)
 
                 def start_faults() -> None:
-                    core.faults_t0_s = core.t_s
+                    core.start_mission(core.t_s)
                     if camera is not None:
                         camera.start_outages(core.t_s)
                     print(f"sim-bridge physics: fault schedule started at t={core.t_s:.3f} s", flush=True)

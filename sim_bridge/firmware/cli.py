@@ -32,6 +32,10 @@ def add_firmware_parser(sub) -> None:
     p.add_argument("--plant-vehicle", default=None,
                    help="the vehicle the plant flies if not VEHICLE (e.g. weaker motors than the file says); the "
                         "firmware's parameters and the companion's model stay VEHICLE's")
+    p.add_argument("--build", default=None, metavar="FILE",
+                   help="the aircraft as built, configs/builds/*.yaml (a build of VEHICLE): the plant flies its "
+                        "masses, rotor spread, drag, battery sag and undeclared payload; the firmware's parameters "
+                        "and the companion's model stay VEHICLE's")
     p.add_argument("--fault", default=None, metavar="KIND[:T[:D]]",
                    help="a fault of a real flight, with a pilot on the firmware's ground-station link: kill (SIGKILL "
                         "to the companion at mission T s), hang (SIGSTOP at T for D s), pilot (the pilot takes over "
@@ -138,7 +142,7 @@ def _run(args: argparse.Namespace) -> int:
     if args.companion_cpu is not None and not 0 < args.companion_cpu <= 100:
         print(f"error: --companion-cpu must be in (0, 100] %, got {args.companion_cpu}", file=sys.stderr)
         return 2
-    for name in ("vehicle", "mission", "plant_vehicle"):
+    for name in ("vehicle", "mission", "plant_vehicle", "build"):
         if getattr(args, name) is not None and not Path(getattr(args, name)).is_file():
             print(f"error: {name} file {getattr(args, name)} not found", file=sys.stderr)
             return 2
@@ -154,6 +158,7 @@ def _run(args: argparse.Namespace) -> int:
                           find_firmware_dir(args.firmware_dir), args.instance, args.speed, args.sensors,
                           Path(args.config) if args.config else None, tuple(Path(p) for p in args.params),
                           args.timeout, plant_vehicle=Path(args.plant_vehicle) if args.plant_vehicle else None,
+                          build=Path(args.build) if args.build else None,
                           physics_args=() if args.sensor_seed is None else ("--sensor-seed", str(args.sensor_seed)),
                           fault=fault, link=args.link, serial_baud=args.baud,
                           signing_key=Path(args.signing_key) if args.signing_key else None,

@@ -62,6 +62,9 @@ class FlightSpec:
     #: the vehicle the plant flies, if not ``vehicle`` (a real aircraft unlike its file: weaker
     #: motors, another payload); the firmware's parameters and the companion keep ``vehicle``
     plant_vehicle: Path | None = None
+    #: the aircraft as built (configs/builds/*.yaml, a build of ``vehicle``): the plant flies it,
+    #: its undeclared payload on the mission's clock; the firmware and the companion keep ``vehicle``
+    build: Path | None = None
     #: a fault of a real flight (:mod:`sim_bridge.firmware.fault_flight`), with the pilot on the
     #: firmware's ground-station link; None: none, and no pilot
     fault: FirmwareFault | None = None
@@ -277,9 +280,9 @@ def _gnss_param_file(spec: FlightSpec, out: Path) -> Path:
 
 
 def _mission_signal(spec: FlightSpec, run: _Run):
-    """A mocap flight's companion lines -> SIGUSR1 to the physics at the mission's start, when the
-    lab's outage schedule starts (a fault flight's pilot does it for both)."""
-    if spec.mocap is None:
+    """The companion's lines -> SIGUSR1 to the physics at the mission's start, when the lab's
+    outage schedule and a build's payload clock start (a plant fault's pilot does it instead)."""
+    if (spec.mocap is None and spec.build is None) or (spec.fault is not None and spec.fault.plant_faults is not None):
         return None
     sent = []
 
@@ -290,6 +293,33 @@ def _mission_signal(spec: FlightSpec, run: _Run):
                 run.physics.send_signal(signal.SIGUSR1)
 
     return on_line
+
+
+def _both(a, b):
+    """One line handler of two (either None)."""
+    if a is None or b is None:
+        return a or b
+    return lambda text: (a(text), b(text))
+
+
+def _plant_args(spec: FlightSpec) -> list[str]:
+    """What the physics flies: the build (checked to be a build of the flight's vehicle), the
+    plant vehicle, or the vehicle itself."""
+    if spec.build is None:
+        return ["--vehicle", str(spec.plant_vehicle or spec.vehicle)]
+    from aerial_common.yamlio import ConfigError
+    from sim_bridge.plant.build import load_build
+
+    if spec.plant_vehicle is not None:
+        raise FirmwareError("--build and --plant-vehicle: one plant per flight")
+    try:
+        b = load_build(spec.build)
+    except ConfigError as exc:
+        raise FirmwareError(str(exc)) from None
+    if b.nominal_vehicle != spec.vehicle.resolve():
+        raise FirmwareError(f"{spec.build} is a build of {b.nominal_vehicle}, not of the flight's vehicle {spec.vehicle}")
+    signal_set = spec.mocap is not None or (spec.fault is not None and spec.fault.plant_faults is not None)
+    return ["--build", str(spec.build), *(() if signal_set else ("--faults-start", "signal"))]
 
 
 def _autopilot_sysid(spec: FlightSpec) -> int:
@@ -348,7 +378,8 @@ async def _fly_firmware(spec: FlightSpec, fw: FirmwareProcess, serial: SerialLin
                                                              stderr=asyncio.subprocess.STDOUT,
                                                              stdin=asyncio.subprocess.DEVNULL, env=env)
             pump = asyncio.create_task(_pump(companion.stdout, out / "fly.txt", "  companion: ",
-                                             fault.on_line if fault is not None else _mission_signal(spec, run)))
+                                             _both(fault.on_line if fault is not None else None,
+                                                   _mission_signal(spec, run))))
             faulting = asyncio.create_task(fault.run(companion, run.physics)) if fault is not None else None
             try:
                 left = spec.timeout_s - (time.monotonic() - t0)
@@ -405,8 +436,7 @@ async def _fly(spec: FlightSpec, quota: CpuQuota | None) -> int:
                          extra_args=serial.firmware_args() if serial is not None else ())
     backend = "ardupilot-json" if spec.firmware == "arducopter" else "px4-hil"
     bridge = Path(sys.executable).parent
-    phys_argv = [str(bridge / "sim-bridge"), "physics", "--vehicle", str(spec.plant_vehicle or spec.vehicle),
-                 "--backend", backend,
+    phys_argv = [str(bridge / "sim-bridge"), "physics", *_plant_args(spec), "--backend", backend,
                  "--host", "127.0.0.1", "--port", str(fw.ports.physics), "--arm-pty", str(out / "omx"),
                  "--log", str(out / "truth.csv"), "--sensors", spec.sensors, *spec.physics_args]
     if spec.fault is not None and spec.fault.plant_faults is not None:

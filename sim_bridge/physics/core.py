@@ -14,6 +14,7 @@ integrators take up the difference, as on a real airframe.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 
@@ -26,6 +27,8 @@ from sim_bridge.dxl.bus import VirtualDxlBus
 from sim_bridge.faults.injector import PLANT_ONLY_KINDS, FaultInjector
 from sim_bridge.faults.schedule import FaultSchedule
 from sim_bridge.physics.airframes import MotorMap, motor_map
+from sim_bridge.plant.build import BuiltVehicle
+from sim_bridge.plant.disturbances import PayloadGrasp
 from sim_bridge.plant.plant import PlantParams, PlantState, initial_state, on_ground
 from sim_bridge.plant.rotors import rotor_wrench_frd
 from sim_bridge.plant.sensors import Channel, SensorConfig, SensorSuite
@@ -72,8 +75,13 @@ class PhysicsConfig:
     #: plant-side faults (configs/faults/*.yaml): Dynamixel, IMU, gusts, payload, rotor loss.
     #: MAVLink and mode faults belong to the firmware's own links and are refused here.
     faults: FaultSchedule | None = None
+    #: the aircraft as built (configs/builds/*.yaml): then ``vehicle`` is the build's, and the
+    #: rotors' spread, the centroid, the drag, the battery's sag and its payload fly too
+    build: BuiltVehicle | None = None
 
     def __post_init__(self):
+        if self.build is not None and self.vehicle is not self.build.vehicle:
+            raise ValueError(f"a build's physics flies the build's vehicle ({self.build.source}), not {self.vehicle.name}")
         if self.faults is not None:
             bad = sorted({f.kind for f in self.faults.faults if f.kind not in PLANT_ONLY_KINDS})
             if bad:
@@ -97,12 +105,13 @@ class PhysicsCore:
         self.cfg = cfg
         k = cfg.vehicle.rotors.count
         self.faults = FaultInjector(cfg.faults, cfg.max_substep_s, k) if cfg.faults is not None else None
-        #: physics time the fault schedule's clock starts at (s): 0, or inf until told
-        #: (``sim-bridge physics --faults-start signal``: a real flight's mission start)
-        self.faults_t0_s = 0.0
+        b = cfg.build
+        built = {} if b is None else {"rotor_thrust_scale": b.rotor_thrust_scale, "rotor_torque_scale": b.rotor_torque_scale,
+                                      "uav_cog_frd_m": b.uav_cog_frd_m, "drag_frd_n_per_m_s": b.drag_frd_n_per_m_s}
         self.plant = PlantParams(cfg.vehicle, actuator_mode="rotors", joint_mode="servo",
-                                 ground_z_ned_m=0.0 if cfg.ground else None,
+                                 ground_z_ned_m=0.0 if cfg.ground else None, **built,
                                  **({"disturbances": self.faults.disturbances()} if self.faults else {}))
+        self._disturbances0 = self.plant.disturbances
         self.motors: MotorMap = motor_map(cfg.firmware, self.plant.rotors)
         self.bus = VirtualDxlBus.open_manipulator_x()
         self.stats = PhysicsStats()
@@ -110,6 +119,17 @@ class PhysicsCore:
         #: that can wait
         self.observers: list = []
         self.reset()
+        self.start_mission(0.0)
+
+    def start_mission(self, t_s: float) -> None:
+        """The mission's clock starts at physics time ``t_s`` (math.inf: not yet): the fault
+        schedule's, and the build's undeclared payload's grasp."""
+        self.faults_t0_s = t_s
+        b = self.cfg.build
+        if b is not None and b.payload is not None:
+            grasp = PayloadGrasp(b.payload.mass_kg, t_s + b.payload.grasp_at_mission_s)
+            self.plant.disturbances = dataclasses.replace(
+                self._disturbances0, payloads=(*self._disturbances0.payloads, grasp))
 
     def reset(self) -> None:
         """Back to the start pose at t = 0 (the firmware restarted). The arm's servos keep
@@ -141,6 +161,8 @@ class PhysicsCore:
         # NaN -> 0, then 0..1 (one where: nan_to_num + clip cost a tenth of the frame)
         self.throttle_plant = self.motors.to_plant(np.where(th >= 0.0, np.minimum(th, 1.0), 0.0))
         speeds = self.throttle_plant * self.cfg.vehicle.rotors.max_speed_rad_s
+        if self.cfg.build is not None:
+            speeds = speeds * self.cfg.build.speed_scale(self.t_s)
         fi = self.faults
         tf = self.t_s - self.faults_t0_s  # the fault schedule's clock
         if fi is not None:

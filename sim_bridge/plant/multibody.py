@@ -57,8 +57,9 @@ class TruthModel:
     payload_kg: float
     mass_total_kg: float
     uav_mass_kg: float
-    uav_inertia_kgm2: np.ndarray  # (3, 3)
+    uav_inertia_kgm2: np.ndarray  # (3, 3) about o (the frame's centroid's inertia moved to o)
     gravity_m_s2: float
+    uav_cog_frd_m: tuple[float, float, float] = (0.0, 0.0, 0.0)  # the frame's centroid from o
 
     @property
     def uav_inertia_rows(self) -> tuple[tuple[float, float, float], ...]:
@@ -71,17 +72,20 @@ class TruthModel:
 
 
 def build_truth_model(
-    vehicle: VehicleConfig, payload_kg: float = 0.0, armature_kgm2: float = 0.0
+    vehicle: VehicleConfig, payload_kg: float = 0.0, armature_kgm2: float = 0.0,
+    uav_cog_frd_m: tuple[float, float, float] = (0.0, 0.0, 0.0),
 ) -> TruthModel:
     """Free-flyer UAV + arm; gravity +z (NED). ``armature_kgm2`` is the reflected rotor
-    inertia of each joint's gearmotor (0 when joints are prescribed: it does not matter then)."""
+    inertia of each joint's gearmotor (0 when joints are prescribed: it does not matter then).
+    ``uav_cog_frd_m``: the frame's centroid from o (a built vehicle's; the file puts it at o),
+    its inertia then taken about that centroid."""
     m = pin.Model()
     m.name = f"{vehicle.name}_truth"
     m.gravity = pin.Motion(np.array([0.0, 0.0, vehicle.gravity_m_s2]), np.zeros(3))
     root = m.addJoint(0, pin.JointModelFreeFlyer(), pin.SE3.Identity(), "uav")
     m.appendBodyToJoint(
         root,
-        pin.Inertia(vehicle.uav.mass_kg, np.zeros(3), np.asarray(vehicle.uav.inertia_frd_kgm2)),
+        pin.Inertia(vehicle.uav.mass_kg, np.asarray(uav_cog_frd_m, dtype=float), np.asarray(vehicle.uav.inertia_frd_kgm2)),
         pin.SE3.Identity(),
     )
     parent = root
@@ -105,9 +109,11 @@ def build_truth_model(
     n = len(ids)
     m.armature[6:] = armature_kgm2
     total = vehicle.uav.mass_kg + sum(lk.mass_kg for lk in vehicle.arm.links) + payload_kg
+    c = np.asarray(uav_cog_frd_m, dtype=float)
+    J_o = np.asarray(vehicle.uav.inertia_frd_kgm2) + vehicle.uav.mass_kg * (c @ c * np.eye(3) - np.outer(c, c))
     return TruthModel(m, m.createData(), n, tuple(ids), float(payload_kg), float(total),
-                      float(vehicle.uav.mass_kg), np.array(vehicle.uav.inertia_frd_kgm2),
-                      float(vehicle.gravity_m_s2))
+                      float(vehicle.uav.mass_kg), J_o, float(vehicle.gravity_m_s2),
+                      (float(c[0]), float(c[1]), float(c[2])))
 
 
 @dataclass(frozen=True, eq=False)
@@ -258,21 +264,25 @@ def accelerations(
     ax, ay, az, dwx, dwy, dwz = dv[:6].tolist()
     fx, fy, fz, tx, ty, tz = wrench_body.tolist()
     ax, ay, az = ax + wy * vz - wz * vy, ay + wz * vx - wx * vz, az + wx * vy - wy * vx
-    # Mount wrench from the UAV body alone (a single rigid body with its centroid at o):
-    # m_b (a_o - g) = F_ext + F_mount, J_b dw + w x J_b w = tau_ext + tau_mount.
+    # Mount wrench from the UAV body alone (one rigid body, centroid c from o, inertia J_o at o):
+    # m_b (a_c - g) = F_ext + F_mount with a_c = a_o + dw x c + w x (w x c);
+    # J_o dw + w x J_o w + m_b c x (a_o - g) = tau_ext + tau_mount (about o).
     x, y, z, qw = q[3:7].tolist()
     g = tm.gravity_m_s2
     gx, gy, gz = g * 2.0 * (x * z - qw * y), g * 2.0 * (y * z + qw * x), g * (1.0 - 2.0 * (x * x + y * y))
     m = tm.uav_mass_kg
     (j00, j01, j02), (j10, j11, j12), (j20, j21, j22) = tm.uav_inertia_rows
     hx, hy, hz = j00 * wx + j01 * wy + j02 * wz, j10 * wx + j11 * wy + j12 * wz, j20 * wx + j21 * wy + j22 * wz
-    return Accelerations((
-        (ax, ay, az),
-        (dwx, dwy, dwz),
-        (m * (ax - gx) - fx, m * (ay - gy) - fy, m * (az - gz) - fz),
-        (j00 * dwx + j01 * dwy + j02 * dwz + (wy * hz - wz * hy) - tx,
-         j10 * dwx + j11 * dwy + j12 * dwz + (wz * hx - wx * hz) - ty,
-         j20 * dwx + j21 * dwy + j22 * dwz + (wx * hy - wy * hx) - tz)), dv)
+    force = [m * (ax - gx) - fx, m * (ay - gy) - fy, m * (az - gz) - fz]
+    torque = [j00 * dwx + j01 * dwy + j02 * dwz + (wy * hz - wz * hy) - tx,
+              j10 * dwx + j11 * dwy + j12 * dwz + (wz * hx - wx * hz) - ty,
+              j20 * dwx + j21 * dwy + j22 * dwz + (wx * hy - wy * hx) - tz]
+    c = tm.uav_cog_frd_m
+    if c != (0.0, 0.0, 0.0):
+        lever = np.cross((dwx, dwy, dwz), c) + np.cross((wx, wy, wz), np.cross((wx, wy, wz), c))
+        force = [f + m * e for f, e in zip(force, lever.tolist(), strict=True)]
+        torque = [t + m * e for t, e in zip(torque, np.cross(c, (ax - gx, ay - gy, az - gz)).tolist(), strict=True)]
+    return Accelerations(((ax, ay, az), (dwx, dwy, dwz), tuple(force), tuple(torque)), dv)
 
 
 def gravity_dir_frd(quat_wxyz: np.ndarray) -> np.ndarray:

@@ -105,6 +105,12 @@ class PlantParams:
     #: Flat ground at this NED height (None: no ground, the paper's scenarios start in the
     #: air). Contact is plastic: on touching it the vehicle stops and levels (keeps yaw).
     ground_z_ned_m: float | None = None
+    #: a built vehicle's differences from its file (:mod:`.build`): each rotor's k_f and k_m over
+    #: the file's (None: all alike), the frame's centroid from o, linear drag per body axis
+    rotor_thrust_scale: tuple[float, ...] | None = None
+    rotor_torque_scale: tuple[float, ...] | None = None
+    uav_cog_frd_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    drag_frd_n_per_m_s: tuple[float, float, float] = (0.0, 0.0, 0.0)
     _models: dict = field(default_factory=dict, repr=False, init=False)
     _last: tuple | None = field(default=None, repr=False, init=False)  # (payload_kg, model) of the last step
 
@@ -113,7 +119,8 @@ class PlantParams:
             raise ValueError(f"actuator_mode must be one of {ACTUATOR_MODES}, got {self.actuator_mode!r}")
         if self.joint_mode not in JOINT_MODES:
             raise ValueError(f"joint_mode must be one of {JOINT_MODES}, got {self.joint_mode!r}")
-        self.rotors: RotorGeometry = rotor_geometry(self.vehicle.rotors)
+        self.rotors: RotorGeometry = rotor_geometry(self.vehicle.rotors, self.rotor_thrust_scale,
+                                                    self.rotor_torque_scale)
 
     def model(self, payload_kg: float) -> TruthModel:
         last = self._last
@@ -123,7 +130,7 @@ class PlantParams:
         tm = self._models.get(key)
         if tm is None:
             arm = self.servo.armature_kgm2 if self.joint_mode == "servo" else 0.0
-            tm = build_truth_model(self.vehicle, payload_kg=key, armature_kgm2=arm)
+            tm = build_truth_model(self.vehicle, payload_kg=key, armature_kgm2=arm, uav_cog_frd_m=self.uav_cog_frd_m)
             self._models[key] = tm
         self._last = (payload_kg, tm)
         return tm
@@ -165,6 +172,8 @@ def plant_step(state: PlantState, inputs: PlantInputs, params: PlantParams, dt_s
             raise TypeError("rotor actuators take a RotorCommand")
         wrench, rotor_speed = rotor_step(params.rotors, rotor_speed, act.speed_cmd_rad_s, dt_s)
 
+    if params.drag_frd_n_per_m_s != (0.0, 0.0, 0.0):  # airframe and rotor drag, against the body's airspeed
+        wrench[:3] -= np.asarray(params.drag_frd_n_per_m_s) * s.vel_frd_m_s
     if dist.steps or dist.gusts:
         R = s.R_frd2ned
         f_ext_ned = dist.force_ned_n(t, R @ s.vel_frd_m_s)

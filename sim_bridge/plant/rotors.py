@@ -47,14 +47,22 @@ class RotorGeometry:
         return self.params.count
 
 
-def rotor_geometry(params: RotorParams) -> RotorGeometry:
+def rotor_geometry(params: RotorParams, thrust_scale=None, torque_scale=None) -> RotorGeometry:
+    """The rotors of ``params``; ``thrust_scale`` / ``torque_scale`` (k,) are each rotor's k_f /
+    k_m over the file's (a built vehicle's props and motors differ from one another), so rotor
+    i pushes ``s_i k_f w^2``; None: all alike."""
     az_deg, spin = _LAYOUTS[params.frame]
     L = params.arm_length_m
     az = np.radians(az_deg)
     pos = np.stack((L * np.cos(az), L * np.sin(az), np.zeros_like(az)), axis=1)
     spin_a = np.array(spin, dtype=float)
     km_kf = params.torque_coeff_nm_per_rad2_s2 / params.thrust_coeff_n_per_rad2_s2
-    A = np.vstack((np.ones_like(az), -pos[:, 1], pos[:, 0], spin_a * km_kf))
+    st = np.ones_like(az) if thrust_scale is None else np.asarray(thrust_scale, dtype=float)
+    sq = np.ones_like(az) if torque_scale is None else np.asarray(torque_scale, dtype=float)
+    if st.shape != az.shape or sq.shape != az.shape:
+        raise ValueError(f"{params.frame} has {len(az)} rotors: thrust_scale {st.shape}, torque_scale {sq.shape}")
+    # columns in units of the file's k_f: rotor i's thrust s_i T, its drag torque q_i (k_m / k_f) T
+    A = np.vstack((st, -pos[:, 1] * st, pos[:, 0] * st, spin_a * km_kf * sq))
     W = np.zeros((6, len(az)))
     W[2], W[3:] = -A[0], A[1:]
     W *= params.thrust_coeff_n_per_rad2_s2

@@ -1,0 +1,132 @@
+"""The paper mission on real firmware on built vehicles: the plant flies the aircraft as built
+(``configs/builds/*.yaml``), the firmware's parameters and the companion's model stay the
+nominal vehicle file's. Per firmware and frame, per plant (the nominal file, the workshop
+build, the heavy build, the workshop build grasping an undeclared 375 g at 9 s), per
+controller (ANNB, the PID with the same coupling feed-forward ``pid_ff``, the companion's PID,
+and the firmware's own position hold): one flight each.
+
+Per row: X / Y RMSE on the truth log over the arm motion, and the outcome. Which missions are
+which: the gains were chosen on the excitation and paper missions (training); the short paper
+mission and pick-and-place are not held out from them, so these rows report, they do not
+validate.
+
+    python -m scripts.build_table [--quick] [--mission FILE] [--docs] [--out DIR]
+
+Prints one JSON object; ``--docs`` writes the table into docs/builds.md between its markers.
+``--quick``: PX4 quad and ArduCopter hexa, the two builds and the grasp, ANNB / pid_ff / PID.
+Needs the firmware binaries (``FIRMWARE_DIR``); skips, saying so, without them.
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import contextlib
+import json
+import os
+import re
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+MISSION = ROOT / "configs/missions/paper_sim.yaml"
+FRAMES = (("px4", "quad"), ("arducopter", "hexa"), ("px4", "hexa"), ("arducopter", "quad"))
+FW_NAME = {"px4": "PX4", "arducopter": "ArduCopter"}
+#: (row name, build file stem or None for the nominal file)
+PLANTS = (("nominal", None), ("workshop build", "workshop"), ("heavy build", "heavy"),
+          ("workshop + 375 g grasp", "workshop_grasp"))
+CONTROLLERS = ("annb", "pid_ff", "pid", "autopilot")
+BEGIN, END = "<!-- build-table:begin -->", "<!-- build-table:end -->"
+DOC = ROOT / "docs/builds.md"
+
+
+def fly_row(fw: str, frame: str, plant: tuple, controller: str, mission: Path, out: Path, fw_dir: Path) -> dict:
+    from sim_bridge.firmware.flight import FlightSpec, fly
+
+    name, stem = plant
+    build = ROOT / "configs/builds" / f"paper_{frame}_{stem}.yaml" if stem else None
+    spec = FlightSpec(fw, ROOT / "configs/vehicles" / f"paper_{frame}.yaml", controller, mission, out, fw_dir,
+                      instance=7, timeout_s=600.0, build=build)
+    with contextlib.redirect_stdout(sys.stderr):  # the runner's progress; stdout is the JSON
+        rc = asyncio.run(fly(spec))
+    row = {"firmware": f"{FW_NAME[fw]} {frame}", "plant": name, "controller": controller, "companion_exit": rc}
+    try:
+        f = json.loads((out / "flight/flight.json").read_text())
+        res = json.loads((out / "flight/results.json").read_text())["controllers"][controller]
+    except (OSError, KeyError, json.JSONDecodeError) as exc:
+        return {**row, "error": f"no result: {exc}"}
+    m = res["metrics"]["arm_motion"]
+    row.update({"outcome": f["outcome"], "x_mm": _mm(m["x"]["rmse"]), "y_mm": _mm(m["y"]["rmse"])})
+    return row
+
+
+def _mm(v):
+    return None if v is None else round(1000.0 * float(v), 1)
+
+
+def table(rows: list[dict]) -> str:
+    """One line per firmware and plant, one column per controller (X / Y mm)."""
+    ctrls = [c for c in CONTROLLERS if any(r["controller"] == c for r in rows)]
+    lines = ["| firmware | plant | " + " | ".join(f"{c} X / Y (mm)" for c in ctrls) + " |",
+             "|" + "---|" * (2 + len(ctrls))]
+    keys = list(dict.fromkeys((r["firmware"], r["plant"]) for r in rows))
+    for fw, plant in keys:
+        cells = []
+        for c in ctrls:
+            r = next((r for r in rows if (r["firmware"], r["plant"], r["controller"]) == (fw, plant, c)), None)
+            if r is None:
+                cells.append("-")
+            elif "error" in r:
+                cells.append(r["error"])
+            else:
+                ok = r["outcome"].startswith("landed")
+                cells.append(f"{r['x_mm']} / {r['y_mm']}" + ("" if ok else f" ({r['outcome']})"))
+        lines.append(f"| {fw} | {plant} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def write_docs(rows: list[dict], mission: Path) -> None:
+    doc = DOC.read_text()
+    if BEGIN not in doc:
+        raise SystemExit(f"{DOC}: no {BEGIN} marker")
+    block = f"{BEGIN}\nMission `{mission.relative_to(ROOT)}`; `python -m scripts.build_table`.\n\n{table(rows)}\n{END}"
+    DOC.write_text(re.sub(re.escape(BEGIN) + ".*?" + re.escape(END), lambda _, b=block: b, doc, flags=re.S))
+
+
+def plan(quick: bool) -> list[tuple]:
+    if quick:
+        return [(fw, fr, p, c) for fw, fr in FRAMES[:2] for p in PLANTS[1:] for c in CONTROLLERS[:3]]
+    return [(fw, fr, p, c) for fw, fr in FRAMES for p in PLANTS for c in CONTROLLERS]
+
+
+def run(quick: bool, mission: Path, out: Path, docs: bool = False) -> dict:
+    from sim_bridge.firmware.sitl import FirmwareError, find_firmware_dir
+
+    try:
+        fw_dir = find_firmware_dir(os.environ.get("FIRMWARE_DIR"))
+    except FirmwareError as exc:
+        return {"skipped": str(exc)}
+    rows, todo = [], plan(quick)
+    for n, (fw, frame, plant, c) in enumerate(todo):
+        print(f"[build_table] {n + 1}/{len(todo)}: {FW_NAME[fw]} {frame}, {plant[0]}, {c}", file=sys.stderr, flush=True)
+        slug = re.sub(r"[^a-z0-9]+", "_", f"{fw}_{frame}_{plant[0]}_{c}".lower()).strip("_")
+        rows.append(fly_row(fw, frame, plant, c, mission, out / slug, fw_dir))
+        print(f"[build_table]   {rows[-1]}", file=sys.stderr, flush=True)
+    if docs:
+        write_docs(rows, mission)
+    return {"mission": str(mission), "rows": rows, "table_md": table(rows)}
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="scripts/build_table", description=__doc__.split("\n\n")[0])
+    ap.add_argument("--quick", action="store_true", help="PX4 quad and ArduCopter hexa, builds only, no firmware hold")
+    ap.add_argument("--mission", default=str(MISSION), help="mission file (default the paper mission)")
+    ap.add_argument("--docs", action="store_true", help="write the table into docs/builds.md")
+    ap.add_argument("--out", default=str(ROOT / "results/build_table"), help="flight folders (replaced)")
+    args = ap.parse_args(argv)
+    print(json.dumps(run(args.quick, Path(args.mission).resolve(), Path(args.out), args.docs), indent=2))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
