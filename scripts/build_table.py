@@ -2,18 +2,20 @@
 (``configs/builds/*.yaml``), the firmware's parameters and the companion's model stay the
 nominal vehicle file's. Per firmware and frame, per plant (the nominal file, the workshop
 build, the heavy build, the workshop build grasping an undeclared 375 g at 9 s), per
-controller (ANNB, the PID with the same coupling feed-forward ``pid_ff``, the companion's PID,
-and the firmware's own position hold): one flight each.
+controller (ANNB with the paper's gains and with the stiffer ``annb_stiff``, the PID with the same
+coupling feed-forward ``pid_ff``, the companion's PID, and the firmware's own position hold): one
+flight each.
 
 Per row: X / Y RMSE on the truth log over the arm motion, and the outcome. Which missions are
-which: the gains were chosen on the excitation and paper missions (training); the short paper
-mission and pick-and-place are not held out from them, so these rows report, they do not
-validate.
+which: ``annb_stiff``'s gains were chosen on ``conformance_excite_short.yaml`` flown on the builds
+(training); the paper missions and the grasp are held out from that choice. The other
+controllers' gains come from the paper or the nominal vehicle's flights.
 
     python -m scripts.build_table [--quick] [--mission FILE] [--docs] [--out DIR]
 
 Prints one JSON object; ``--docs`` writes the table into docs/builds.md between its markers.
-``--quick``: PX4 quad and ArduCopter hexa, the two builds and the grasp, ANNB / pid_ff / PID.
+``--quick``: PX4 quad and ArduCopter hexa, the nominal file, the two builds and the grasp; both ANNBs,
+``pid_ff`` and the PID.
 Needs the firmware binaries (``FIRMWARE_DIR``); skips, saying so, without them.
 """
 
@@ -35,7 +37,7 @@ FW_NAME = {"px4": "PX4", "arducopter": "ArduCopter"}
 #: (row name, build file stem or None for the nominal file)
 PLANTS = (("nominal", None), ("workshop build", "workshop"), ("heavy build", "heavy"),
           ("workshop + 375 g grasp", "workshop_grasp"))
-CONTROLLERS = ("annb", "pid_ff", "pid", "autopilot")
+CONTROLLERS = ("annb_stiff", "annb", "pid_ff", "pid", "autopilot")
 BEGIN, END = "<!-- build-table:begin -->", "<!-- build-table:end -->"
 DOC = ROOT / "docs/builds.md"
 
@@ -55,7 +57,7 @@ def fly_row(fw: str, frame: str, plant: tuple, controller: str, mission: Path, o
         res = json.loads((out / "flight/results.json").read_text())["controllers"][controller]
     except (OSError, KeyError, json.JSONDecodeError) as exc:
         return {**row, "error": f"no result: {exc}"}
-    m = res["metrics"]["arm_motion"]
+    m = res["metrics"].get("arm_motion") or next(iter(res["metrics"].values()))  # the mission's window
     row.update({"outcome": f["outcome"], "x_mm": _mm(m["x"]["rmse"]), "y_mm": _mm(m["y"]["rmse"])})
     return row
 
@@ -79,10 +81,19 @@ def table(rows: list[dict]) -> str:
             elif "error" in r:
                 cells.append(r["error"])
             else:
-                ok = r["outcome"].startswith("landed")
-                cells.append(f"{r['x_mm']} / {r['y_mm']}" + ("" if ok else f" ({r['outcome']})"))
+                cells.append(f"{r['x_mm']} / {r['y_mm']}" + _outcome_note(r["outcome"]))
         lines.append(f"| {fw} | {plant} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
+
+
+def _outcome_note(outcome: str) -> str:
+    """Nothing for a flight that flew its mission and landed; else what stopped it, short."""
+    if outcome == "landed and disarmed":
+        return ""
+    if outcome.startswith("mission aborted"):
+        m = re.search(r"step \d+ \((\w+)", outcome)
+        return f" (aborted in {m.group(1)})" if m else " (aborted)"
+    return f" ({outcome.split(';')[0]})"
 
 
 def write_docs(rows: list[dict], mission: Path) -> None:
@@ -95,7 +106,7 @@ def write_docs(rows: list[dict], mission: Path) -> None:
 
 def plan(quick: bool) -> list[tuple]:
     if quick:
-        return [(fw, fr, p, c) for fw, fr in FRAMES[:2] for p in PLANTS[1:] for c in CONTROLLERS[:3]]
+        return [(fw, fr, p, c) for fw, fr in FRAMES[:2] for p in PLANTS for c in CONTROLLERS[:4]]
     return [(fw, fr, p, c) for fw, fr in FRAMES for p in PLANTS for c in CONTROLLERS]
 
 

@@ -11,6 +11,8 @@ controllers:
   annb_noff: ../controllers/annb_realistic_noff.yaml   # ANNB without the coupling feed-forward
   annb_exact: ../controllers/annb_realistic_exact.yaml   # ANNB with the exact Newton-Euler coupling instead of the paper form
   annb_frozen: ../controllers/annb_realistic_frozen.yaml   # ANNB with the frozen arm's static coupling (arm faults)
+  annb_stiff: ../controllers/annb_stiff.yaml   # ANNB with stiffer position and attitude gains (built vehicles)
+  annb_stiff_frozen: ../controllers/annb_stiff_frozen.yaml   # its twin for a frozen arm
 control_rate_hz: 250                  # Hz; one cycle per fresh ATTITUDE_QUATERNION at this rate
 state_timeout_s: 0.05                 # s; older state is stale: no setpoint is computed from it
 estimator:                            # companion/estimation/estimator.py
@@ -45,7 +47,7 @@ safety:                               # companion/supervisor.py; every key requi
   arm_timeout_s: 0.01                 # s per Dynamixel transaction (a 4-servo sync read takes ~1 ms at 1 Mbps)
   on_arm_fault: continue               # continue: hover on with the arm frozen | land
   on_hand_over: stow                 # the vehicle handed over (pilot, failsafe): hold the arm's last goal | stow: fold it to the start pose
-  arm_fault_controllers: {annb: annb_frozen, annb_exact: annb_frozen, pid_ff: pid}   # twins trusting no joint motion
+  arm_fault_controllers: {annb: annb_frozen, annb_exact: annb_frozen, annb_stiff: annb_stiff_frozen, pid_ff: pid}   # twins trusting no joint motion
   fallback_controller: pid            # after a NaN / Inf anywhere in the controller
   max_tilt_rad: 0.6                   # rad (34 deg); past it roll / pitch rates level the vehicle
   max_rates_rad_s: [3.0, 3.0, 1.5]    # rad/s body roll, pitch, yaw
