@@ -13,7 +13,8 @@ controllers' gains come from the paper or the nominal vehicle's flights.
 
     python -m scripts.build_table [--quick] [--mission FILE] [--docs] [--out DIR]
 
-Prints one JSON object; ``--docs`` writes the table into docs/builds.md between its markers.
+Prints one JSON object; ``--docs`` writes the table into docs/builds.md and the README's rows (the
+ones the tests guard) between their markers.
 ``--quick``: PX4 quad and ArduCopter hexa, the nominal file, the two builds and the grasp; both ANNBs,
 ``pid_ff`` and the PID.
 Needs the firmware binaries (``FIRMWARE_DIR``); skips, saying so, without them.
@@ -39,7 +40,10 @@ PLANTS = (("nominal", None), ("workshop build", "workshop"), ("heavy build", "he
           ("workshop + 375 g grasp", "workshop_grasp"))
 CONTROLLERS = ("annb_stiff", "annb", "pid_ff", "pid", "autopilot")
 BEGIN, END = "<!-- build-table:begin -->", "<!-- build-table:end -->"
-DOC = ROOT / "docs/builds.md"
+DOC, README = ROOT / "docs/builds.md", ROOT / "README.md"
+#: the README's rows, (firmware, plant, controller): those a test bounds at twice their figure
+#: (tests/sim_bridge/firmware/test_built_flight.py); docs/builds.md has them all
+README_ROWS = {("PX4 quad", "workshop build", "annb_stiff"), ("ArduCopter hexa", "workshop build", "annb_stiff")}
 
 
 def fly_row(fw: str, frame: str, plant: tuple, controller: str, mission: Path, out: Path, fw_dir: Path) -> dict:
@@ -96,12 +100,22 @@ def _outcome_note(outcome: str) -> str:
     return f" ({outcome.split(';')[0]})"
 
 
+def readme_table(rows: list[dict]) -> str:
+    """The README's rows, the figures the tests guard."""
+    lines = ["| firmware | plant | controller | X / Y RMSE (mm) | outcome |", "|---|---|---|---|---|"]
+    lines += [f"| {r['firmware']} | {r['plant']} | {r['controller']} | {r['x_mm']} / {r['y_mm']} | {r['outcome']} |"
+              for r in rows if (r["firmware"], r["plant"], r["controller"]) in README_ROWS and "error" not in r]
+    return "\n".join(lines)
+
+
 def write_docs(rows: list[dict], mission: Path) -> None:
-    doc = DOC.read_text()
-    if BEGIN not in doc:
-        raise SystemExit(f"{DOC}: no {BEGIN} marker")
-    block = f"{BEGIN}\nMission `{mission.relative_to(ROOT)}`; `python -m scripts.build_table`.\n\n{table(rows)}\n{END}"
-    DOC.write_text(re.sub(re.escape(BEGIN) + ".*?" + re.escape(END), lambda _, b=block: b, doc, flags=re.S))
+    head = f"Mission `{mission.relative_to(ROOT)}`, `python -m scripts.build_table`.\n\n"
+    for p, text in ((DOC, head + table(rows)), (README, head + readme_table(rows))):
+        doc = p.read_text()
+        if BEGIN not in doc:
+            raise SystemExit(f"{p}: no {BEGIN} marker")
+        block = f"{BEGIN}\n{text}\n{END}"
+        p.write_text(re.sub(re.escape(BEGIN) + ".*?" + re.escape(END), lambda _, b=block: b, doc, flags=re.S))
 
 
 def plan(quick: bool) -> list[tuple]:
