@@ -15,6 +15,7 @@ from companion.app_config import CompanionConfig
 from companion.control.setpoint import RateLoopModel
 from companion.control.torque_path import (
     TorquePathError,
+    ardupilot_thrust_slope,
     ardupilot_torque_per_unit_nm,
     px4_torque_per_unit_nm,
 )
@@ -100,10 +101,14 @@ async def read_torque_path(link: MavLink, cfg: CompanionConfig) -> FirmwareTorqu
         flte = await link.read_param("ATC_RAT_YAW_FLTE")
         if flte > 0:
             cautions.append(f"ATC_RAT_YAW_FLTE {flte:g} Hz low-passes the yaw rate error: yaw torque lags")
-        spin = await read(["MOT_SPIN_MIN", "MOT_SPIN_MAX", "MOT_THST_EXPO"])
-        if not np.allclose(spin, (0.0, 1.0, 1.0), atol=1e-3):
-            cautions.append(f"MOT_SPIN_MIN/MAX, MOT_THST_EXPO {spin.tolist()}: the thrust curve is not "
-                            f"linear in thrust for a thrust-squared rotor")
+        smin, smax, expo = (float(v) for v in await read(["MOT_SPIN_MIN", "MOT_SPIN_MAX", "MOT_THST_EXPO"]))
+        try:  # the firmware's thrust curve on the file's rotor, linearised at hover
+            slope = ardupilot_thrust_slope(smin, smax, expo, float(await link.read_param("MOT_THST_HOVER")))
+        except TorquePathError as exc:
+            raise FirmwareParamsError(str(exc)) from exc
+        g = g * slope
+        facts["thrust_curve"] = {"MOT_SPIN_MIN": smin, "MOT_SPIN_MAX": smax, "MOT_THST_EXPO": expo,
+                                 "slope_at_hover": round(slope, 4)}
     if cfg.dialect == "px4":
         # Commander: COM_SPOOLUP_TIME, the time after arming before the motors may lift off
         spool_s = float(await link.read_param("COM_SPOOLUP_TIME"))

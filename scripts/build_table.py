@@ -11,7 +11,7 @@ which: ``annb_stiff``'s gains were chosen on ``conformance_excite_short.yaml`` f
 (training); the paper missions and the grasp are held out from that choice. The other
 controllers' gains come from the paper or the nominal vehicle's flights.
 
-    python -m scripts.build_table [--quick] [--mission FILE] [--docs] [--out DIR]
+    python -m scripts.build_table [--quick] [--firmware px4|arducopter] [--mission FILE] [--docs] [--out DIR]
 
 Prints one JSON object; ``--docs`` writes the table into docs/builds.md and the README's rows (the
 ones the tests guard) between their markers.
@@ -118,20 +118,19 @@ def write_docs(rows: list[dict], mission: Path) -> None:
         p.write_text(re.sub(re.escape(BEGIN) + ".*?" + re.escape(END), lambda _, b=block: b, doc, flags=re.S))
 
 
-def plan(quick: bool) -> list[tuple]:
-    if quick:
-        return [(fw, fr, p, c) for fw, fr in FRAMES[:2] for p in PLANTS for c in CONTROLLERS[:4]]
-    return [(fw, fr, p, c) for fw, fr in FRAMES for p in PLANTS for c in CONTROLLERS]
+def plan(quick: bool, firmware: str | None = None) -> list[tuple]:
+    frames = [f for f in (FRAMES[:2] if quick else FRAMES) if firmware in (None, f[0])]
+    return [(fw, fr, p, c) for fw, fr in frames for p in PLANTS for c in (CONTROLLERS[:4] if quick else CONTROLLERS)]
 
 
-def run(quick: bool, mission: Path, out: Path, docs: bool = False) -> dict:
+def run(quick: bool, mission: Path, out: Path, docs: bool = False, firmware: str | None = None) -> dict:
     from sim_bridge.firmware.sitl import FirmwareError, find_firmware_dir
 
     try:
         fw_dir = find_firmware_dir(os.environ.get("FIRMWARE_DIR"))
     except FirmwareError as exc:
         return {"skipped": str(exc)}
-    rows, todo = [], plan(quick)
+    rows, todo = [], plan(quick, firmware)
     for n, (fw, frame, plant, c) in enumerate(todo):
         print(f"[build_table] {n + 1}/{len(todo)}: {FW_NAME[fw]} {frame}, {plant[0]}, {c}", file=sys.stderr, flush=True)
         slug = re.sub(r"[^a-z0-9]+", "_", f"{fw}_{frame}_{plant[0]}_{c}".lower()).strip("_")
@@ -147,9 +146,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--quick", action="store_true", help="PX4 quad and ArduCopter hexa, builds only, no firmware hold")
     ap.add_argument("--mission", default=str(MISSION), help="mission file (default the paper mission)")
     ap.add_argument("--docs", action="store_true", help="write the table into docs/builds.md")
+    ap.add_argument("--firmware", choices=("px4", "arducopter"), default=None, help="one firmware's rows only")
     ap.add_argument("--out", default=str(ROOT / "results/build_table"), help="flight folders (replaced)")
     args = ap.parse_args(argv)
-    print(json.dumps(run(args.quick, Path(args.mission).resolve(), Path(args.out), args.docs), indent=2))
+    print(json.dumps(run(args.quick, Path(args.mission).resolve(), Path(args.out), args.docs, args.firmware), indent=2))
     return 0
 
 

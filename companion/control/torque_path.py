@@ -23,9 +23,12 @@ those into newton-metres. The companion needs the last two as one number per axi
   ``pitch_factor = cos(angle)``, ``yaw_factor = +1 CCW / -1 CW``, each axis scaled so its
   largest factor is 0.5; a motor's thrust (0..1 of full) moves by ``u * factor``. So
   ``G_roll = sum(roll_factor_i * (-y_i)) T_max``, ``G_pitch = sum(pitch_factor_i x_i) T_max``,
-  ``G_yaw = sum(yaw_factor_i km) T_max`` - with the thrust curve linear in thrust
-  (``MOT_THST_EXPO 1`` on a thrust-squared rotor, ``MOT_SPIN_MIN 0``, ``MOT_SPIN_MAX 1``: what
-  ``configs/firmware/arducopter_*.parm`` set). The motor angles come from the firmware's
+  ``G_yaw = sum(yaw_factor_i km) T_max``, times the thrust curve's slope at hover
+  (:func:`ardupilot_thrust_slope`): the firmware turns a motor's thrust demand ``t`` into an
+  output ``spin_min + (spin_max - spin_min) x`` with ``(1 - e) x + e x^2 = t`` (``MOT_SPIN_MIN``,
+  ``MOT_SPIN_MAX``, ``MOT_THST_EXPO``; ``AP_Motors_Thrust_Linearization.cpp``
+  ``thrust_to_actuator``), and the vehicle file's rotor turns an output ``a`` into
+  ``T_max a^2`` (speed in proportion to the output). The motor angles come from the firmware's
   ``FRAME_CLASS`` / ``FRAME_TYPE`` (read from it) and the vehicle file's arm length.
 
 What "half the rotors full, half off" (the companion's model before) missed: PX4 gives the
@@ -81,6 +84,20 @@ def px4_torque_per_unit_nm(pos_xy_m: np.ndarray, km_m: np.ndarray, max_thrust_n:
     if km_phys_m is not None:
         B_phys[2] = max_thrust_n * np.sign(km_m) * km_phys_m
     return np.diag(B_phys @ mix_n).copy()
+
+
+def ardupilot_thrust_slope(spin_min: float, spin_max: float, expo: float, hover_thrust: float) -> float:
+    """d(rotor thrust / T_max) / d(thrust demand) at the hover demand ``hover_thrust``
+    (``MOT_THST_HOVER``), for ArduPilot's thrust curve on a rotor whose thrust is ``T_max a^2``
+    at output ``a``: ``2 a (spin_max - spin_min) / ((1 - e) + 2 e x)``. 1 for the curve that is
+    the rotor's (spin 0..1, expo 1); 0.90 for the firmware's defaults (0.15, 0.95, 0.65)."""
+    if not 0.0 <= spin_min < spin_max <= 1.0:
+        raise TorquePathError(f"MOT_SPIN_MIN {spin_min:g} / MOT_SPIN_MAX {spin_max:g}: need 0 <= min < max <= 1")
+    e = min(max(float(expo), -1.0), 1.0)
+    t = min(max(float(hover_thrust), 0.0), 1.0)
+    x = t if e == 0.0 else ((e - 1.0) + math.sqrt(max((1.0 - e) ** 2 + 4.0 * e * t, 0.0))) / (2.0 * e)
+    a = spin_min + (spin_max - spin_min) * min(max(x, 0.0), 1.0)
+    return 2.0 * a * (spin_max - spin_min) / ((1.0 - e) + 2.0 * e * x)
 
 
 def ardupilot_torque_per_unit_nm(frame_class: int, frame_type: int, arm_length_m: float, km_m: float,

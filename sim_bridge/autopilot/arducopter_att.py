@@ -22,9 +22,14 @@ constant with, ``companion/``. What a guided body-rate target goes through, once
    scaled into the [0, 1] range, throttle added where it fits; all scaled by the battery and air
    density compensation gain.
 
-Quaternions are (w, x, y, z), body FRD -> NED; rates rad/s; outputs are the motors' thrust
-fractions (k,) in [0, 1], linear in thrust (``MOT_THST_EXPO`` 1 with ``MOT_SPIN_MIN`` 0 /
-``MOT_SPIN_MAX`` 1 on the plant's thrust-squared rotors, as the bench's parameter file sets).
+5. ``AP_Motors_Thrust_Linearization::thrust_to_actuator``: each motor's thrust demand through
+   the thrust curve (``MOT_THST_EXPO``) into the output range ``MOT_SPIN_MIN..MOT_SPIN_MAX``
+   (:func:`thrust_to_actuator`).
+
+Quaternions are (w, x, y, z), body FRD -> NED; rates rad/s; :func:`mix` gives the motors' thrust
+demands (k,) in [0, 1], :func:`thrust_to_actuator` their outputs (0..1 of the PWM range), and
+:func:`rotor_thrust_fraction` the bench's rotor thrust at an output (its ESC holds a speed in
+proportion to the output: ``sim_bridge/physics/core.py``).
 """
 
 from __future__ import annotations
@@ -136,6 +141,11 @@ class AcGains:
     loop_hz: float  # SCHED_LOOP_RATE
     yaw_headroom: float  # MOT_YAW_HEADROOM / 1000
     compensation_gain: float  # battery voltage and air density (AP_Motors thr_lin)
+    spin_min: float = 0.0  # MOT_SPIN_MIN: the output of zero thrust
+    spin_max: float = 1.0  # MOT_SPIN_MAX: the output of full thrust
+    thst_expo: float = 1.0  # MOT_THST_EXPO
+    lift_max: float = 1.0  # thr_lin lift_max (battery voltage compensation; 1 when off)
+    battery_scale: float = 1.0  # 1 / the filtered voltage ratio (1 when off)
 
     @staticmethod
     def from_params(p: ParamStore) -> AcGains:
@@ -150,21 +160,30 @@ class AcGains:
             imax=v("ATC_RAT_{}_IMAX"), filt_t_hz=v("ATC_RAT_{}_FLTT"), filt_e_hz=v("ATC_RAT_{}_FLTE"),
             filt_d_hz=v("ATC_RAT_{}_FLTD"), gyro_filter_hz=float(p["INS_GYRO_FILTER"]),
             loop_hz=float(p["SCHED_LOOP_RATE"]), yaw_headroom=float(p["MOT_YAW_HEADROOM"]) / 1000.0,
-            compensation_gain=compensation_gain(p))
+            compensation_gain=compensation_gain(p), spin_min=float(p["MOT_SPIN_MIN"]),
+            spin_max=float(p["MOT_SPIN_MAX"]), thst_expo=float(p["MOT_THST_EXPO"]),
+            lift_max=_lift_max(p)[0], battery_scale=1.0 / _lift_max(p)[1])
+
+
+def _lift_max(p: ParamStore) -> tuple[float, float]:
+    """``update_lift_max_from_batt_voltage``: (lift_max, v) with v the battery voltage over
+    ``MOT_BAT_VOLT_MAX`` (its floor ``MOT_BAT_VOLT_MIN``, at least 0.6 of the max) and
+    ``lift_max = v (1 - expo) + expo v^2``; (1, 1) when the scaling is off (``MOT_BAT_VOLT_MAX``
+    0, or min >= max)."""
+    vmax, vmin, volts = p["MOT_BAT_VOLT_MAX"], p["MOT_BAT_VOLT_MIN"], p["SIM_BATT_VOLTAGE"]
+    expo = min(max(p["MOT_THST_EXPO"], -1.0), 1.0)
+    if not (vmax > 0 and vmin < vmax and volts >= 0.25 * vmin):
+        return 1.0, 1.0
+    vmin = max(vmin, 0.6 * vmax)
+    v = min(max(volts, vmin), vmax) / vmax
+    return v * (1.0 - expo) + expo * v * v, v
 
 
 def compensation_gain(p: ParamStore) -> float:
-    """``AP_Motors_Thrust_Linearization::get_compensation_gain``: 1 / lift_max, lift_max =
-    v (1 - expo) + expo v^2 with v the battery voltage over ``MOT_BAT_VOLT_MAX`` (1 when the
-    voltage scaling is off), times 1 / the air density ratio. The bench's voltage and density
-    come in as ``SIM_BATT_VOLTAGE`` and ``SIM_AIR_DENSITY_RATIO`` (the emulator's own entries)."""
-    vmax, vmin, volts = p["MOT_BAT_VOLT_MAX"], p["MOT_BAT_VOLT_MIN"], p["SIM_BATT_VOLTAGE"]
-    expo = p["MOT_THST_EXPO"]
-    if vmax > 0 and vmin > 0 and vmax > vmin and volts > 0:
-        v = min(max(volts, vmin), vmax) / vmax
-        lift = v * (1.0 - expo) + expo * v * v
-    else:
-        lift = 1.0
+    """``AP_Motors_Thrust_Linearization::get_compensation_gain``: 1 / lift_max
+    (:func:`_lift_max`), times 1 / the air density ratio. The bench's voltage and density come
+    in as ``SIM_BATT_VOLTAGE`` and ``SIM_AIR_DENSITY_RATIO`` (the emulator's own entries)."""
+    lift = _lift_max(p)[0]
     rho = p["SIM_AIR_DENSITY_RATIO"]
     dens = 1.0 / min(max(rho, 0.5), 1.25) if 0.3 < rho < 1.5 else 1.0
     return dens / lift if lift > 0 else 1.0
@@ -380,6 +399,27 @@ def throttle_avg_max(throttle: float, rpy_mix: float, hover: float) -> float:
     raise to for attitude (``rpy_mix`` the throttle-rpy mix, ``hover`` MOT_THST_HOVER)."""
     t = min(max(throttle, 0.0), 1.0)
     return max(t, t * max(0.0, 1.0 - rpy_mix) + hover * rpy_mix)
+
+
+def thrust_to_actuator(thrust: np.ndarray, g: AcGains) -> np.ndarray:
+    """``Thrust_Linearization::thrust_to_actuator``: each motor's thrust demand (k,) in [0, 1]
+    -> its output (k,) 0..1, ``spin_min + (spin_max - spin_min) x`` with x from
+    ``apply_thrust_curve_and_volt_scaling``: the root of ``(1 - e) x + e x^2 = lift_max t``
+    times the battery scale, clipped to [0, 1]."""
+    t = np.clip(thrust, 0.0, 1.0)
+    e = min(max(g.thst_expo, -1.0), 1.0)
+    if e == 0.0:
+        x = g.lift_max * t * g.battery_scale
+    else:
+        root = np.sqrt(np.maximum((1.0 - e) * (1.0 - e) + 4.0 * e * g.lift_max * t, 0.0))
+        x = np.clip(((e - 1.0) + root) / (2.0 * e) * g.battery_scale, 0.0, 1.0)
+    return g.spin_min + (g.spin_max - g.spin_min) * x
+
+
+def rotor_thrust_fraction(actuator: np.ndarray) -> np.ndarray:
+    """The bench's rotor at an output (k,) 0..1: its ESC holds a speed in proportion to the
+    output, so its thrust is that output squared, of full thrust (``sim_bridge/physics/core.py``)."""
+    return actuator * actuator
 
 
 def mix(rpy_in: np.ndarray, throttle: float, factors: np.ndarray, g: AcGains, throttle_avg_max: float

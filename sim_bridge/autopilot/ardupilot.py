@@ -260,7 +260,7 @@ class ArduCopterAutopilot(AutopilotBase):
             return self.alloc.physical(throttle, np.clip(rpy, -1.0, 1.0))
         frac, limit = att.mix(rpy, throttle, self._factors, g, avg_max)
         self.ac_mem = replace(mem, limit=limit)
-        T = frac * self.rotors.params.max_thrust_per_rotor_n
+        T = att.rotor_thrust_fraction(att.thrust_to_actuator(frac, g)) * self.rotors.params.max_thrust_per_rotor_n
         return float(T.sum()), self.rotors.allocation[1:4] @ T
 
     def _climb_rate_thrust(self, stick: float, q_sp: np.ndarray, g: PosGains, dt_s: float) -> float:

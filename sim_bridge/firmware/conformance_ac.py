@@ -246,7 +246,7 @@ def replay_arducopter(flight_out: Path, vehicle_path: Path, window_s: tuple[floa
                 avg_max = att.throttle_avg_max(throttle, mix_ratio, store["MOT_THST_HOVER"])
                 frac, limit = att.mix(rpy, throttle, factors, g, avg_max)
                 mem = _with_limit(mem, limit)
-                held = A[1:4] @ (frac * tmax)
+                held = A[1:4] @ (att.rotor_thrust_fraction(att.thrust_to_actuator(frac, g)) * tmax)
             out[k] = held
         idx = np.nonzero(cmp_)[0]
         for shift in range(max_out_delay_frames + 1):

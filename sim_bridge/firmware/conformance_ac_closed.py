@@ -107,7 +107,7 @@ def replay_arducopter_closed_loop(flight_out: Path, vehicle_path: Path,
         rpy, mem = att.rate_pids(rate_tgt, gyro, g, mem, loop_s, sc)
         throttle = att.boosted_throttle(float(thr[j[k]]), q_body)
         frac, limit = att.mix(rpy, throttle, factors, g, att.throttle_avg_max(throttle, mix_ratio, hover))
-        return frac * tmax, replace(mem, limit=limit)
+        return att.rotor_thrust_fraction(att.thrust_to_actuator(frac, g)) * tmax, replace(mem, limit=limit)
 
     # the open-loop pass (the real rates and attitude, the target re-set at each ATT record):
     # the loops' memory and their loop clock at each segment start

@@ -7,9 +7,9 @@ and samples the sensor models. It opens nothing; the backends (:mod:`.servers`) 
 
 Throttle to rotor: ``omega_cmd = throttle * max_speed_rad_s``, so thrust = ``T_max *
 throttle^2`` (a fixed-pitch propeller on an ESC that regulates speed). This is PX4's control
-allocation model (``CA_ROTORn_CT``: thrust = CT * u^2, with ``THR_MDL_FAC = 1``) and
-ArduPilot's ``MOT_THST_EXPO = 1``; with other values the firmware's linearisation is off and its
-integrators take up the difference, as on a real airframe.
+allocation model (``CA_ROTORn_CT``: thrust = CT * u^2, with ``THR_MDL_FAC = 1``); ArduPilot's
+default curve (spin 0.15..0.95, ``MOT_THST_EXPO 0.65``) fits it within 2.5 % of full thrust.
+Where the firmware's curve is off, its integrators take up the difference, as on a real airframe.
 """
 
 from __future__ import annotations

@@ -180,3 +180,28 @@ def test_the_rate_mapping_clips_at_the_rate_limit_and_the_integrator_at_its_limi
     for _ in range(2000):  # a steady torque at the limit: the integrator winds to its limit, no further
         w_sp, st = model.rates_for_torque(np.zeros(3), np.array([50.0, -50.0, 50.0]), st, 0.004)
     assert_allclose(st.integ, [lim[0], -lim[1], lim[2]])
+
+
+@pytest.mark.parametrize("spin_min,spin_max,expo,hover", [(0.15, 0.95, 0.65, 0.50), (0.0, 1.0, 1.0, 0.45),
+                                                          (0.1, 0.9, 0.3, 0.6), (0.15, 0.95, 0.0, 0.4)])
+def test_the_thrust_curve_slope_at_hover_is_the_rotors_thrust_per_unit_of_demand(spin_min, spin_max, expo, hover):
+    from companion.control.torque_path import ardupilot_thrust_slope
+
+    def rotor_thrust(t):  # the demand through the firmware's curve, solved by bisection, onto T = a^2
+        lo, hi = 0.0, 1.0
+        for _ in range(60):
+            mid = 0.5 * (lo + hi)
+            lo, hi = (mid, hi) if (1.0 - expo) * mid + expo * mid * mid < t else (lo, mid)
+        a = spin_min + (spin_max - spin_min) * 0.5 * (lo + hi)
+        return a * a
+
+    h = 1e-5
+    want = (rotor_thrust(hover + h) - rotor_thrust(hover - h)) / (2 * h)
+    assert ardupilot_thrust_slope(spin_min, spin_max, expo, hover) == pytest.approx(want, rel=1e-6)
+
+
+def test_a_thrust_curve_with_no_range_is_refused():
+    from companion.control.torque_path import TorquePathError, ardupilot_thrust_slope
+
+    with pytest.raises(TorquePathError, match="MOT_SPIN_MIN 0.5 / MOT_SPIN_MAX 0.4"):
+        ardupilot_thrust_slope(0.5, 0.4, 0.65, 0.5)

@@ -180,3 +180,35 @@ def test_attitude_target_telemetry_is_the_target_not_the_vehicle():
     msg = br._telemetry("ATTITUDE_TARGET")
     assert_allclose(msg.q, ap.last_q_sp, atol=1e-7)
     assert msg.body_yaw_rate == pytest.approx(0.4)
+
+
+@pytest.mark.parametrize("spin_min,spin_max,expo", [(0.15, 0.95, 0.65), (0.0, 1.0, 1.0), (0.1, 0.9, 0.0), (0.15, 0.95, -0.3)])
+def test_the_thrust_curve_puts_each_demand_on_the_output_its_polynomial_says(spin_min, spin_max, expo):
+    # the output x of thrust_to_actuator solves (1 - e) x + e x^2 = t (AP_Motors_Thrust_Linearization.cpp)
+    g = _gains(MOT_SPIN_MIN=spin_min, MOT_SPIN_MAX=spin_max, MOT_THST_EXPO=expo)
+    t = np.linspace(0.0, 1.0, 11)
+    a = att.thrust_to_actuator(t, g)
+    x = (a - spin_min) / (spin_max - spin_min)
+    assert_allclose((1.0 - expo) * x + expo * x * x, t, atol=1e-12)
+    assert a[0] == pytest.approx(spin_min) and a[-1] == pytest.approx(spin_max)
+
+
+def test_on_the_default_curve_the_bench_rotor_gets_its_thrust_within_three_per_cent():
+    # the bench's rotor (thrust = output^2 of full) through the firmware's default curve: the
+    # thrust over the thrust at spin_max tracks the demand (the curve is the rotor's, fitted)
+    g = _gains(MOT_SPIN_MIN=0.15, MOT_SPIN_MAX=0.95, MOT_THST_EXPO=0.65)
+    t = np.linspace(0.0, 1.0, 101)
+    got = att.rotor_thrust_fraction(att.thrust_to_actuator(t, g)) / 0.95 ** 2
+    assert np.abs(got - t).max() < 0.03
+    # the curve the emulator flew before (spin 0..1, expo 1) gives the demand exactly
+    g1 = _gains(MOT_SPIN_MIN=0.0, MOT_SPIN_MAX=1.0, MOT_THST_EXPO=1.0)
+    assert_allclose(att.rotor_thrust_fraction(att.thrust_to_actuator(t, g1)), t, atol=1e-12)
+
+
+def test_battery_compensation_lifts_the_demand_and_scales_the_output_back():
+    # with the scaling on, the rotor's thrust is t / v^2 whatever the expo (lift_max cancels the gain)
+    g = _gains(MOT_BAT_VOLT_MAX=12.8, MOT_BAT_VOLT_MIN=9.6, SIM_BATT_VOLTAGE=12.6, MOT_THST_EXPO=1.0)
+    v = 12.6 / 12.8
+    t = np.array([0.2, 0.45, 0.7])
+    thrust = att.rotor_thrust_fraction(att.thrust_to_actuator(t * g.compensation_gain, g))
+    assert_allclose(thrust, t / v ** 2, rtol=1e-12)
