@@ -11,9 +11,11 @@ which: ``annb_stiff``'s gains were chosen on ``conformance_excite_short.yaml`` f
 (training); the paper missions and the grasp are held out from that choice. The other
 controllers' gains come from the paper or the nominal vehicle's flights.
 
-    python -m scripts.build_table [--quick] [--firmware px4|arducopter] [--mission FILE] [--docs] [--out DIR]
+    python -m scripts.build_table [--quick] [--firmware px4|arducopter] [--mission FILE] [--docs] [--out DIR] [--resume]
 
-Prints one JSON object; ``--docs`` writes the table into docs/builds.md and the README's rows (the
+Each flight's row is kept beside its folder (``OUT/<row>.row.json``); ``--resume`` takes the rows
+already flown for this mission from there and flies only the rest, so a run cut off goes on where
+it stopped. Prints one JSON object; ``--docs`` writes the table into docs/builds.md and the README's rows (the
 ones the tests guard) between their markers.
 ``--quick``: PX4 quad and ArduCopter hexa, the nominal file, the two builds and the grasp; both ANNBs,
 ``pid_ff`` and the PID.
@@ -123,7 +125,17 @@ def plan(quick: bool, firmware: str | None = None) -> list[tuple]:
     return [(fw, fr, p, c) for fw, fr in frames for p in PLANTS for c in (CONTROLLERS[:4] if quick else CONTROLLERS)]
 
 
-def run(quick: bool, mission: Path, out: Path, docs: bool = False, firmware: str | None = None) -> dict:
+def _kept_row(path: Path, mission: Path) -> dict | None:
+    """A row flown before for this mission, or None (none kept, unreadable, or another mission)."""
+    try:
+        kept = json.loads(path.read_text())
+    except (OSError, json.JSONDecodeError):
+        return None
+    return kept["row"] if isinstance(kept, dict) and kept.get("mission") == str(mission) and "row" in kept else None
+
+
+def run(quick: bool, mission: Path, out: Path, docs: bool = False, firmware: str | None = None,
+        resume: bool = False) -> dict:
     from sim_bridge.firmware.sitl import FirmwareError, find_firmware_dir
 
     try:
@@ -134,7 +146,12 @@ def run(quick: bool, mission: Path, out: Path, docs: bool = False, firmware: str
     for n, (fw, frame, plant, c) in enumerate(todo):
         print(f"[build_table] {n + 1}/{len(todo)}: {FW_NAME[fw]} {frame}, {plant[0]}, {c}", file=sys.stderr, flush=True)
         slug = re.sub(r"[^a-z0-9]+", "_", f"{fw}_{frame}_{plant[0]}_{c}".lower()).strip("_")
-        rows.append(fly_row(fw, frame, plant, c, mission, out / slug, fw_dir))
+        kept = _kept_row(out / f"{slug}.row.json", mission) if resume else None
+        if kept is None:
+            kept = fly_row(fw, frame, plant, c, mission, out / slug, fw_dir)
+            out.mkdir(parents=True, exist_ok=True)
+            (out / f"{slug}.row.json").write_text(json.dumps({"mission": str(mission), "row": kept}))
+        rows.append(kept)
         print(f"[build_table]   {rows[-1]}", file=sys.stderr, flush=True)
     if docs:
         write_docs(rows, mission)
@@ -148,8 +165,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--docs", action="store_true", help="write the table into docs/builds.md")
     ap.add_argument("--firmware", choices=("px4", "arducopter"), default=None, help="one firmware's rows only")
     ap.add_argument("--out", default=str(ROOT / "results/build_table"), help="flight folders (replaced)")
+    ap.add_argument("--resume", action="store_true", help="keep the rows already flown into --out for this mission")
     args = ap.parse_args(argv)
-    print(json.dumps(run(args.quick, Path(args.mission).resolve(), Path(args.out), args.docs, args.firmware), indent=2))
+    print(json.dumps(run(args.quick, Path(args.mission).resolve(), Path(args.out), args.docs, args.firmware,
+                         args.resume), indent=2))
     return 0
 
 

@@ -40,3 +40,15 @@ def test_the_readme_gets_only_the_rows_a_test_guards(tmp_path: Path, monkeypatch
     assert r.startswith("before\n") and r.endswith("after\n")
     d = doc.read_text()
     assert "configs/missions/paper_sim_short.yaml" in d and "100.2 / 106.6" in d and "heavy build" in d
+
+
+def test_a_kept_row_is_taken_only_for_its_own_mission(tmp_path: Path):
+    import json
+    mission = bt.ROOT / "configs/missions/paper_sim_short.yaml"
+    kept = tmp_path / "px4_quad_workshop_build_annb_stiff.row.json"
+    kept.write_text(json.dumps({"mission": str(mission), "row": ROWS[0]}))
+    assert bt._kept_row(kept, mission) == ROWS[0]
+    assert bt._kept_row(kept, bt.MISSION) is None  # flown on another mission: flown again
+    kept.write_text("{not json")
+    assert bt._kept_row(kept, mission) is None
+    assert bt._kept_row(tmp_path / "absent.row.json", mission) is None

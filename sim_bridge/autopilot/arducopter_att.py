@@ -416,6 +416,18 @@ def thrust_to_actuator(thrust: np.ndarray, g: AcGains) -> np.ndarray:
     return g.spin_min + (g.spin_max - g.spin_min) * x
 
 
+def actuator_to_thrust(actuator: float, g: AcGains) -> float:
+    """``Thrust_Linearization::actuator_to_thrust``: the inverse of :func:`thrust_to_actuator`
+    (``remove_thrust_curve_and_volt_scaling``), clipped to [0, 1]."""
+    x = (actuator - g.spin_min) / (g.spin_max - g.spin_min)
+    e = min(max(g.thst_expo, -1.0), 1.0)
+    if e == 0.0:
+        return min(max(x / (g.lift_max * g.battery_scale), 0.0), 1.0)
+    t = (x / g.battery_scale) * (2.0 * e) - (e - 1.0)
+    t = (t * t - (1.0 - e) * (1.0 - e)) / (4.0 * e * g.lift_max)
+    return min(max(t, 0.0), 1.0)
+
+
 def rotor_thrust_fraction(actuator: np.ndarray) -> np.ndarray:
     """The bench's rotor at an output (k,) 0..1: its ESC holds a speed in proportion to the
     output, so its thrust is that output squared, of full thrust (``sim_bridge/physics/core.py``)."""

@@ -38,6 +38,7 @@ from aerial_common.signing import enable_signing, signing_rejects  # noqa: E402
 from aerial_common.vehicle import VehicleConfig  # noqa: E402
 from arm_driver import control_table as CT  # noqa: E402
 from sim_bridge.armed_plant import TruthLog, step_with_arm  # noqa: E402
+from sim_bridge.autopilot import arducopter_att as att  # noqa: E402
 from sim_bridge.autopilot.ardupilot import ArduCopterAutopilot  # noqa: E402
 from sim_bridge.autopilot.inner_loop import Allocator  # noqa: E402
 from sim_bridge.autopilot.params import ParamError  # noqa: E402
@@ -137,10 +138,13 @@ class SimBridge:
         if cfg.dialect == "px4":
             self.autopilot = Px4Autopilot(alloc, cfg.vehicle.gravity_m_s2, sysid=cfg.sysid, mav_type=mav_type)
         else:
-            # ArduCopter learns MOT_THST_HOVER in flight; start it at the true value (as learned)
-            hover = self.plant.model(0.0).mass_total_kg * cfg.vehicle.gravity_m_s2 / alloc.max_thrust_n
+            # ArduCopter learns MOT_THST_HOVER in flight; start it at the true value (as learned):
+            # the demand whose output, through the thrust curve, gives the rotors the weight
             self.autopilot = ArduCopterAutopilot(alloc, cfg.vehicle.gravity_m_s2, sysid=cfg.sysid,
-                                                 mav_type=mav_type, hover_thrust=hover, rotors=self.plant.rotors)
+                                                 mav_type=mav_type, rotors=self.plant.rotors)
+            weight = self.plant.model(0.0).mass_total_kg * cfg.vehicle.gravity_m_s2 / alloc.max_thrust_n
+            g = att.AcGains.from_params(self.autopilot.params)
+            self.autopilot.params.set("MOT_THST_HOVER", att.actuator_to_thrust(math.sqrt(weight), g))
         # the airframe's geometry, as its parameter file would set it
         geom = self.plant.rotors
         if cfg.dialect == "px4":

@@ -170,10 +170,10 @@ ARDUCOPTER_PARAMS = (
        "(the ArduCopter SITL bench measured 26-34 ms: conformance_ac's out_delay)"),
     _r("SIM_AIR_DENSITY_RATIO", 1.0, 0.3, 1.5, "emulator only: the barometer's air density ratio the "
        "mixer compensates (SITL's default home, 584 m AMSL: 0.945)"),
-    _r("MOT_SPIN_MIN", 0.0, 0.0, 0.5, "output of zero thrust (firmware default 0.15; the emulator's 0 with "
-       "expo 1 is the bench rotor's own curve)"),
-    _r("MOT_SPIN_MAX", 1.0, 0.5, 1.0, "output of full thrust (firmware default 0.95)"),
-    _r("MOT_THST_EXPO", 1.0, -1.0, 1.0, "thrust-curve expo (firmware default 0.65; 1: thrust-squared rotors)"),
+    _r("MOT_SPIN_ARM", 0.10, 0.0, 0.5, "output of an armed motor on the ground (AP_MotorsMulticopter.cpp)"),
+    _r("MOT_SPIN_MIN", 0.15, 0.0, 0.5, "output of zero thrust (AP_Motors_Thrust_Linearization.cpp)"),
+    _r("MOT_SPIN_MAX", 0.95, 0.5, 1.0, "output of full thrust"),
+    _r("MOT_THST_EXPO", 0.65, -1.0, 1.0, "thrust-curve expo (0: linear, 1: second order)"),
     _r("MOT_SPOOL_TIME", 0.5, 0.05, 2.0, "spool-up time, s (AP_MotorsMulticopter.cpp SPOOL_TIME)"),
     _r("PSC_POSXY_P", 1.0, 0.5, 2.0, "(m/s)/m"),
     _r("PSC_VELXY_P", 2.0, 0.1, 6.0, "(m/s^2)/(m/s)"),

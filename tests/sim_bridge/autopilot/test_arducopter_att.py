@@ -45,9 +45,12 @@ def test_default_parameters_are_the_firmwares():
 
 
 def test_compensation_gain_is_one_over_lift_max():
-    g = _gains(MOT_BAT_VOLT_MAX=12.8, MOT_BAT_VOLT_MIN=9.6, SIM_BATT_VOLTAGE=12.6)
+    g = _gains(MOT_BAT_VOLT_MAX=12.8, MOT_BAT_VOLT_MIN=9.6, SIM_BATT_VOLTAGE=12.6, MOT_THST_EXPO=1.0)
     v = 12.6 / 12.8
     assert g.compensation_gain == pytest.approx(1.0 / (v * v))  # MOT_THST_EXPO 1: lift = v^2
+    g = _gains(MOT_BAT_VOLT_MAX=12.8, MOT_BAT_VOLT_MIN=9.6, SIM_BATT_VOLTAGE=12.6)
+    # the default expo 0.65: lift = v (1 - e) + e v^2 (update_lift_max_from_batt_voltage)
+    assert g.compensation_gain == pytest.approx(1.0 / (v * 0.35 + 0.65 * v * v))
     assert _gains().compensation_gain == 1.0  # MOT_BAT_VOLT_MAX 0: off
     assert _gains(SIM_AIR_DENSITY_RATIO=0.8).compensation_gain == pytest.approx(1.25)
 
@@ -206,9 +209,22 @@ def test_on_the_default_curve_the_bench_rotor_gets_its_thrust_within_three_per_c
 
 
 def test_battery_compensation_lifts_the_demand_and_scales_the_output_back():
-    # with the scaling on, the rotor's thrust is t / v^2 whatever the expo (lift_max cancels the gain)
-    g = _gains(MOT_BAT_VOLT_MAX=12.8, MOT_BAT_VOLT_MIN=9.6, SIM_BATT_VOLTAGE=12.6, MOT_THST_EXPO=1.0)
+    # with the scaling on, the rotor's thrust is t / v^2 (on the bench rotor's own curve, lift_max
+    # cancels the gain)
+    g = _gains(MOT_BAT_VOLT_MAX=12.8, MOT_BAT_VOLT_MIN=9.6, SIM_BATT_VOLTAGE=12.6, MOT_THST_EXPO=1.0,
+               MOT_SPIN_MIN=0.0, MOT_SPIN_MAX=1.0)
     v = 12.6 / 12.8
     t = np.array([0.2, 0.45, 0.7])
     thrust = att.rotor_thrust_fraction(att.thrust_to_actuator(t * g.compensation_gain, g))
     assert_allclose(thrust, t / v ** 2, rtol=1e-12)
+
+
+@pytest.mark.parametrize("expo", [0.65, 1.0, 0.0, -0.3])
+def test_actuator_to_thrust_inverts_the_curve(expo):
+    # remove_thrust_curve_and_volt_scaling undoes apply_thrust_curve_and_volt_scaling
+    g = _gains(MOT_THST_EXPO=expo, MOT_BAT_VOLT_MAX=12.8, MOT_BAT_VOLT_MIN=9.6, SIM_BATT_VOLTAGE=12.2)
+    for t in (0.05, 0.3, 0.5, 0.9):
+        a = float(att.thrust_to_actuator(np.array([t]), g)[0])
+        assert att.actuator_to_thrust(a, g) == pytest.approx(t, abs=1e-9)
+    assert att.actuator_to_thrust(g.spin_min, g) == pytest.approx(0.0, abs=1e-12)
+    assert att.actuator_to_thrust(1.0, g) <= 1.0

@@ -18,9 +18,9 @@ from sim_bridge.firmware.flight import FlightSpec, _plant_args
 from sim_bridge.firmware.sitl import FirmwareError
 from tests.sim_bridge.firmware.test_real_firmware import ROOT, _fly
 
-#: the README's built-vehicle rows (short paper mission, workshop build, X / Y RMSE, m): the
-#: tests bound them at twice these
-README_BUILT_XY_M = {"px4": {"annb_stiff": (0.0, 0.0)}, "arducopter": {"annb_stiff": (0.0, 0.0)}}
+#: the README's built-vehicle rows (short paper mission, workshop build, annb_stiff, X / Y RMSE,
+#: m): the test bounds them at twice these
+README_BUILT_XY_M = {"px4": (0.0057, 0.0055), "arducopter": (0.0035, 0.0029)}
 VEHICLE = {"px4": "paper_quad.yaml", "arducopter": "paper_hexa.yaml"}
 
 
@@ -29,10 +29,10 @@ def _xy(out: Path, controller: str) -> tuple[float, float]:
     return m["x"]["rmse"], m["y"]["rmse"]
 
 
-def _fly_built(tmp_path: Path, fw: str, controller: str, instance: int) -> tuple[float, float]:
+def _fly_built(tmp_path: Path, fw: str, controller: str, instance: int, speed: float) -> tuple[float, float]:
     frame = VEHICLE[fw].removesuffix(".yaml")
     build = ROOT / f"configs/builds/{frame}_workshop.yaml"
-    out, flight = _fly(tmp_path, fw, VEHICLE[fw], controller, instance=instance, speed=0.5,
+    out, flight = _fly(tmp_path, fw, VEHICLE[fw], controller, instance=instance, speed=speed,
                        extra=("--build", str(build)))
     text = "\n".join(flight["events"])
     assert flight["outcome"] == "landed and disarmed" and "mission aborted" not in text, text
@@ -45,11 +45,12 @@ def _fly_built(tmp_path: Path, fw: str, controller: str, instance: int) -> tuple
 @pytest.mark.firmware
 @pytest.mark.parametrize("fw,instance", [("px4", 5), ("arducopter", 5)])
 def test_annb_holds_a_built_vehicle_and_beats_the_pid_on_it(tmp_path, fw, instance):
-    ctrl = "annb_stiff"
-    annb = _fly_built(tmp_path / ctrl, fw, ctrl, instance)
-    bound = README_BUILT_XY_M[fw][ctrl]
+    # ANNB at half speed (as the other real-firmware flights: a loaded machine starves the loop
+    # at real time); the PID, ten times further off, only has to be beaten: real time
+    annb = _fly_built(tmp_path / "annb_stiff", fw, "annb_stiff", instance, speed=0.5)
+    bound = README_BUILT_XY_M[fw]
     assert annb[0] <= 2 * bound[0] and annb[1] <= 2 * bound[1], (annb, bound)
-    pid = _fly_built(tmp_path / "pid", fw, "pid", instance)
+    pid = _fly_built(tmp_path / "pid", fw, "pid", instance, speed=1.0)
     assert annb[0] < pid[0] and annb[1] < pid[1], (annb, pid)
 
 
