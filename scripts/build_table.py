@@ -110,8 +110,9 @@ def readme_table(rows: list[dict]) -> str:
     return "\n".join(lines)
 
 
-def write_docs(rows: list[dict], mission: Path) -> None:
-    head = f"Mission `{mission.relative_to(ROOT)}`, `python -m scripts.build_table`.\n\n"
+def write_docs(rows: list[dict], mission: Path, quick: bool = False) -> None:
+    rel = mission.relative_to(ROOT)
+    head = f"`python -m scripts.build_table{' --quick' if quick else ''} --mission {rel}`, one flight per row.\n\n"
     for p, text in ((DOC, head + table(rows)), (README, head + readme_table(rows))):
         doc = p.read_text()
         if BEGIN not in doc:
@@ -154,7 +155,7 @@ def run(quick: bool, mission: Path, out: Path, docs: bool = False, firmware: str
         rows.append(kept)
         print(f"[build_table]   {rows[-1]}", file=sys.stderr, flush=True)
     if docs:
-        write_docs(rows, mission)
+        write_docs(rows, mission, quick)
     return {"mission": str(mission), "rows": rows, "table_md": table(rows)}
 
 

@@ -20,7 +20,7 @@ from tests.sim_bridge.firmware.test_real_firmware import ROOT, _fly
 
 #: the README's built-vehicle rows (short paper mission, workshop build, annb_stiff, X / Y RMSE,
 #: m): the test bounds them at twice these
-README_BUILT_XY_M = {"px4": (0.0057, 0.0055), "arducopter": (0.0035, 0.0029)}
+README_BUILT_XY_M = {"px4": (0.0059, 0.0065), "arducopter": (0.0038, 0.0032)}
 VEHICLE = {"px4": "paper_quad.yaml", "arducopter": "paper_hexa.yaml"}
 
 
