@@ -39,6 +39,11 @@ ZERO3 = np.zeros(3)
 ZERO3.setflags(write=False)
 
 
+#: how far (m) the reference must be above a vehicle on the ground before the vertical channel
+#: learns there: a few estimate-noise sigmas, so a vehicle sitting at its start does not wind up
+CLIMB_LEARN_MARGIN_M = 0.02
+
+
 @dataclass(frozen=True, eq=False)
 class CycleMemory:
     """What one cycle hands the next: the estimator's, the supervised controller's, the hover
@@ -115,8 +120,11 @@ def control_cycle(inp: CycleInputs, supervisor: Supervisor, mem: CycleMemory, p:
     smem = mem.supervised
     out, smem_next, events = supervisor.step(vs, inp.ref, smem, inp.dt_s)
     if not inp.airborne and smem_next.active == smem.active:
-        # on the ground the controllers hold their integrators and learning
-        smem_next = SupervisedMemory(smem.active, supervisor.controllers[smem.active].held(smem.mem, smem_next.mem))
+        # on the ground the controllers hold their integrators and learning, but for the
+        # vertical channel's once the reference has left the vehicle below it
+        climbing = float(inp.ref.pos_ned_m[2]) < float(vs.pos_ned_m[2]) - CLIMB_LEARN_MARGIN_M
+        ctrl = supervisor.controllers[smem.active]
+        smem_next = SupervisedMemory(smem.active, ctrl.held(smem.mem, smem_next.mem, climbing))
     smem = smem_next
     tilt = tilt_rad(vs.rpy_rad)
     hover = mem.hover

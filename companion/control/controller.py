@@ -36,14 +36,26 @@ class Controller:
             return annb_initial_memory(self.params)
         return pid_initial_memory(self.params)
 
-    def held(self, before: Memory, after: Memory) -> Memory:
+    def held(self, before: Memory, after: Memory, climbing: bool = False) -> Memory:
         """``after`` with what accumulates over time taken back from ``before``: the PID's
         integrators, ANNB's network weights. For cycles where the vehicle is not yet flying
         (motors spooling, still on the ground): a ground reaction is no disturbance to learn,
-        and an integrator wound up against it flips the vehicle as it leaves the ground."""
+        and an integrator wound up against it flips the vehicle as it leaves the ground.
+
+        ``climbing``: the reference is above a vehicle still on the ground. The vertical
+        channel then keeps what it learned: the weight the ground still carries is thrust the
+        model lacks (a heavier or weaker vehicle than its file), and the firmwares' own
+        take-offs let their vertical integrators run for it. Without it such a vehicle sits
+        light on its skids until the position error alone makes up the thrust."""
         if isinstance(after, AnnbMemory):
-            return replace(after, W=before.W)
-        return replace(after, i_vel=before.i_vel, i_rate=before.i_rate)
+            W = before.W.copy()
+            if climbing:
+                W[2] = after.W[2]  # channel z
+            return replace(after, W=W)
+        i_vel = before.i_vel.copy()
+        if climbing:
+            i_vel[2] = after.i_vel[2]
+        return replace(after, i_vel=i_vel, i_rate=before.i_rate)
 
     def step(self, state: VehicleState, ref: Reference, memory: Memory,
              dt_s: float) -> tuple[ControlOutput, Memory]:

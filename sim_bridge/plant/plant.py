@@ -16,6 +16,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+import pinocchio as pin
 
 from aerial_common.arm_types import ArmJointState
 from aerial_common.vehicle import VehicleConfig
@@ -201,7 +202,8 @@ def plant_step(state: PlantState, inputs: PlantInputs, params: PlantParams, dt_s
     if params.ground_z_ned_m is not None and nxt.q_pin[2] >= params.ground_z_ned_m:
         nxt = _on_ground(nxt, params.ground_z_ned_m)
         # the ground's reaction holds the body still: an accelerometer at rest reads -g, not
-        # the free fall the contact-free dynamics computed (the joints keep their motion)
+        # the free fall the contact-free dynamics computed (the joints keep their motion); a
+        # body it tips back to level turns at a rate the gyro sees (_on_ground)
         acc = acc.held_still()
     return PlantState(t + dt_s, nxt, rotor_speed, acc, payload, f_ext_ned)
 
@@ -211,11 +213,23 @@ def on_ground(state: PlantState, params: PlantParams, tol_m: float = 1e-6) -> bo
     return g is not None and state.rigid.q_pin[2] >= g - tol_m
 
 
+#: the time constant (s) of the ground's return of a body that tipped on its skids to level:
+#: a first-order settle through a body rate the gyro sees. A snap back to level within the step
+#: is a rotation no gyro sees: while a vehicle sits light on its skids (an underpowered build at
+#: lift-off), every substep that lifts and tips it was undone unseen, and the firmware's
+#: attitude estimate walked off (PX4 EKF2: 7.7 mrad of pitch, a -21 mm/s velocity bias)
+GROUND_SETTLE_S = 0.02
+
+
 def _on_ground(s: RigidState, ground_z: float) -> RigidState:
+    """``s`` held by flat ground at ``ground_z`` (NED, m): on it, at rest, and turning back to
+    level (yaw kept) at ``tilt / GROUND_SETTLE_S``, a body rate (FRD) of the state."""
     q, v = s.q_pin.copy(), s.v_pin.copy()
     x, y, z, w = q[3:7]
     yaw = np.arctan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
     q[2] = ground_z
-    q[3:7] = (0.0, 0.0, np.sin(0.5 * yaw), np.cos(0.5 * yaw))
+    c, sn = np.cos(yaw), np.sin(yaw)
+    R_level = np.array(((c, -sn, 0.0), (sn, c, 0.0), (0.0, 0.0, 1.0)))
     v[:6] = 0.0
+    v[3:6] = pin.log3(s.R_frd2ned.T @ R_level) / GROUND_SETTLE_S  # body axes: this attitude -> level
     return RigidState(q, v)

@@ -109,3 +109,36 @@ def test_the_attitude_setpoint_path_and_a_non_finite_state():
                       bad.joints, bad.ref, bad.dt_s, True, True, True)
     with pytest.raises(ControllerFault, match="non-finite"):
         control_cycle(bad, sup, mem, p)
+
+
+def _on_ground_climb_inputs(ref_up_m: float):
+    inp = _inputs(0.2, airborne=False)
+    ref = Reference(np.array([0.2, 0.0, -1.0 - ref_up_m]), np.zeros(3), np.zeros(3), 0.0, 0.0)
+    return CycleInputs(inp.meas, inp.joints, ref, inp.dt_s, False, False, False)
+
+
+def test_on_the_ground_only_the_vertical_channel_learns_and_only_when_told_to_climb():
+    _, sup, mem, p, _ = _setup()
+    m = mem
+    for _ in range(50):
+        _, m = control_cycle(_on_ground_climb_inputs(0.3), sup, m, p)
+    W0, W = mem.supervised.mem.W, m.supervised.mem.W
+    assert np.abs(W[2] - W0[2]).max() > 0  # z learned the thrust the ground still carries
+    assert_array_equal(np.delete(W, 2, axis=0), np.delete(W0, 2, axis=0))  # x, y, attitude held
+    m = mem
+    for _ in range(50):  # the reference at the vehicle (within the margin): all held
+        _, m = control_cycle(_on_ground_climb_inputs(0.01), sup, m, p)
+    assert_array_equal(m.supervised.mem.W, W0)
+
+
+def test_the_pid_held_on_the_ground_keeps_its_vertical_integrator_when_climbing():
+    from companion.control.pid import PidMemory
+
+    _, sup, _, _, _ = _setup()
+    pid = sup.controllers["pid"]
+    z = np.zeros(3)
+    before = PidMemory(z, z, z, z, z, z, True)
+    after = PidMemory(np.array([0.1, 0.2, 0.3]), np.array([0.4, 0.5, 0.6]), z, z, z, z, True)
+    assert_array_equal(pid.held(before, after).i_vel, z)
+    climb = pid.held(before, after, climbing=True)
+    assert_array_equal(climb.i_vel, [0.0, 0.0, 0.3]) and not climb.i_rate.any()

@@ -136,3 +136,36 @@ def test_rotor_lag_first_order(hexa_vehicle):
     for _ in range(n):
         st = plant_step(st, PlantInputs(cmd, still), p, 1e-3)
     assert_allclose(st.rotor_speed_rad_s - w0, 100.0 * (1 - math.exp(-1.0)), rtol=1e-6)
+
+
+def test_the_ground_levels_a_tipped_body_at_a_rate_the_gyro_sees(hexa_vehicle):
+    # a body tipped 0.05 / -0.03 rad on flat ground with the rotors off settles level; the body
+    # rates it turns at, integrated as a gyro's are, give the rotation the attitude made (a snap
+    # to level would leave the gyro at zero and an estimator's attitude off by the tilt)
+    from dataclasses import replace
+
+    from aerial_common.frames import quat_wxyz_from_rpy
+    from sim_bridge.plant.plant import GROUND_SETTLE_S
+
+    p = PlantParams(hexa_vehicle, ground_z_ned_m=0.0)
+    st = initial_state(p, [0, 0, 0], 0.3, [0.0, 0.0, 0.0, 0.0])
+    tilted = RigidState.make([0, 0, 0], quat_wxyz_from_rpy(np.array([0.05, -0.03, 0.3])), np.zeros(3),
+                             np.zeros(3), np.zeros(4), np.zeros(4))
+    st = replace(st, rigid=tilted)
+    still = ArmJointState.still(np.zeros(4))
+    zero = WrenchCommand(0.0, np.zeros(3))
+    R_gyro = R_from_quat_wxyz(tilted.quat_wxyz)
+    dt = 1e-3
+    for _ in range(int(10 * GROUND_SETTLE_S / dt)):
+        st = plant_step(st, PlantInputs(zero, still), p, dt)
+        w = st.rigid.rates_frd_rad_s
+        th = float(np.linalg.norm(w)) * dt
+        if th > 0:  # Rodrigues: the rotation of one gyro sample over its interval
+            k = w / np.linalg.norm(w)
+            K = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
+            R_gyro = R_gyro @ (np.eye(3) + math.sin(th) * K + (1 - math.cos(th)) * K @ K)
+    rpy = rpy_from_R(R_from_quat_wxyz(st.rigid.quat_wxyz))
+    assert_allclose(rpy[:2], 0.0, atol=5e-5)  # level after ten time constants
+    assert rpy[2] == pytest.approx(0.3, abs=1e-3)  # the heading kept, to the tilt's coupling
+    assert_allclose(st.rigid.pos_ned_m[2], 0.0, atol=1e-12)
+    assert_allclose(rpy_from_R(R_gyro)[:2], rpy[:2], atol=0.05 * 0.05)  # the gyro saw 95 % of it
