@@ -6,7 +6,8 @@ controller (ANNB with the paper's gains and with the stiffer ``annb_stiff``, the
 coupling feed-forward ``pid_ff``, the companion's PID, and the firmware's own position hold): one
 flight each.
 
-Per row: X / Y RMSE on the truth log over the arm motion, and the outcome. Which missions are
+Per row: X / Y RMSE on the truth log over the arm motion, and the outcome. The README's rows
+(those a test bounds) are flown three times and give the worst X and the worst Y. Which missions are
 which: ``annb_stiff``'s gains were chosen on ``conformance_excite_short.yaml`` flown on the builds
 (training); the paper missions and the grasp are held out from that choice. The other
 controllers' gains come from the paper or the nominal vehicle's flights.
@@ -46,6 +47,9 @@ DOC, README = ROOT / "docs/builds.md", ROOT / "README.md"
 #: the README's rows, (firmware, plant, controller): those a test bounds at twice their figure
 #: (tests/sim_bridge/firmware/test_built_flight.py); docs/builds.md has them all
 README_ROWS = {("PX4 quad", "workshop build", "annb_stiff"), ("ArduCopter hexa", "workshop build", "annb_stiff")}
+#: the README's rows are flown this many times and give the worst X and Y: one flight's figure,
+#: bounded at twice itself, is one lucky flight's
+README_REPEATS = 3
 
 
 def fly_row(fw: str, frame: str, plant: tuple, controller: str, mission: Path, out: Path, fw_dir: Path) -> dict:
@@ -87,7 +91,7 @@ def table(rows: list[dict]) -> str:
             elif "error" in r:
                 cells.append(r["error"])
             else:
-                cells.append(f"{r['x_mm']} / {r['y_mm']}" + _outcome_note(r["outcome"]))
+                cells.append(f"{r['x_mm']} / {r['y_mm']}" + _outcome_note(r["outcome"]) + _worst_note(r))
         lines.append(f"| {fw} | {plant} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
@@ -102,17 +106,23 @@ def _outcome_note(outcome: str) -> str:
     return f" ({outcome.split(';')[0]})"
 
 
+def _worst_note(row: dict) -> str:
+    return f" (worst of {len(row['flights'])})" if "flights" in row else ""
+
+
 def readme_table(rows: list[dict]) -> str:
     """The README's rows, the figures the tests guard."""
     lines = ["| firmware | plant | controller | X / Y RMSE (mm) | outcome |", "|---|---|---|---|---|"]
-    lines += [f"| {r['firmware']} | {r['plant']} | {r['controller']} | {r['x_mm']} / {r['y_mm']} | {r['outcome']} |"
+    lines += [f"| {r['firmware']} | {r['plant']} | {r['controller']} | {r['x_mm']} / {r['y_mm']}{_worst_note(r)} "
+              f"| {r['outcome']} |"
               for r in rows if (r["firmware"], r["plant"], r["controller"]) in README_ROWS and "error" not in r]
     return "\n".join(lines)
 
 
 def write_docs(rows: list[dict], mission: Path, quick: bool = False) -> None:
     rel = mission.relative_to(ROOT)
-    head = f"`python -m scripts.build_table{' --quick' if quick else ''} --mission {rel}`, one flight per row.\n\n"
+    head = (f"`python -m scripts.build_table{' --quick' if quick else ''} --mission {rel}`, one flight per row "
+            f"(the README's rows: the worst of {README_REPEATS}).\n\n")
     for p, text in ((DOC, head + table(rows)), (README, head + readme_table(rows))):
         doc = p.read_text()
         if BEGIN not in doc:
@@ -135,6 +145,19 @@ def _kept_row(path: Path, mission: Path) -> dict | None:
     return kept["row"] if isinstance(kept, dict) and kept.get("mission") == str(mission) and "row" in kept else None
 
 
+def worst_of(flights: list[dict]) -> dict:
+    """One row from the flights of one row: the first's, with the worst X and the worst Y of
+    them all and each flight's figures (``flights``); a flight with no result or one that did
+    not land stands for the row."""
+    if len(flights) == 1:
+        return flights[0]
+    bad = next((f for f in flights if "error" in f or f["outcome"] != "landed and disarmed"), None)
+    if bad is not None:
+        return bad
+    return {**flights[0], "x_mm": max(f["x_mm"] for f in flights), "y_mm": max(f["y_mm"] for f in flights),
+            "flights": [[f["x_mm"], f["y_mm"]] for f in flights]}
+
+
 def run(quick: bool, mission: Path, out: Path, docs: bool = False, firmware: str | None = None,
         resume: bool = False) -> dict:
     from sim_bridge.firmware.sitl import FirmwareError, find_firmware_dir
@@ -147,13 +170,18 @@ def run(quick: bool, mission: Path, out: Path, docs: bool = False, firmware: str
     for n, (fw, frame, plant, c) in enumerate(todo):
         print(f"[build_table] {n + 1}/{len(todo)}: {FW_NAME[fw]} {frame}, {plant[0]}, {c}", file=sys.stderr, flush=True)
         slug = re.sub(r"[^a-z0-9]+", "_", f"{fw}_{frame}_{plant[0]}_{c}".lower()).strip("_")
-        kept = _kept_row(out / f"{slug}.row.json", mission) if resume else None
-        if kept is None:
-            kept = fly_row(fw, frame, plant, c, mission, out / slug, fw_dir)
-            out.mkdir(parents=True, exist_ok=True)
-            (out / f"{slug}.row.json").write_text(json.dumps({"mission": str(mission), "row": kept}))
-        rows.append(kept)
-        print(f"[build_table]   {rows[-1]}", file=sys.stderr, flush=True)
+        guarded = (f"{FW_NAME[fw]} {frame}", plant[0], c) in README_ROWS
+        flights = []
+        for k in range(README_REPEATS if guarded else 1):
+            name = slug if k == 0 else f"{slug}_{k + 1}"
+            kept = _kept_row(out / f"{name}.row.json", mission) if resume else None
+            if kept is None:
+                kept = fly_row(fw, frame, plant, c, mission, out / name, fw_dir)
+                out.mkdir(parents=True, exist_ok=True)
+                (out / f"{name}.row.json").write_text(json.dumps({"mission": str(mission), "row": kept}))
+            flights.append(kept)
+            print(f"[build_table]   {kept}", file=sys.stderr, flush=True)
+        rows.append(worst_of(flights))
     if docs:
         write_docs(rows, mission, quick)
     return {"mission": str(mission), "rows": rows, "table_md": table(rows)}

@@ -52,3 +52,14 @@ def test_a_kept_row_is_taken_only_for_its_own_mission(tmp_path: Path):
     kept.write_text("{not json")
     assert bt._kept_row(kept, mission) is None
     assert bt._kept_row(tmp_path / "absent.row.json", mission) is None
+
+
+def test_a_guarded_row_flown_three_times_gives_its_worst_x_and_y():
+    a, b, c = ({**ROWS[0], "x_mm": x, "y_mm": y} for x, y in ((4.3, 1.4), (3.5, 2.9), (3.8, 3.2)))
+    r = bt.worst_of([a, b, c])
+    assert (r["x_mm"], r["y_mm"]) == (4.3, 3.2) and r["flights"] == [[4.3, 1.4], [3.5, 2.9], [3.8, 3.2]]
+    assert "(worst of 3)" in bt.table([r]) and "4.3 / 3.2 (worst of 3)" in bt.readme_table([r])
+    assert bt.worst_of([a]) is a
+    assert bt.worst_of([a, ROWS[3], c]) is ROWS[3]  # a flight with no result stands for the row
+    aborted = {**b, "outcome": "mission aborted (step 2 (hover, line 8): x); landed and disarmed"}
+    assert bt.worst_of([a, aborted, c]) is aborted

@@ -19,8 +19,8 @@ from sim_bridge.firmware.sitl import FirmwareError
 from tests.sim_bridge.firmware.test_real_firmware import ROOT, _fly
 
 #: the README's built-vehicle rows (short paper mission, workshop build, annb_stiff, X / Y RMSE,
-#: m): the test bounds them at twice these
-README_BUILT_XY_M = {"px4": (0.0059, 0.0065), "arducopter": (0.0038, 0.0032)}
+#: m, the worst of the three flights scripts/build_table flies for them): bounded at twice these
+README_BUILT_XY_M = {"px4": (0.0067, 0.0072), "arducopter": (0.0043, 0.0016)}
 VEHICLE = {"px4": "paper_quad.yaml", "arducopter": "paper_hexa.yaml"}
 
 
