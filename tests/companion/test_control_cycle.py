@@ -141,4 +141,5 @@ def test_the_pid_held_on_the_ground_keeps_its_vertical_integrator_when_climbing(
     after = PidMemory(np.array([0.1, 0.2, 0.3]), np.array([0.4, 0.5, 0.6]), z, z, z, z, True)
     assert_array_equal(pid.held(before, after).i_vel, z)
     climb = pid.held(before, after, climbing=True)
-    assert_array_equal(climb.i_vel, [0.0, 0.0, 0.3]) and not climb.i_rate.any()
+    assert_array_equal(climb.i_vel, [0.0, 0.0, 0.3])
+    assert_array_equal(climb.i_rate, z)  # the rate integrators stay held

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import csv
 import json
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -49,6 +50,14 @@ def _refused_never_armed(r, out: Path, flight: dict, tail: str) -> None:
     assert z[0] - min(z) < 0.05, z[0] - min(z)  # NED: up is z falling
 
 
+def _names_the_share_it_measured(outcome: str, verdict: dict, quota_pct: int) -> None:
+    """The refusal names the share of a core it measured (the verdict's): never more than the
+    quota gives (rounding aside), less on a busy machine (24 % of a 25 % quota beside two hogs)."""
+    m = re.search(r"with (\d+) % of a core available", outcome)
+    assert m is not None, outcome
+    assert int(m.group(1)) == round(100 * verdict["available_share"]) <= quota_pct + 1, (outcome, verdict)
+
+
 def test_in_12_percent_of_a_core_the_companion_refuses_before_arming(tmp_path):
     from companion.fly_cli import FlyExit
 
@@ -56,9 +65,10 @@ def test_in_12_percent_of_a_core_the_companion_refuses_before_arming(tmp_path):
     tail = "\n".join((r.stdout + r.stderr).splitlines()[-20:])
     flight = json.loads((out / "flight" / "flight.json").read_text())
     _refused_never_armed(r, out, flight, tail)
-    assert "at 125 Hz" in flight["outcome"] and "12 % of a core available" in flight["outcome"], flight["outcome"]
+    assert "at 125 Hz" in flight["outcome"], flight["outcome"]
     assert r.returncode == FlyExit.REFUSED, tail
     verdicts = _verdicts_follow_their_rule(flight)  # judged by its own rule on what it measured
+    _names_the_share_it_measured(flight["outcome"], verdicts[-1], 12)
     assert [h["configured_rate_hz"] for h in verdicts] == [250, 125] and not any(h["fits"] for h in verdicts), verdicts
     assert all(h["available_share"] < 0.2 for h in verdicts), verdicts
     assert flight["mission_start_autopilot_s"] is None
@@ -102,7 +112,7 @@ def test_in_25_percent_of_a_core_neither_rate_fits_and_it_refuses(tmp_path):
     assert not verdicts[0]["fits"], verdicts[0]  # 250 Hz in a quarter of a core: never
     if not verdicts[-1]["fits"]:
         _refused_never_armed(r, out, flight, tail)
-        assert "25 % of a core available" in flight["outcome"], flight["outcome"]
+        _names_the_share_it_measured(flight["outcome"], verdicts[-1], 25)
         return
     assert r.returncode == 0 and flight["control_rate_hz"] == 125, tail
     m = json.loads((out / "flight" / "results.json").read_text())["controllers"]["annb"]["metrics"]["arm_motion"]
