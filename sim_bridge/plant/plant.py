@@ -16,9 +16,9 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
-import pinocchio as pin
 
 from aerial_common.arm_types import ArmJointState
+from aerial_common.frames import R_frd2ned, rotvec_from_R
 from aerial_common.vehicle import VehicleConfig
 from sim_bridge.plant.disturbances import Disturbances
 from sim_bridge.plant.multibody import (
@@ -228,8 +228,7 @@ def _on_ground(s: RigidState, ground_z: float) -> RigidState:
     x, y, z, w = q[3:7]
     yaw = np.arctan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
     q[2] = ground_z
-    c, sn = np.cos(yaw), np.sin(yaw)
-    R_level = np.array(((c, -sn, 0.0), (sn, c, 0.0), (0.0, 0.0, 1.0)))
-    v[:6] = 0.0
-    v[3:6] = pin.log3(s.R_frd2ned.T @ R_level) / GROUND_SETTLE_S  # body axes: this attitude -> level
+    v[:3] = 0.0
+    # body axes: the rotation from this attitude to level
+    v[3:6] = rotvec_from_R(s.R_frd2ned.T @ R_frd2ned((0.0, 0.0, yaw))) / GROUND_SETTLE_S
     return RigidState(q, v)
